@@ -1,0 +1,26 @@
+# ellipsemap: the config every stage composes. Override anything on the command line,
+# e.g. `python -m ellipsemap.generate profile=smoke data.n_scans=2000`, or through DVC,
+# `dvc exp run -S data.noise_sd=0.02` (DVC composes this file into params.yaml).
+defaults:
+  - _self_
+  - sensor: utm30lx
+  - data: paper
+  - profile: laptop
+  - override hydra/job_logging: stdout
+
+seed: 0
+workers: 0   # processes for data generation, 0 = one per core; the files never depend on it
+
+paths:
+  data: data/synthetic
+  models: models
+  exports: exports
+  metrics: metrics
+  figures: reports/figures
+
+hydra:
+  run:
+    dir: .
+  output_subdir: null
+  job:
+    chdir: false

@@ -1,0 +1,11 @@
+# The paper's vgg-like 1D CNN (1846505 trainable parameters at 1081 beams; recipe in
+# src/ellipsemap/learn/models.py). hydra.utils.instantiate(cfg.model) builds the net.
+_target_: ellipsemap.learn.models.build_model
+name: vgg
+n_beams: ${sensor.n_beams}
+# paper: ReLU on rx, ry (the paper's head) | log_radii: rx, ry = exp(output), same parameters.
+head: log_radii
+# default: PyTorch's | kaiming: Kaiming-normal weights, zero biases | glorot: Keras' default.
+# The paper-faithful setup is head=paper init=glorot. With PyTorch's default init the 12-layer
+# VGG net did not learn the shape; kaiming + log_radii was the first setup that did.
+init: kaiming

@@ -1,0 +1,219 @@
+"""The paper's two 1D CNN ellipse detectors (PAPER.md "Networks"), the input normaliser and MAC counts.
+
+Both nets map a normalised scan ``(batch, 1, n_beams)`` (or ``(batch, n_beams)``) to one ellipse
+``[tx, ty, psi, rx, ry]``. The layer recipes reproduce the paper's trainable parameter counts
+exactly for the Hokuyo's 1081 beams; the flatten size follows ``n_beams`` for any other LIDAR.
+
+- AlexNet-like (1,814,105 parameters at 1081 beams): Conv1d k7 valid + ReLU with 50, 50 filters,
+  MaxPool 2, 100, 100, MaxPool 2, 100, 100, MaxPool 2 (lengths 1081 -> 1075 -> 1069 -> 534 -> 528
+  -> 522 -> 261 -> 255 -> 249 -> 124), flatten 100 * 124 = 12,400, FC 125 + ReLU, FC 5.
+- VGG-like (1,846,505 parameters at 1081 beams): twelve Conv1d k3 padding 1 + ReLU with filters
+  25, 25, 50, 50, 100, 100, 150, 150, 200, 200, 250, 250 and strides 1, 2 alternating (lengths
+  1081 -> 541 -> 271 -> 136 -> 68 -> 34 -> 17), flatten 250 * 17 = 4,250, FC 250 + ReLU,
+  FC 250 + ReLU, FC 5.
+
+Heads (the last FC is linear; only the radii are transformed):
+- ``"paper"``: ReLU on ``rx, ry`` (the paper, DESIGN.md).
+- ``"log_radii"``: ``exp`` on ``rx, ry``, i.e. the net regresses log radii (same parameter count).
+
+Init: ``"default"`` (PyTorch's), ``"kaiming"`` (Kaiming-normal fan-in, ReLU gain, on every conv
+and linear weight; zero biases) or ``"glorot"`` (Glorot-uniform weights, zero biases: what
+Keras, the paper's framework, does by default).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+MODEL_NAMES = ("alexnet", "vgg")
+HEADS = ("paper", "log_radii")
+INITS = ("default", "kaiming", "glorot")
+
+# Paper recipes: (out_channels, kernel, stride, padding) per conv; "pool" = MaxPool1d(2).
+ALEXNET_FEATURES = [(50, 7, 1, 0), (50, 7, 1, 0), "pool",
+                    (100, 7, 1, 0), (100, 7, 1, 0), "pool",
+                    (100, 7, 1, 0), (100, 7, 1, 0), "pool"]
+ALEXNET_HIDDEN = (125,)
+VGG_FILTERS = (25, 25, 50, 50, 100, 100, 150, 150, 200, 200, 250, 250)
+VGG_FEATURES = [(c, 3, 1 if i % 2 == 0 else 2, 1) for i, c in enumerate(VGG_FILTERS)]
+VGG_HIDDEN = (250, 250)
+
+# Upper bound of the log-radius before exp (e^10 m ~ 22 km): keeps an untrained net finite.
+LOG_RADIUS_MAX = 10.0
+
+
+class Normalizer(nn.Module):
+    """Scan preprocessing inside the graph: misses (NaN, +-inf) -> 0, then min-max normalisation.
+
+    ``lo`` and ``hi`` are scalars or per-beam arrays ``(n_beams,)`` computed on the training
+    split; ``forward(x) = (x' - lo) / (hi - lo)`` with ``x'`` the scan with misses set to 0.
+    A zero span (a beam constant over the training set) divides by 1 instead.
+    """
+
+    def __init__(self, lo, hi):
+        super().__init__()
+        self.register_buffer("lo", torch.as_tensor(np.asarray(lo), dtype=torch.float32).clone())
+        self.register_buffer("hi", torch.as_tensor(np.asarray(hi), dtype=torch.float32).clone())
+
+    def forward(self, x):
+        x = torch.where(torch.isfinite(x), x, torch.zeros_like(x))
+        span = self.hi - self.lo
+        span = torch.where(span > 0, span, torch.ones_like(span))
+        return (x - self.lo) / span
+
+
+class RadiusHead(nn.Module):
+    """``[tx, ty, psi]`` linear, ``[rx, ry]`` through ReLU (``"paper"``) or exp (``"log_radii"``)."""
+
+    def __init__(self, mode: str = "paper"):
+        super().__init__()
+        if mode not in HEADS:
+            raise ValueError(f"head must be one of {HEADS}, got {mode!r}")
+        self.mode = mode
+
+    def forward(self, z):
+        pose, radii = z[..., :3], z[..., 3:5]
+        if self.mode == "paper":
+            radii = torch.relu(radii)
+        else:
+            radii = torch.exp(torch.clamp(radii, max=LOG_RADIUS_MAX))
+        return torch.cat([pose, radii], dim=-1)
+
+    def extra_repr(self):
+        return f"mode={self.mode!r}"
+
+
+class EllipseNet(nn.Module):
+    """Conv feature extractor -> flatten -> fully connected regressor -> radius head."""
+
+    def __init__(self, name: str, features: nn.Sequential, regressor: nn.Sequential,
+                 head: RadiusHead, n_beams: int, flatten_size: int):
+        super().__init__()
+        self.name = name
+        self.n_beams = n_beams
+        self.flatten_size = flatten_size
+        self.features = features
+        self.regressor = regressor
+        self.head = head
+        self.macs_per_scan = count_macs(self, n_beams)
+
+    def forward(self, x):
+        if x.dim() == 2:  # (batch, n_beams) -> (batch, 1, n_beams)
+            x = x.unsqueeze(1)
+        z = self.features(x).flatten(1)
+        return self.head(self.regressor(z))
+
+
+def _conv_stack(recipe, in_channels: int = 1) -> nn.Sequential:
+    layers, c = [], in_channels
+    for item in recipe:
+        if item == "pool":
+            layers.append(nn.MaxPool1d(2))
+        else:
+            out, k, stride, pad = item
+            layers += [nn.Conv1d(c, out, k, stride=stride, padding=pad), nn.ReLU()]
+            c = out
+    return nn.Sequential(*layers)
+
+
+def _fc_stack(in_features: int, hidden, n_out: int = 5) -> nn.Sequential:
+    layers, f = [], in_features
+    for h in hidden:
+        layers += [nn.Linear(f, h), nn.ReLU()]
+        f = h
+    layers.append(nn.Linear(f, n_out))
+    return nn.Sequential(*layers)
+
+
+def _output_length(recipe, n_beams: int) -> int:
+    """Length after the conv stack (PyTorch's floor rule for conv and max pooling)."""
+    length = n_beams
+    for item in recipe:
+        if item == "pool":
+            length //= 2
+        else:
+            _, k, stride, pad = item
+            length = (length + 2 * pad - k) // stride + 1
+        if length < 1:
+            raise ValueError(f"n_beams={n_beams} is too short for this network")
+    return length
+
+
+def init_weights(model: nn.Module, init: str = "default") -> nn.Module:
+    """Re-initialise every conv and linear layer in place (see the module docstring)."""
+    if init not in INITS:
+        raise ValueError(f"init must be one of {INITS}, got {init!r}")
+    if init == "default":
+        return model
+    for m in model.modules():
+        if isinstance(m, (nn.Conv1d, nn.Linear)):
+            if init == "kaiming":
+                nn.init.kaiming_normal_(m.weight, mode="fan_in", nonlinearity="relu")
+            else:
+                nn.init.xavier_uniform_(m.weight)
+            if m.bias is not None:
+                nn.init.zeros_(m.bias)
+    return model
+
+
+def build_model(name: str, n_beams: int = 1081, head: str = "paper", init: str = "default",
+                ) -> EllipseNet:
+    """One of the paper's nets (``"alexnet"`` or ``"vgg"``) for scans of ``n_beams`` beams.
+
+    The input must already be normalised (see :class:`Normalizer` and :func:`with_normalizer`).
+    """
+    if name == "alexnet":
+        recipe, hidden = ALEXNET_FEATURES, ALEXNET_HIDDEN
+    elif name == "vgg":
+        recipe, hidden = VGG_FEATURES, VGG_HIDDEN
+    else:
+        raise ValueError(f"name must be one of {MODEL_NAMES}, got {name!r}")
+    channels = [item[0] for item in recipe if item != "pool"][-1]
+    flatten_size = channels * _output_length(recipe, n_beams)
+    net = EllipseNet(name, _conv_stack(recipe), _fc_stack(flatten_size, hidden),
+                     RadiusHead(head), n_beams, flatten_size)
+    return init_weights(net, init)
+
+
+def with_normalizer(net: nn.Module, lo, hi) -> nn.Sequential:
+    """``nn.Sequential(Normalizer(lo, hi), net)``: raw ranges (NaN for misses) in, ellipse out."""
+    return nn.Sequential(Normalizer(lo, hi), net)
+
+
+def count_parameters(model: nn.Module) -> int:
+    """Trainable parameters."""
+    return sum(p.numel() for p in model.parameters() if p.requires_grad)
+
+
+def count_macs(model: nn.Module, n_beams: int) -> int:
+    """Multiply-accumulates of the conv and linear layers for one scan (dummy forward, batch 1)."""
+    macs = []
+
+    def hook(m, inputs, output):
+        if isinstance(m, nn.Conv1d):
+            k = m.kernel_size[0] * m.in_channels // m.groups
+            macs.append(output.shape[-1] * m.out_channels * k)
+        else:
+            macs.append(m.in_features * m.out_features)
+
+    handles = [m.register_forward_hook(hook) for m in model.modules()
+               if isinstance(m, (nn.Conv1d, nn.Linear))]
+    try:
+        with torch.no_grad():
+            p = next(model.parameters())
+            model(torch.zeros(1, 1, n_beams, dtype=p.dtype, device=p.device))
+    finally:
+        for h in handles:
+            h.remove()
+    return int(sum(macs))
+
+
+def macs_per_scan(model: nn.Module) -> int:
+    """The MACs per scan of a net from :func:`build_model` (also behind a :class:`Normalizer`)."""
+    for m in model.modules():
+        if isinstance(m, EllipseNet):
+            return m.macs_per_scan
+    raise TypeError("not an EllipseNet")
+
