@@ -119,3 +119,16 @@ def validate_data(cfg) -> None:
     _require(2 * rx_max < cfg.sensor.range_max - cfg.sensor.range_min,
              f"data.rx_max={rx_max} does not fit in the sensor's range window "
              f"[{cfg.sensor.range_min}, {cfg.sensor.range_max}] m")
+
+
+# --- DVC's composition -------------------------------------------------------------------------
+
+def compose_params(overrides=()) -> str:
+    """``conf/`` composed with ``overrides`` as YAML: what ``dvc exp run`` writes to params.yaml."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    with initialize_config_dir(str(conf_dir()), version_base=None):
+        cfg = compose(config_name="config", overrides=list(overrides))
+    OmegaConf.resolve(cfg)
+    return OmegaConf.to_yaml(cfg)

@@ -125,15 +125,16 @@ class LidarGeometry:
 
 
 def ray_ellipse_range(angles, ellipses):
-    """Distance from the sensor origin along each ray to the first crossing of the ellipse.
+    """Distance from the sensor origin along each ray to its first crossing of the ellipse.
 
-    Broadcasts ``angles (...)`` against ``ellipses (..., 5)``. NaN where the ray misses. Seen
-    from outside this is the near surface; from inside (an ellipse enclosing the sensor, like
-    a room) the wall ahead. A ray exactly tangent hits at the tangent point.
+    Broadcasts ``angles (...)`` against ``ellipses (..., 5)``; NaN where the ray misses. The
+    ellipse is its outline: seen from outside the first crossing is the near surface; from
+    inside (an ellipse enclosing the sensor, like a room) or on it, the wall ahead, at
+    ``t > 0``. A ray tangent to within rounding hits at the tangent point.
 
     In the ellipse frame, scaled by the radii, the ray is ``o + t e`` and the ellipse the unit
     circle: ``A t^2 + 2 B t + C = 0`` with ``A = |e|^2, B = o.e, C = |o|^2 - 1``; the roots are
-    taken in the cancellation-free form.
+    taken in their cancellation-free forms.
     """
     e = np.asarray(ellipses, dtype=np.float64)
     tx, ty, psi, rx, ry = (e[..., k] for k in range(5))
@@ -146,12 +147,18 @@ def ray_ellipse_range(angles, ellipses):
     B = ox * ex + oy * ey
     C = ox * ox + oy * oy - 1.0
     D = B * B - A * C
+    outside = C > _ON_OUTLINE
+    tangent = D >= -_TANGENT * B * B
     with np.errstate(invalid="ignore", divide="ignore"):
         sq = np.sqrt(np.maximum(D, 0.0))
-        near = C / (sq - B)                         # outside: entry root, valid when B < 0
-        far = np.where(B <= 0, (sq - B) / A, -C / (B + sq))   # inside: exit root
-        t = np.where(C > 0, np.where((D >= 0) & (B < 0), near, np.nan), far)
+        near = C / (sq - B)                                   # entry root, from outside
+        far = np.where(B <= 0, (sq - B) / A, -C / (B + sq))   # exit root, from inside or on it
+        t = np.where(outside, np.where(tangent & (B < 0), near, np.nan), far)
     return t
+
+
+_ON_OUTLINE = 1e-12   # |C| below this: the sensor is on the outline
+_TANGENT = 1e-12      # D above -this * B^2: a grazing ray, counted as tangent
 
 
 def angular_extent(ellipses):

@@ -1,0 +1,86 @@
+"""`ellipsemap`: the user-facing commands. Stage scripts are Hydra apps, forwarded from here."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+from pathlib import Path
+
+# name -> (module whose main() is a Hydra stage, one-line help)
+STAGES = {
+    "generate": ("ellipsemap.generate", "generate the synthetic dataset (Hydra overrides: key=value ...)"),
+}
+
+
+def _params(args) -> int:
+    from ellipsemap.config import compose_params
+
+    text = compose_params(args.overrides)
+    if args.check:
+        current = Path(args.output).read_text() if Path(args.output).exists() else ""
+        if current != text:
+            print(f"{args.output} is stale: run `ellipsemap params` (or `dvc exp run`)", file=sys.stderr)
+            return 1
+        print(f"{args.output} is up to date")
+        return 0
+    from ellipsemap.data.store import atomic_write_bytes
+
+    atomic_write_bytes(Path(args.output), lambda f: f.write(text.encode()))
+    print(f"wrote {args.output}")
+    return 0
+
+
+def _card(args) -> int:
+    from ellipsemap.data.store import read_card
+
+    try:
+        card = read_card(args.root)
+    except FileNotFoundError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    brief = {k: card[k] for k in ("checksum", "n_scans", "seed", "generator_version")}
+    brief["sensor"] = card["sensor"]["description"]
+    brief["splits"] = {k: {"n": v["n"], "hits": v["hits"]} for k, v in card["splits"].items()}
+    brief["storage"] = card["storage"]
+    print(json.dumps(brief, indent=2))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ellipsemap",
+        description="Semantic situation awareness of ellipse shapes from a 2D LIDAR.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (_, help_) in STAGES.items():
+        p = sub.add_parser(name, help=help_, add_help=False)
+        p.add_argument("overrides", nargs=argparse.REMAINDER)
+    p = sub.add_parser("params", help="compose conf/ into params.yaml (what `dvc exp run` does)")
+    p.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. profile=smoke")
+    p.add_argument("--output", default="params.yaml")
+    p.add_argument("--check", action="store_true", help="exit 1 if the file differs from conf/")
+    p.set_defaults(func=_params)
+    p = sub.add_parser("card", help="summarise a dataset's card")
+    p.add_argument("root", nargs="?", default="data/synthetic")
+    p.set_defaults(func=_card)
+    return parser
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser()
+    if argv and argv[0] in STAGES:
+        module = importlib.import_module(STAGES[argv[0]][0])
+        sys.argv = [f"ellipsemap {argv[0]}", *argv[1:]]
+        module.main()
+        return 0
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
