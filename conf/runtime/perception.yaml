@@ -1,0 +1,13 @@
+# The scan front end (PAPER.md Fig. 3, components 1-3). The paper gives none of these numbers.
+range_min: 0.1        # m: the range limiter's window (the paper limits the UTM-30LX's 30 m to 10 m)
+range_max: 10.0
+arena_x: null         # [min, max] m in the world: drop returns outside a flight-arena box
+arena_y: null         # (walls, floor, ceiling); null = unbounded
+arena_z: null
+lambda_deg: 10.0      # adaptive breakpoint incidence angle (Borges and Aldon)
+sigma_r: 0.01         # m: range noise sd in the breakpoint threshold
+max_gap: 2            # misses allowed inside one cluster (beams)
+min_hits: 5           # fewer returns: refused (the detector was trained on >= 5)
+max_extent: 1.2       # m: larger clusters (walls) are refused; the largest ellipse is 1 m across
+drop_fov_edge: true   # refuse clusters cut by the edge of the field of view
+max_segments: 32      # keep the nearest clusters

@@ -1,0 +1,85 @@
+"""The front end: range limiter -> horizontal projection -> arena filter -> segmentation."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from ellipsemap.geometry import rot3
+from ellipsemap.perception.projection import HorizontalProjection
+from ellipsemap.perception.range_limiter import ArenaFilter, RangeLimiter
+from ellipsemap.perception.segmentation import AdaptiveBreakpointSegmenter, Segmentation
+from ellipsemap.sensor import LidarGeometry
+
+
+@dataclass(frozen=True)
+class FrontEndConfig:
+    """Every number of the front end (``conf/runtime/perception.yaml``)."""
+
+    range_min: float = 0.1
+    range_max: float = 10.0
+    arena_x: tuple | None = None
+    arena_y: tuple | None = None
+    arena_z: tuple | None = None
+    lambda_deg: float = 10.0
+    sigma_r: float = 0.01
+    max_gap: int = 2
+    min_hits: int = 5
+    max_extent: float = 1.2
+    drop_fov_edge: bool = True
+    max_segments: int = 32
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "FrontEndConfig":
+        d = dict(d or {})
+        names = {f.name for f in fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise ValueError(f"unknown perception setting(s) {sorted(unknown)}; known: {sorted(names)}")
+        for k in ("arena_x", "arena_y", "arena_z"):
+            if d.get(k) is not None:
+                d[k] = tuple(float(v) for v in d[k])
+        return cls(**d)
+
+
+@dataclass
+class FrontEndResult:
+    level: np.ndarray                  # (n_beams,) the limited, projected, filtered scan
+    segmentation: Segmentation
+    dropped: dict = field(default_factory=dict)   # returns removed by each step
+
+    @property
+    def segments(self) -> np.ndarray:
+        return self.segmentation.scans
+
+
+class FrontEnd:
+    def __init__(self, geometry: LidarGeometry, cfg: FrontEndConfig = FrontEndConfig(),
+                 calib_rotation=np.eye(3), calib_translation=np.zeros(3)):
+        self.geometry, self.cfg = geometry, cfg
+        self.limiter = RangeLimiter(cfg.range_min, cfg.range_max)
+        self.projection = HorizontalProjection(geometry, calib_rotation, calib_translation)
+        self.arena = ArenaFilter(cfg.arena_x, cfg.arena_y, cfg.arena_z)
+        self.segmenter = AdaptiveBreakpointSegmenter(
+            geometry, cfg.lambda_deg, cfg.sigma_r, cfg.max_gap, cfg.min_hits, cfg.max_extent,
+            cfg.drop_fov_edge, cfg.max_segments)
+
+    def __call__(self, ranges, robot_pose) -> FrontEndResult:
+        """``robot_pose``: ``(x, y, z, roll, pitch, yaw)`` of the robot in the world."""
+        x, y, z, roll, pitch, yaw = robot_pose
+        raw = np.asarray(ranges, dtype=np.float64)
+        limited = self.limiter(raw)
+        dropped = {"range": int(np.isfinite(raw).sum() - np.isfinite(limited).sum())}
+        if self.projection.is_level(roll, pitch) and not self.arena.active:
+            level = limited
+        else:
+            points_h, origin_h = self.projection.points(limited, roll, pitch)
+            if self.arena.active:
+                world = points_h @ rot3(0.0, 0.0, yaw).T + np.array([x, y, z])
+                outside = np.isfinite(limited) & ~self.arena.keep(world)
+                dropped["arena"] = int(outside.sum())
+                points_h[outside] = np.nan
+            level, _ = self.projection.rebin(points_h, origin_h)
+            level = self.limiter(level)   # the level scan is a measurement too: inside the window
+        return FrontEndResult(level, self.segmenter(level), dropped)

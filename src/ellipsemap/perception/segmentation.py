@@ -1,0 +1,104 @@
+"""Component 3: segmentation of a scan into clusters of one object each.
+
+Adaptive breakpoint detector (Borges and Aldon, 2004): two successive returns ``n-1, n``
+(beams ``dphi`` apart, misses between them allowed up to ``max_gap`` beams) belong to the
+same cluster when their distance is below
+
+    D_max = r_{n-1} sin(dphi) / sin(lambda - dphi) + 3 sigma_r,
+
+the gap a surface at incidence ``lambda`` would leave, plus the range noise. Each cluster is
+returned as a full-length scan, NaN outside it (what the detector takes). Clusters with too
+few returns, larger than the largest ellipse the detector knows (walls), or cut by the edge
+of the field of view are refused and counted.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ellipsemap.sensor import LidarGeometry
+
+REFUSALS = ("few_hits", "oversize", "fov_edge", "too_many")
+
+
+@dataclass(frozen=True)
+class Segment:
+    first: int        # first beam of the cluster
+    last: int         # last beam (inclusive)
+    hits: int         # returns in it
+    extent: float     # diagonal of its points' bounding box (m)
+    range: float      # nearest return (m)
+
+
+@dataclass
+class Segmentation:
+    segments: list[Segment]
+    scans: np.ndarray                   # (K, n_beams), NaN outside each cluster
+    refused: dict = field(default_factory=lambda: dict.fromkeys(REFUSALS, 0))
+
+
+@dataclass(frozen=True)
+class AdaptiveBreakpointSegmenter:
+    geometry: LidarGeometry
+    lambda_deg: float = 10.0      # incidence angle of the breakpoint threshold
+    sigma_r: float = 0.01         # range noise sd (m)
+    max_gap: int = 2              # misses allowed inside a cluster (beams)
+    min_hits: int = 5             # fewer returns: refused (the detector was trained on >= 5)
+    max_extent: float = 1.2       # larger clusters (walls) are refused (m); 2 rx_max = 1 m + noise
+    drop_fov_edge: bool = True    # refuse clusters touching the first or last beam
+    max_segments: int = 32        # keep the nearest ones
+
+    def breaks(self, ranges: np.ndarray):
+        """Indices of the returns and a boolean per return: does a new cluster start here?"""
+        g = self.geometry
+        idx = np.flatnonzero(np.isfinite(ranges))
+        if len(idx) == 0:
+            return idx, np.zeros(0, bool)
+        r = ranges[idx]
+        a = g.angles[idx]
+        x, y = r * np.cos(a), r * np.sin(a)
+        gap = np.diff(idx)
+        dphi = gap * g.angle_increment
+        lam = math.radians(self.lambda_deg)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d_max = r[:-1] * np.sin(dphi) / np.sin(lam - dphi) + 3.0 * self.sigma_r
+        dist = np.hypot(np.diff(x), np.diff(y))
+        split = (gap > self.max_gap + 1) | (dphi >= lam) | ~(dist <= d_max)
+        return idx, np.concatenate([[True], split])
+
+    def __call__(self, ranges: np.ndarray) -> Segmentation:
+        g = self.geometry
+        ranges = np.asarray(ranges, dtype=np.float64)
+        idx, start = self.breaks(ranges)
+        refused = dict.fromkeys(REFUSALS, 0)
+        kept = []
+        if len(idx):
+            label = np.cumsum(start) - 1
+            bounds = np.flatnonzero(np.diff(np.concatenate([[-1], label, [label[-1] + 1]])))
+            pts = g.to_points(ranges)
+            for k in range(len(bounds) - 1):
+                beams = idx[bounds[k]:bounds[k + 1]]
+                if len(beams) < self.min_hits:
+                    refused["few_hits"] += 1
+                    continue
+                p = pts[beams]
+                extent = float(np.hypot(*(p.max(0) - p.min(0))))
+                if extent > self.max_extent:
+                    refused["oversize"] += 1
+                    continue
+                if self.drop_fov_edge and (beams[0] == 0 or beams[-1] == g.n_beams - 1):
+                    refused["fov_edge"] += 1
+                    continue
+                kept.append(Segment(int(beams[0]), int(beams[-1]), len(beams), extent,
+                                    float(ranges[beams].min())))
+        if len(kept) > self.max_segments:
+            kept.sort(key=lambda s: s.range)
+            refused["too_many"] = len(kept) - self.max_segments
+            kept = sorted(kept[: self.max_segments], key=lambda s: s.first)
+        scans = np.full((len(kept), g.n_beams), np.nan)
+        for k, s in enumerate(kept):
+            scans[k, s.first:s.last + 1] = ranges[s.first:s.last + 1]
+        return Segmentation(kept, scans, refused)

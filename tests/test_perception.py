@@ -1,0 +1,121 @@
+"""The front end: range limiter, horizontal projection, segmentation."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from ellipsemap.geometry import rot3
+from ellipsemap.perception import (AdaptiveBreakpointSegmenter, ArenaFilter, FrontEnd, FrontEndConfig,
+                                   HorizontalProjection, RangeLimiter)
+from ellipsemap.sensor import LidarGeometry, ray_ellipse_range
+
+G = LidarGeometry()
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_range_limiter_turns_bad_ranges_into_misses():
+    r = np.array([np.nan, np.inf, -np.inf, 0.0, -1.0, 0.05, 0.1, 5.0, 10.0, 10.01, 29.0])
+    out = RangeLimiter(0.1, 10.0)(r)
+    assert np.array_equal(np.isfinite(out), [0, 0, 0, 0, 0, 0, 1, 1, 1, 0, 0])
+
+
+def test_level_projection_is_the_identity():
+    scan = G.cast(np.array([[2.0, 0.5, 0.3, 0.4, 0.2]]))
+    proj = HorizontalProjection(G)(scan, 0.0, 0.0)
+    assert np.allclose(proj.ranges, scan, atol=1e-12, equal_nan=True) and proj.moved == 0
+
+
+def test_projection_by_hand():
+    roll, pitch = math.radians(5), math.radians(-4)
+    scan = np.full(G.n_beams, np.nan)
+    scan[900], scan[540] = 2.0, 3.0          # beam 900 at +90 deg, beam 540 at 0 deg
+    level = HorizontalProjection(G)(scan, roll, 0.0).ranges
+    assert level[900] == pytest.approx(2.0 * math.cos(roll))   # rolled: the beam at 90 deg dips
+    assert level[540] == pytest.approx(3.0)                      # the beam along the roll axis does not
+    level = HorizontalProjection(G)(scan, 0.0, pitch).ranges
+    assert level[540] == pytest.approx(3.0 * math.cos(pitch))
+
+
+def test_projection_of_a_tilted_scan_of_a_vertical_cylinder_recovers_the_level_cut():
+    cyl = np.array([3.0, 0.4, 0.7, 0.45, 0.2])   # an elliptical cylinder, axis vertical
+    roll, pitch = math.radians(6), math.radians(4)
+    tilt = rot3(roll, pitch, 0.0)
+    d = np.stack([np.cos(G.angles), np.sin(G.angles), np.zeros(G.n_beams)], 1) @ tilt.T
+    horiz = np.hypot(d[:, 0], d[:, 1])
+    bearing = np.arctan2(d[:, 1], d[:, 0])
+    tilted = ray_ellipse_range(bearing, cyl) / horiz      # 3D range along each tilted beam
+    proj = HorizontalProjection(G)(tilted, roll, pitch)
+    hit = np.isfinite(tilted)
+    beam = np.rint((bearing[hit] - G.angle_min) / G.angle_increment).astype(int)
+    assert np.allclose(proj.ranges[beam], ray_ellipse_range(bearing[hit], cyl), atol=1e-9)
+    assert np.abs(bearing[hit] - G.angles[beam]).max() <= G.angle_increment / 2
+
+
+def test_nearer_return_wins_a_shared_beam():
+    p = np.full((G.n_beams, 3), np.nan)
+    p[10] = [np.cos(G.angles[10]) * 4.0, np.sin(G.angles[10]) * 4.0, 0.0]
+    p[11] = [np.cos(G.angles[10]) * 2.0, np.sin(G.angles[10]) * 2.0, 0.0]
+    level, moved = HorizontalProjection(G).rebin(p, np.zeros(3))
+    assert level[10] == pytest.approx(2.0) and np.isnan(level[11]) and moved == 1
+
+
+def test_arena_filter_drops_walls_and_floor():
+    pts = np.array([[1.0, 0.0, 1.0], [5.0, 0.0, 1.0], [1.0, 0.0, -0.1], [np.nan, 0, 0]])
+    keep = ArenaFilter(x=(-4.0, 4.0), z=(0.0, 3.0)).keep(pts)
+    assert keep.tolist() == [True, False, False, False]
+    wall = np.array([[4.5, 0.0, 0.0, 0.02, 3.0]])            # a thin long wall at x = 4.5 m
+    obj = np.array([[2.0, 1.0, 0.0, 0.3, 0.2]])
+    scan = G.cast(np.concatenate([wall, obj]))
+    fe = FrontEnd(G, FrontEndConfig(arena_x=(-4.0, 4.0), max_extent=10.0))
+    res = fe(scan, (0.0, 0.0, 1.0, 0.0, 0.0, 0.0))
+    assert len(res.segmentation.segments) == 1 and res.dropped["arena"] > 100
+
+
+def scan_of(*ellipses, noise=0.0, seed=0):
+    s = G.cast(np.array(ellipses))
+    return s + np.random.default_rng(seed).normal(0, noise, s.shape) if noise else s
+
+
+def test_segmentation_separates_objects_and_keeps_full_length_scans():
+    a, b, c = [2.0, -1.0, 0.3, 0.4, 0.2], [3.0, 1.0, 0.0, 0.3, 0.3], [5.0, 0.0, 1.0, 0.5, 0.1]
+    scan = scan_of(a, b, c, noise=0.01)
+    seg = AdaptiveBreakpointSegmenter(G)(scan)
+    assert len(seg.segments) == 3 and seg.scans.shape == (3, G.n_beams)
+    for k, e in enumerate(sorted([a, b, c], key=lambda e: math.atan2(e[1], e[0]))):
+        alone = np.isfinite(G.cast(np.array([e])))
+        assert np.array_equal(np.isfinite(seg.scans[k]), alone)
+
+
+def test_adjacent_objects_at_different_depths_are_split():
+    near, far = [2.0, 0.0, 0.0, 0.2, 0.2], [3.0, 0.45, 0.0, 0.3, 0.3]
+    seg = AdaptiveBreakpointSegmenter(G)(scan_of(near, far))
+    assert len(seg.segments) == 2
+
+
+def test_a_missing_beam_inside_an_object_does_not_split_it():
+    scan = scan_of([2.0, 0.0, 0.0, 0.3, 0.2])
+    hits = np.flatnonzero(np.isfinite(scan))
+    scan[hits[len(hits) // 2]] = np.nan
+    assert len(AdaptiveBreakpointSegmenter(G)(scan).segments) == 1
+
+
+def test_refusals_are_counted():
+    wall = [4.0, 0.0, 0.0, 0.02, 2.5]
+    tiny = [4.85, -8.4, 0.0, 0.05, 0.05]                    # 2-3 beams at 9.7 m, -60 deg
+    edge = [-1.5, 1.6, 0.0, 0.4, 0.3]                       # at the +135 deg edge
+    seg = AdaptiveBreakpointSegmenter(G)(scan_of(wall, tiny, edge))
+    assert seg.refused["oversize"] == 1 and seg.refused["few_hits"] == 1 and seg.refused["fov_edge"] == 1
+    assert len(seg.segments) == 0
+    many = [[6.0 * math.cos(b), 6.0 * math.sin(b), 0.0, 0.15, 0.15] for b in np.linspace(-2, 2, 12)]
+    seg = AdaptiveBreakpointSegmenter(G, max_segments=5)(scan_of(*many))
+    assert len(seg.segments) == 5 and seg.refused["too_many"] == 7
+
+
+def test_config_file_matches_the_defaults():
+    cfg = yaml.safe_load((REPO / "conf/runtime/perception.yaml").read_text())
+    assert FrontEndConfig.from_dict(cfg) == FrontEndConfig()
+    with pytest.raises(ValueError, match="unknown perception setting"):
+        FrontEndConfig.from_dict({"lamda_deg": 3})
