@@ -1,0 +1,75 @@
+"""ONNX export of a trained net with its input normalisation inside the graph, and its card.
+
+The exported graph takes raw segmented scans ``(batch, n_beams)`` (NaN = miss) and returns
+``[tx, ty, psi, rx, ry]``; the batch axis is dynamic. The card (``<net>.json`` beside it)
+carries what the runtime and a reader need: architecture, parameter count, the sensor
+geometry it was trained for, the dataset checksum, metrics, opset and the file's sha256.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ellipsemap import __version__
+from ellipsemap.data.store import atomic_write_json
+from ellipsemap.learn.models import count_parameters, macs_per_scan, with_normalizer
+from ellipsemap.sensor import LidarGeometry
+
+INPUT, OUTPUT = "ranges", "ellipse"
+
+
+def export_onnx(net: torch.nn.Module, lo, hi, path, geometry: LidarGeometry, *, name: str,
+                opset: int = 17, extra: dict | None = None) -> dict:
+    """Write ``path`` (ONNX) and ``path.with_suffix('.json')`` (card) atomically; returns the card."""
+    import onnx
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    model = with_normalizer(net, lo, hi).eval().float()
+    dummy = torch.zeros(2, geometry.n_beams)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        torch.onnx.export(model, (dummy,), str(tmp), input_names=[INPUT], output_names=[OUTPUT],
+                          dynamic_axes={INPUT: {0: "batch"}, OUTPUT: {0: "batch"}},
+                          opset_version=opset, dynamo=False)
+        onnx.checker.check_model(onnx.load(str(tmp)))
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    card = {
+        "name": name,
+        "format": "onnx",
+        "opset": opset,
+        "input": {"name": INPUT, "shape": ["batch", geometry.n_beams], "dtype": "float32",
+                  "meaning": "ranges in metres, NaN = miss; normalisation is inside the graph"},
+        "output": {"name": OUTPUT, "shape": ["batch", 5], "meaning": "[tx, ty, psi, rx, ry] in the sensor frame"},
+        "architecture": {"net": getattr(net, "name", name), "head": getattr(getattr(net, "head", None), "mode", None),
+                         "params": count_parameters(net), "macs_per_scan": macs_per_scan(net)},
+        "sensor": geometry.as_dict(),
+        "normalization": {"lo": np.asarray(lo).tolist(), "hi": np.asarray(hi).tolist()},
+        "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+        "ellipsemap_version": __version__,
+        "torch_version": torch.__version__,
+        **(extra or {}),
+    }
+    atomic_write_json(path.with_suffix(".json"), card)
+    return card
+
+
+def parity(net: torch.nn.Module, lo, hi, onnx_path, scans: np.ndarray) -> float:
+    """Max abs difference between ONNX Runtime and a float64 torch run of the same model."""
+    import onnxruntime as ort
+
+    model = with_normalizer(net, lo, hi).eval().double()
+    with torch.no_grad():
+        ref = model(torch.as_tensor(np.asarray(scans, np.float32).astype(np.float64))).numpy()
+    model.float()
+    sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+    out = sess.run([OUTPUT], {INPUT: np.asarray(scans, np.float32)})[0]
+    return float(np.max(np.abs(out.astype(np.float64) - ref)))

@@ -1,0 +1,101 @@
+"""The CNN ellipse detector at run time: an exported ONNX model and its card, on ONNX Runtime.
+
+numpy + onnxruntime only. The graph holds the input normalisation (misses -> 0, min-max), so
+a segmented scan goes in as it is: ``(N, n_beams)`` float ranges, NaN outside the object.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ellipsemap.geometry import canonical
+from ellipsemap.sensor import LidarGeometry
+
+
+class GeometryMismatch(ValueError):
+    """A scan or model for another sensor than expected; the message names both geometries."""
+
+
+def card_path_for(onnx_path) -> Path:
+    return Path(onnx_path).with_suffix(".json")
+
+
+class Detector:
+    def __init__(self, session, card: dict, path: Path):
+        self.session, self.card, self.path = session, card, path
+        self.geometry = LidarGeometry(**card["sensor"])
+        self.input_name = session.get_inputs()[0].name
+        self.output_name = session.get_outputs()[0].name
+
+    @classmethod
+    def from_onnx(cls, path, card: dict | None = None, threads: int | None = None,
+                  providers=None, optimization: str = "all", verify: bool = True) -> "Detector":
+        """Load ``path`` (``<net>.onnx``) with its model card ``<net>.json`` beside it.
+
+        ``threads``: intra-op threads (None: ONNX Runtime's default); ``providers``: execution
+        providers in order of preference (default: CPU); ``optimization``: graph optimisation
+        level (``disable``, ``basic``, ``extended``, ``all``); ``verify``: check the file's sha256
+        against the card.
+        """
+        import onnxruntime as ort
+
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"no ONNX model at {path}: run `dvc repro export` first")
+        if card is None:
+            cp = card_path_for(path)
+            if not cp.exists():
+                raise FileNotFoundError(f"the model card {cp} is missing beside {path}")
+            card = json.loads(cp.read_text())
+        if verify and card.get("sha256"):
+            digest = hashlib.sha256(path.read_bytes()).hexdigest()
+            if digest != card["sha256"]:
+                raise ValueError(f"{path} does not match the sha256 in its card ({card['sha256'][:12]}...): "
+                                 "the model and its card come from different exports")
+        opts = ort.SessionOptions()
+        levels = {"disable": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
+                  "basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC,
+                  "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,
+                  "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL}
+        if optimization not in levels:
+            raise ValueError(f"optimization={optimization!r} must be one of {', '.join(levels)}")
+        opts.graph_optimization_level = levels[optimization]
+        if threads:
+            opts.intra_op_num_threads = int(threads)
+            opts.inter_op_num_threads = 1
+        available = ort.get_available_providers()
+        wanted = list(providers or ["CPUExecutionProvider"])
+        missing = [p for p in wanted if p not in available]
+        if missing:
+            raise ValueError(f"execution provider(s) {missing} not available here; available: {available}")
+        session = ort.InferenceSession(os.fspath(path), sess_options=opts, providers=wanted)
+        return cls(session, card, path)
+
+    def check_geometry(self, geometry: LidarGeometry) -> None:
+        if not geometry.same_as(self.geometry):
+            raise GeometryMismatch(f"the scans come from {geometry.describe()}, but the model "
+                                   f"{self.path.name} was trained for {self.geometry.describe()}")
+
+    def raw(self, segments) -> np.ndarray:
+        """The network's output for ``(N, n_beams)`` segments, as it comes (float32)."""
+        x = np.asarray(segments, dtype=np.float32)
+        if x.ndim == 1:
+            x = x[None]
+        if x.ndim != 2 or x.shape[1] != self.geometry.n_beams:
+            raise GeometryMismatch(
+                f"segments of shape {x.shape} do not fit the model {self.path.name}: it takes "
+                f"(N, {self.geometry.n_beams}) scans of {self.geometry.describe()}")
+        if len(x) == 0:
+            return np.zeros((0, 5), np.float32)
+        return self.session.run([self.output_name], {self.input_name: x})[0]
+
+    def detect(self, segments) -> np.ndarray:
+        """``(N, 5)`` ellipses ``[tx, ty, psi, rx, ry]`` in the sensor frame, canonical form."""
+        out = self.raw(segments).astype(np.float64)
+        out[:, 3:] = np.maximum(out[:, 3:], 1e-3)   # a radius is never 0 (ReLU head)
+        return canonical(out)

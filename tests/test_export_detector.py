@@ -1,0 +1,99 @@
+"""ONNX export (normalisation inside the graph) and the torch-free runtime detector."""
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+import torch
+
+from ellipsemap.learn.export import export_onnx, parity
+from ellipsemap.learn.models import build_model
+from ellipsemap.runtime import Detector, GeometryMismatch
+from ellipsemap.sensor import LidarGeometry
+
+G = LidarGeometry()
+
+
+@pytest.fixture(scope="module", params=["vgg", "alexnet"])
+def exported(request, tmp_path_factory):
+    torch.manual_seed(0)
+    net = build_model(request.param, head="log_radii", init="kaiming")
+    path = tmp_path_factory.mktemp("exports") / f"{request.param}.onnx"
+    lo, hi = 0.0, 10.0
+    card = export_onnx(net, lo, hi, path, G, name=request.param, extra={"dataset_checksum": "abc"})
+    return net, lo, hi, path, card
+
+
+def scans(n=16, seed=0):
+    rng = np.random.default_rng(seed)
+    d = rng.uniform(1, 8, n)
+    b = rng.uniform(-2, 2, n)
+    e = np.stack([d * np.cos(b), d * np.sin(b), rng.uniform(-1.5, 1.5, n), rng.uniform(0.2, 0.5, n),
+                  rng.uniform(0.05, 0.2, n)], 1)
+    return G.cast_each(e) + rng.normal(0, 0.01, (n, G.n_beams))
+
+
+def test_onnx_matches_a_float64_torch_run(exported):
+    net, lo, hi, path, _ = exported
+    assert parity(net, lo, hi, path, scans()) <= 1e-5
+
+
+def test_card_describes_the_model(exported):
+    net, _, _, path, card = exported
+    on_disk = json.loads(path.with_suffix(".json").read_text())
+    assert on_disk == card
+    assert card["sensor"] == G.as_dict() and card["opset"] >= 17
+    assert card["architecture"]["params"] == sum(p.numel() for p in net.parameters())
+    assert len(card["sha256"]) == 64 and card["dataset_checksum"] == "abc"
+
+
+def test_detector_outputs_canonical_ellipses_for_any_batch(exported):
+    path = exported[3]
+    det = Detector.from_onnx(path, threads=1)
+    for n in (1, 10, 33):
+        out = det.detect(scans(n))
+        assert out.shape == (n, 5)
+        assert (out[:, 3] >= out[:, 4]).all() and (out[:, 4] > 0).all()
+        assert ((out[:, 2] >= -np.pi / 2) & (out[:, 2] < np.pi / 2)).all()
+    assert det.detect(np.zeros((0, G.n_beams))).shape == (0, 5)
+
+
+def test_detector_names_both_geometries_on_a_mismatch(exported):
+    det = Detector.from_onnx(exported[3])
+    with pytest.raises(GeometryMismatch, match=r"\(N, 1081\)"):
+        det.detect(np.zeros((2, 768)))
+    other = LidarGeometry(angle_min=-2.35, angle_increment=0.00613, n_beams=768, range_max=11.0)
+    with pytest.raises(GeometryMismatch, match="768 beams.*1081 beams"):
+        det.check_geometry(other)
+
+
+def test_a_model_that_does_not_match_its_card_is_refused(exported, tmp_path):
+    path = exported[3]
+    card = json.loads(path.with_suffix(".json").read_text())
+    card["sha256"] = "0" * 64
+    with pytest.raises(ValueError, match="does not match the sha256"):
+        Detector.from_onnx(path, card=card)
+
+
+def test_runtime_detector_runs_where_torch_cannot_be_imported(exported):
+    path = exported[3]
+    code = textwrap.dedent(f"""
+        import sys
+        class NoTorch:
+            def find_spec(self, name, path=None, target=None):
+                if name.split('.')[0] in ('torch', 'lightning', 'hydra'):
+                    raise ImportError('torch is not installed on the drone')
+        sys.meta_path.insert(0, NoTorch())
+        import numpy as np
+        from ellipsemap.runtime import Detector
+        det = Detector.from_onnx({str(path)!r})
+        out = det.detect(np.full((3, 1081), 2.0))
+        assert out.shape == (3, 5)
+        assert not any(m.split('.')[0] in ('torch', 'lightning') for m in sys.modules)
+        print('ok')
+    """)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0 and "ok" in proc.stdout, proc.stderr
