@@ -119,3 +119,28 @@ def test_config_file_matches_the_defaults():
     assert FrontEndConfig.from_dict(cfg) == FrontEndConfig()
     with pytest.raises(ValueError, match="unknown perception setting"):
         FrontEndConfig.from_dict({"lamda_deg": 3})
+
+
+def test_projection_with_a_turned_and_tilted_mount_gives_the_sensors_level_frame():
+    from ellipsemap.geometry import ellipse_to_child
+    mount_yaw, roll, pitch = 0.3, math.radians(-3), math.radians(5)
+    R_SR = rot3(0.0, 0.0, mount_yaw)
+    cyl_h = np.array([3.0, 1.4, 0.2, 0.4, 0.25])            # in the robot's level frame H
+    tilt = rot3(roll, pitch, 0.0)
+    d = np.stack([np.cos(G.angles), np.sin(G.angles), np.zeros(G.n_beams)], 1) @ (tilt @ R_SR).T
+    horiz = np.hypot(d[:, 0], d[:, 1])
+    bearing_h = np.arctan2(d[:, 1], d[:, 0])
+    tilted = ray_ellipse_range(bearing_h, cyl_h) / horiz
+    proj = HorizontalProjection(G, calib_rotation=R_SR)
+    level = proj(tilted, roll, pitch).ranges
+    assert proj.sensor_in_h(roll, pitch) == (0.0, 0.0, pytest.approx(mount_yaw))
+    cyl_l = ellipse_to_child(cyl_h, (0.0, 0.0, mount_yaw))
+    hit = np.isfinite(level)
+    assert hit.sum() > 20
+    # each level return lies on the cylinder's outline seen from L (within half a beam of bearing)
+    pts = G.to_points(level)[hit]
+    c, s = math.cos(cyl_l[2]), math.sin(cyl_l[2])
+    local = (pts - cyl_l[:2]) @ np.array([[c, -s], [s, c]])
+    assert np.abs((local[:, 0] / cyl_l[3]) ** 2 + (local[:, 1] / cyl_l[4]) ** 2 - 1).max() < 0.05
+    flat = proj(G.cast(cyl_l[None]), 0.0, 0.0).ranges       # a level turned mount: identity
+    assert np.allclose(flat, G.cast(cyl_l[None]), atol=1e-9, equal_nan=True)

@@ -48,6 +48,7 @@ class FrontEndResult:
     level: np.ndarray                  # (n_beams,) the limited, projected, filtered scan
     segmentation: Segmentation
     dropped: dict = field(default_factory=dict)   # returns removed by each step
+    sensor_in_h: tuple = (0.0, 0.0, 0.0)          # planar pose of the level scan in the robot's level frame
 
     @property
     def segments(self) -> np.ndarray:
@@ -82,4 +83,5 @@ class FrontEnd:
                 points_h[outside] = np.nan
             level, _ = self.projection.rebin(points_h, origin_h)
             level = self.limiter(level)   # the level scan is a measurement too: inside the window
-        return FrontEndResult(level, self.segmenter(level), dropped)
+        return FrontEndResult(level, self.segmenter(level), dropped,
+                              self.projection.sensor_in_h(roll, pitch))

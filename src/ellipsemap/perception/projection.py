@@ -4,8 +4,9 @@ A return of beam ``i`` is the point ``r_i [cos a_i, sin a_i, 0]`` in the sensor 
 the calibration (``R_S^R``, ``t_S^R``) and the robot's roll and pitch it becomes a point of
 the robot's horizontal frame H (the robot frame turned level: same origin, same yaw). Its
 horizontal range and bearing are re-binned onto the beam layout (the nearest beam's bearing;
-the nearer point wins a shared beam), so the CNN sees a level scan. The sensor's own offset
-``t_S^R`` is kept: the projected scan is seen from the sensor's position projected into H.
+the nearer point wins a shared beam), so the CNN sees a level scan. The level scan's frame L
+is the sensor's: origin at the sensor projected into H, x axis turned by the sensor's yaw in
+the robot; ``sensor_in_h`` gives its planar pose in H, the calibration the map should use.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ class HorizontalProjection:
         self.geometry = geometry
         self.R_SR = np.asarray(calib_rotation, dtype=np.float64)
         self.t_SR = np.asarray(calib_translation, dtype=np.float64)
+        self.yaw_SR = float(np.arctan2(self.R_SR[1, 0], self.R_SR[0, 0]))
         a = geometry.angles
         self._dirs = np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], axis=1)
 
@@ -48,8 +50,10 @@ class HorizontalProjection:
         src = np.flatnonzero(np.isfinite(rng))
         if len(src) == 0:
             return out, 0
-        bearing = np.arctan2(rel[src, 1], rel[src, 0])
-        beam = np.rint((bearing - g.angle_min) / g.angle_increment).astype(np.int64)
+        bearing = np.arctan2(rel[src, 1], rel[src, 0]) - self.yaw_SR
+        offset = (bearing - g.angle_min) % (2 * np.pi)           # bearings from angle_min
+        offset = np.where(offset > 2 * np.pi - g.angle_increment / 2, offset - 2 * np.pi, offset)
+        beam = np.rint(offset / g.angle_increment).astype(np.int64)
         inside = (beam >= 0) & (beam < g.n_beams)
         beam, src = beam[inside], src[inside]
         order = np.argsort(-rng[src], kind="stable")     # write far to near
@@ -61,5 +65,11 @@ class HorizontalProjection:
         level, moved = self.rebin(points_h, origin_h)
         return Projected(ranges=level, points_h=points_h, moved=moved)
 
+    def sensor_in_h(self, roll: float, pitch: float) -> tuple[float, float, float]:
+        """Planar pose ``(x, y, yaw)`` of the level scan's frame L in H."""
+        origin = rot3(roll, pitch, 0.0) @ self.t_SR
+        return float(origin[0]), float(origin[1]), self.yaw_SR
+
     def is_level(self, roll: float, pitch: float) -> bool:
-        return roll == 0.0 and pitch == 0.0 and np.allclose(self.R_SR, np.eye(3)) and not self.t_SR[2]
+        """No tilt and a sensor mounted level: the scan is its own projection."""
+        return roll == 0.0 and pitch == 0.0 and abs(self.R_SR[2, 2] - 1.0) < 1e-12
