@@ -60,7 +60,8 @@ def finish(params, why: str = "fit diverged") -> np.ndarray:
 class Detector:
     """Base of the classical detectors: ``fit`` one segment, ``fit_batch`` many.
 
-    Subclasses implement ``_fit(hits, geometry) -> (5,)`` and set ``name``.
+    Subclasses implement ``_fit(hits, geometry) -> (5,)`` (raising ``NoFit``) and set ``name``;
+    ``fit`` and ``fit_batch`` add the hit extraction, its checks and the canonical form.
     """
 
     name: ClassVar[str] = "detector"
@@ -77,7 +78,7 @@ class Detector:
 
     def fit_batch(self, segments, geometry: LidarGeometry | None = None, *,
                   return_reasons: bool = False):
-        """``(N, n_beams) -> (N, 5)``; a row is NaN where ``fit`` raised ``NoFit``.
+        """``(N, n_beams) -> (N, 5)``; a row is NaN where ``fit`` would raise ``NoFit``.
 
         With ``return_reasons`` also the list of ``NoFit`` messages (``None`` where it fitted).
         """
@@ -87,9 +88,17 @@ class Detector:
             raise ValueError(f"segments must be (N, n_beams), got shape {seg.shape}")
         out = np.full((len(seg), 5), np.nan)
         reasons: list[str | None] = [None] * len(seg)
+        hits = {}
         for i, ranges in enumerate(seg):
             try:
-                out[i] = self.fit(ranges, geometry)
+                hits[i] = extract_hits(ranges, geometry, self.min_hits)
+            except NoFit as exc:
+                reasons[i] = str(exc)
+        for i, fitted in zip(hits, self._fit_many(list(hits.values()), geometry)):
+            try:
+                if isinstance(fitted, NoFit):
+                    raise fitted
+                out[i] = finish(fitted)
             except NoFit as exc:
                 reasons[i] = str(exc)
         return (out, reasons) if return_reasons else out
@@ -100,3 +109,14 @@ class Detector:
 
     def _fit(self, hits: Hits, geometry: LidarGeometry) -> np.ndarray:  # pragma: no cover
         raise NotImplementedError
+
+    def _fit_many(self, hits_list: list[Hits], geometry: LidarGeometry) -> list:
+        """``_fit`` of each segment: its parameters, or the ``NoFit`` it raised. Detectors that
+        vectorise over scans override this."""
+        out = []
+        for hits in hits_list:
+            try:
+                out.append(self._fit(hits, geometry))
+            except NoFit as exc:
+                out.append(exc)
+        return out

@@ -7,6 +7,12 @@ default) of the algebraic ellipse residual of the Cartesian hit points ``p_i``::
 
 over ``[tx, ty, psi, rx, ry]`` with the radii bounded. The residual does not know the sensor:
 a partial arc is fitted as well by many ellipses, which is why the paper reports 0.34 m.
+
+Choice (the paper does not give its bounds): radii in ``[0.01, 0.5]`` m, the dataset's largest
+radius as the upper bound. The algebraic residual of a point at distance ``d`` from the ellipse
+is about ``2 d / r``, so it favours large radii and the fit of a partial arc runs to the upper
+bound; with ``[0.01, 1.0]`` the eq. (1) loss on the paper's distribution is about 0.90 m,
+with ``[0.01, 0.5]`` about 0.35 m (the paper: 0.34349). See ``benchmarks/bench_baselines.py``.
 """
 
 from __future__ import annotations
@@ -55,8 +61,8 @@ def initial_guess(points, radius_bounds):
     return np.array([t[0], t[1], np.arctan2(major[1], major[0]), rx, ry])
 
 
-def fit_algebraic(points, x0, radius_bounds=(0.01, 1.0), method="dogbox", max_nfev=200,
-                  tol=1e-10) -> np.ndarray:
+def fit_algebraic(points, x0, radius_bounds=(0.01, 0.5), method="dogbox", max_nfev=200,
+                  tol=1e-8) -> np.ndarray:
     """Bounded least squares of the algebraic residual from ``x0``; ``NoFit`` if it fails."""
     lo, hi = radius_bounds
     x0 = np.array(x0, dtype=np.float64)
@@ -79,10 +85,10 @@ class LeastSquaresDetector(Detector):
 
     name = "least_squares"
     radius_min: float = 0.01
-    radius_max: float = 1.0
+    radius_max: float = 0.5
     method: str = "dogbox"       # scipy's dogleg-in-a-box; "trf" also takes bounds
     max_nfev: int = 200
-    tol: float = 1e-10
+    tol: float = 1e-8
 
     def _fit(self, hits: Hits, geometry) -> np.ndarray:
         bounds = (self.radius_min, self.radius_max)

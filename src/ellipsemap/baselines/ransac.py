@@ -44,10 +44,10 @@ class RansacDetector(Detector):
     inlier_threshold: float = 0.03   # m; 3 sd of the dataset's range noise
     seed: int = 0
     radius_min: float = 0.01         # bounds of the candidates and of the refit
-    radius_max: float = 1.0
+    radius_max: float = 0.5
     method: str = "dogbox"
     max_nfev: int = 200
-    tol: float = 1e-10
+    tol: float = 1e-8
 
     def _fit(self, hits: Hits, geometry) -> np.ndarray:
         pts = hits.points
@@ -75,8 +75,9 @@ class RansacDetector(Detector):
                 start = [cx, cy, np.arctan2(cy, cx) + np.pi / 2, r, 0.999 * r]
         if best_inliers is None:
             best_inliers = np.ones(m, dtype=bool)
-            cx, cy = pts.mean(axis=0)
+            mid = pts.mean(axis=0)
             r = float(np.clip(np.std(pts, axis=0).max(), self.radius_min, self.radius_max))
+            cx, cy = mid + mid / max(np.linalg.norm(mid), 1e-12) * r   # behind the arc
             start = [cx, cy, np.arctan2(cy, cx) + np.pi / 2, r, 0.999 * r]
         return fit_algebraic(pts[best_inliers], start, (self.radius_min, self.radius_max),
                              self.method, self.max_nfev, self.tol)

@@ -26,21 +26,23 @@ def card_path_for(onnx_path) -> Path:
 
 
 class Detector:
-    def __init__(self, session, card: dict, path: Path):
+    def __init__(self, session, card: dict, path: Path, min_radius: float = 1e-3):
         self.session, self.card, self.path = session, card, path
+        self.min_radius = float(min_radius)
         self.geometry = LidarGeometry(**card["sensor"])
         self.input_name = session.get_inputs()[0].name
         self.output_name = session.get_outputs()[0].name
 
     @classmethod
     def from_onnx(cls, path, card: dict | None = None, threads: int | None = None,
-                  providers=None, optimization: str = "all", verify: bool = True) -> "Detector":
+                  providers=None, optimization: str = "all", verify: bool = True,
+                  min_radius: float = 1e-3) -> "Detector":
         """Load ``path`` (``<net>.onnx``) with its model card ``<net>.json`` beside it.
 
         ``threads``: intra-op threads (None: ONNX Runtime's default); ``providers``: execution
         providers in order of preference (default: CPU); ``optimization``: graph optimisation
         level (``disable``, ``basic``, ``extended``, ``all``); ``verify``: check the file's sha256
-        against the card.
+        against the card; ``min_radius``: the floor of a detected radius (m).
         """
         import onnxruntime as ort
 
@@ -74,7 +76,7 @@ class Detector:
         if missing:
             raise ValueError(f"execution provider(s) {missing} not available here; available: {available}")
         session = ort.InferenceSession(os.fspath(path), sess_options=opts, providers=wanted)
-        return cls(session, card, path)
+        return cls(session, card, path, min_radius)
 
     def check_geometry(self, geometry: LidarGeometry) -> None:
         if not geometry.same_as(self.geometry):
@@ -97,5 +99,5 @@ class Detector:
     def detect(self, segments) -> np.ndarray:
         """``(N, 5)`` ellipses ``[tx, ty, psi, rx, ry]`` in the sensor frame, canonical form."""
         out = self.raw(segments).astype(np.float64)
-        out[:, 3:] = np.maximum(out[:, 3:], 1e-3)   # a radius is never 0 (ReLU head)
+        out[:, 3:] = np.maximum(out[:, 3:], self.min_radius)   # the ReLU head can give 0
         return canonical(out)

@@ -1,0 +1,286 @@
+"""SituationAwareness: scans and robot poses in, a map of ellipses out (PAPER.md Fig. 3).
+
+front end (range limiter, horizontal projection, segmentation) -> detector (one ellipse per
+segment) -> semantic map (error-state EKF per element). Bad input never stops it: a scan that
+cannot be used is counted by reason (``stats()``), logged, and leaves the map as it was.
+"""
+
+from __future__ import annotations
+
+import bisect
+import dataclasses
+import logging
+import math
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from ellipsemap.geometry import rot3, wrap_angle
+from ellipsemap.mapping import MappingConfig, SemanticMap
+from ellipsemap.mapping.frames import Calibration
+from ellipsemap.mapping.lifecycle import OcclusionTest
+from ellipsemap.perception import FrontEnd, FrontEndConfig
+from ellipsemap.runtime.config import apply_overrides, load_runtime_config
+from ellipsemap.runtime.resample import Resampler
+from ellipsemap.sensor import LidarGeometry
+
+log = logging.getLogger("ellipsemap.runtime")
+
+DETECTOR_KEYS = {"threads", "providers", "optimization", "min_radius"}
+INPUT_KEYS = {"geometry_mismatch", "calibration", "pose_max_age"}
+
+
+@dataclass(frozen=True)
+class MapElement:
+    """One mapped object, in world coordinates, with its covariances."""
+
+    id: int
+    t: np.ndarray          # (2,) centre (m)
+    v: np.ndarray          # (2,) velocity (m/s)
+    psi: float             # orientation of the rx axis (rad, [-pi/2, pi/2))
+    w: float               # turn rate (rad/s)
+    r: np.ndarray          # (2,) radii, rx >= ry (m)
+    confirmed: bool
+    cov_t: np.ndarray      # (2, 2)
+    cov_v: np.ndarray      # (2, 2)
+    var_psi: float
+    var_w: float
+    cov_r: np.ndarray      # (2, 2)
+    last_update: float     # stamp of its last detection (s)
+
+    @property
+    def status(self) -> str:
+        return "confirmed" if self.confirmed else "tentative"
+
+    def as_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in d.items()} | {"status": self.status}
+
+
+class PoseBuffer:
+    """Recent robot poses, interpolated to a scan's stamp (linear, yaw on the circle)."""
+
+    def __init__(self, max_age: float, size: int = 200):
+        self.max_age, self.size = max_age, size
+        self.stamps: list[float] = []
+        self.poses: list[np.ndarray] = []
+
+    def add(self, stamp: float, pose: np.ndarray) -> None:
+        i = bisect.bisect(self.stamps, stamp)
+        self.stamps.insert(i, stamp)
+        self.poses.insert(i, pose)
+        if len(self.stamps) > self.size:
+            del self.stamps[0], self.poses[0]
+
+    def at(self, stamp: float):
+        """The pose at ``stamp``: interpolated between neighbours less than ``2 max_age`` apart,
+        else the nearest one within ``max_age``, else None."""
+        n = len(self.stamps)
+        if n == 0:
+            return None
+        i = bisect.bisect_left(self.stamps, stamp)
+        if 0 < i < n and self.stamps[i] - self.stamps[i - 1] <= 2 * self.max_age:
+            t0, t1 = self.stamps[i - 1], self.stamps[i]
+            a = (stamp - t0) / (t1 - t0) if t1 > t0 else 0.0
+            p0, p1 = self.poses[i - 1], self.poses[i]
+            p = p0 + a * (p1 - p0)
+            p[3:] = p0[3:] + a * wrap_angle(p1[3:] - p0[3:])
+            return p
+        j = min((k for k in (i - 1, i) if 0 <= k < n), key=lambda k: abs(self.stamps[k] - stamp))
+        return self.poses[j].copy() if abs(self.stamps[j] - stamp) <= self.max_age else None
+
+
+def as_pose6(robot_pose):
+    """``(x, y, z, roll, pitch, yaw)`` from 6 or 3 ``(x, y, yaw)`` finite numbers, else None."""
+    try:
+        p = np.asarray(robot_pose, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        return None
+    if p.size == 3:
+        p = np.array([p[0], p[1], 0.0, 0.0, 0.0, p[2]])
+    if p.size != 6 or not np.all(np.isfinite(p)):
+        return None
+    return p
+
+
+class SituationAwareness:
+    def __init__(self, detector, geometry: LidarGeometry, config: dict):
+        self.detector, self.geometry = detector, geometry
+        self.config = config
+        inp = config.get("input", {})
+        cal = inp.get("calibration") or {}
+        self.calib_rotation = rot3(*(math.radians(float(cal.get(k, 0.0))) for k in ("roll_deg", "pitch_deg", "yaw_deg")))
+        self.calib_translation = np.array([float(cal.get(k, 0.0)) for k in ("x", "y", "z")])
+        self.front_end = FrontEnd(geometry, FrontEndConfig.from_dict(config.get("perception")),
+                                  self.calib_rotation, self.calib_translation)
+        self.map_config = MappingConfig.from_dict(config.get("mapping"))
+        self.semantic_map = SemanticMap(self.map_config)
+        self.mismatch = inp.get("geometry_mismatch", "resample")
+        if self.mismatch not in ("resample", "refuse"):
+            raise ValueError(f"input.geometry_mismatch={self.mismatch!r} must be resample or refuse")
+        self.poses = PoseBuffer(float(inp.get("pose_max_age", 0.2)))
+        self._resamplers: dict = {}
+        self._stats: Counter = Counter()
+        self._logged: Counter = Counter()
+        self.last_stamp: float | None = None
+
+    # --- construction --------------------------------------------------------------------------
+    @staticmethod
+    def _config(config_dir, overrides) -> dict:
+        known = {"perception": {f.name for f in dataclasses.fields(FrontEndConfig)},
+                 "mapping": {f.name for f in dataclasses.fields(MappingConfig)},
+                 "detector": DETECTOR_KEYS, "input": INPUT_KEYS}
+        return apply_overrides(load_runtime_config(config_dir), overrides, known)
+
+    @classmethod
+    def from_model(cls, onnx_path, config_dir=None, **overrides) -> "SituationAwareness":
+        """The default runtime config (``conf/runtime/``) with the exported model at ``onnx_path``.
+
+        Overrides are keyword arguments naming a setting of any section (``min_hits=4``,
+        ``gate_probability=0.99``, ``threads=1``), or ``section__key`` to be explicit.
+        """
+        from ellipsemap.runtime.detector import Detector
+
+        config = cls._config(config_dir, overrides)
+        d = config["detector"]
+        detector = Detector.from_onnx(onnx_path, threads=int(d.get("threads", 0)) or None,
+                                      providers=d.get("providers"), optimization=d.get("optimization", "all"),
+                                      min_radius=float(d.get("min_radius", 1e-3)))
+        return cls(detector, detector.geometry, config)
+
+    @classmethod
+    def with_classical(cls, name: str = "sensor_aware", geometry: LidarGeometry | None = None,
+                       config_dir=None, detector_config: dict | None = None, **overrides) -> "SituationAwareness":
+        """A classical fit stands in for the CNN (no model needed)."""
+        from ellipsemap.baselines import build_detector
+
+        geometry = geometry or LidarGeometry()
+        fit = build_detector(name, **(detector_config or {}))
+
+        class Classical:
+            def __init__(self):
+                self.geometry = geometry
+
+            def detect(self, segments):
+                return fit.fit_batch(segments, geometry)
+
+        return cls(Classical(), geometry, cls._config(config_dir, overrides))
+
+    # --- input ---------------------------------------------------------------------------------
+    def _skip(self, reason: str, detail: str = "") -> bool:
+        self._stats[f"skipped_{reason}"] += 1
+        self._logged[reason] += 1
+        n = self._logged[reason]
+        if n <= 3 or n % 1000 == 0:
+            log.warning("scan skipped (%s, %d so far)%s", reason, n, f": {detail}" if detail else "")
+        return False
+
+    def add_pose(self, stamp, robot_pose) -> bool:
+        """Buffer a pose for scans that come without one (asynchronous localisation)."""
+        pose = as_pose6(robot_pose)
+        try:
+            stamp = float(stamp)
+        except (TypeError, ValueError):
+            stamp = math.nan
+        if pose is None or not math.isfinite(stamp):
+            self._stats["poses_rejected"] += 1
+            return False
+        self.poses.add(stamp, pose)
+        return True
+
+    def _scan(self, ranges, geometry):
+        r = np.asarray(ranges, dtype=np.float64)
+        if r.ndim != 1:
+            return None, f"a scan must be 1-D, got shape {r.shape}"
+        if geometry is not None and not geometry.same_as(self.geometry):
+            if self.mismatch == "refuse":
+                return None, (f"the scan comes from {geometry.describe()}, the model expects "
+                              f"{self.geometry.describe()} (input.geometry_mismatch=refuse)")
+            key = tuple(geometry.as_dict().values())
+            if key not in self._resamplers:
+                self._resamplers[key] = Resampler(geometry, self.geometry)
+            if r.size != geometry.n_beams:
+                return None, f"{r.size} ranges for {geometry.describe()}"
+            r = self._resamplers[key](r)
+        elif r.size != self.geometry.n_beams:
+            return None, f"{r.size} ranges, the model expects {self.geometry.describe()}"
+        with np.errstate(invalid="ignore"):
+            self._stats["beams_nan"] += int(np.isnan(r).sum())
+            self._stats["beams_inf"] += int(np.isinf(r).sum())
+            self._stats["beams_nonpositive"] += int((r <= 0).sum())
+        return r, ""
+
+    def process(self, stamp, ranges, robot_pose=None, geometry: LidarGeometry | None = None) -> bool:
+        """Ingest one scan; True when it updated the map. Never raises on bad input."""
+        try:
+            try:
+                stamp = float(stamp)
+            except (TypeError, ValueError):
+                return self._skip("bad_stamp", repr(stamp))
+            if not math.isfinite(stamp):
+                return self._skip("bad_stamp", repr(stamp))
+            if self.last_stamp is not None and stamp < self.last_stamp:
+                return self._skip("stale_stamp", f"{stamp} < last {self.last_stamp}")
+            if self.last_stamp is not None and stamp == self.last_stamp:
+                return self._skip("duplicate_stamp", str(stamp))
+            pose = as_pose6(robot_pose) if robot_pose is not None else self.poses.at(stamp)
+            if pose is None:
+                return self._skip("bad_pose", f"{robot_pose!r}")
+            r, why = self._scan(ranges, geometry)
+            if r is None:
+                return self._skip("bad_scan", why)
+            front = self.front_end(r, pose)
+            for k, v in front.segmentation.refused.items():
+                self._stats[f"segments_refused_{k}"] += v
+            detections = self._detect(front.segments)
+            occlusion = OcclusionTest.from_geometry(front.level, self.geometry, self.map_config.occlusion_margin,
+                                                    self.map_config.occlusion_fraction)
+            self.semantic_map.step(stamp, detections, robot_pose=pose,
+                                   calib=Calibration.from_pose(*front.sensor_in_h),
+                                   occluded_fn=occlusion.occluded)
+            self.last_stamp = stamp
+            self._stats["scans_processed"] += 1
+            return True
+        except Exception as err:   # the runtime must not stop: count, log, go on
+            log.exception("scan at %r not processed", stamp)
+            return self._skip("internal_error", f"{type(err).__name__}: {err}")
+
+    def _detect(self, segments: np.ndarray) -> np.ndarray:
+        if len(segments) == 0:
+            return np.zeros((0, 5))
+        z = np.asarray(self.detector.detect(segments), dtype=np.float64)
+        ok = np.all(np.isfinite(z), axis=1) & (z[:, 3] > 0) & (z[:, 4] > 0)
+        self._stats["detections"] += int(ok.sum())
+        self._stats["detections_invalid"] += int((~ok).sum())
+        return z[ok]
+
+    def detect(self, ranges, geometry: LidarGeometry | None = None, robot_pose=(0, 0, 0)) -> np.ndarray:
+        """``(K, 5)`` ellipses seen in one scan (sensor frame, after the front end); the map is untouched."""
+        r, why = self._scan(ranges, geometry)
+        if r is None:
+            raise ValueError(why)
+        pose = as_pose6(robot_pose)
+        if pose is None:
+            raise ValueError(f"robot_pose {robot_pose!r} must be 3 or 6 finite numbers")
+        return self._detect(self.front_end(r, pose).segments)
+
+    # --- output --------------------------------------------------------------------------------
+    def map(self, stamp=None, confirmed_only: bool = False) -> list[MapElement]:
+        """The map predicted to ``stamp`` (s; None: the last scan's time)."""
+        if stamp is None:
+            elements = self.semantic_map.elements
+        else:
+            elements = self.semantic_map.predicted(float(stamp))
+        out = [MapElement(id=e.id, t=e.t.copy(), v=e.v.copy(), psi=e.psi, w=e.w, r=e.r.copy(),
+                          confirmed=e.confirmed, cov_t=e.cov_t.copy(), cov_v=e.cov_v.copy(),
+                          var_psi=e.var_psi, var_w=e.var_w, cov_r=e.cov_r.copy(), last_update=e.last_update)
+               for e in elements]
+        return [e for e in out if e.confirmed] if confirmed_only else out
+
+    def stats(self) -> dict:
+        """Counts of what was processed, skipped and why, refused, matched, created, deleted."""
+        out = dict(self._stats)
+        out.update({f"map_{k}": v for k, v in self.semantic_map.stats.items()})
+        out["elements"] = len(self.semantic_map)
+        return out
