@@ -38,6 +38,13 @@ class SparseScans:
     def __len__(self):
         return len(self.first)
 
+    def dense(self, n_beams: int) -> np.ndarray:
+        """``(N, n_beams)`` full-length scans, NaN outside each run."""
+        out = np.full((len(self), n_beams), np.nan)
+        owner, within = _runs(self.count)
+        out[owner, self.first[owner] + within] = self.ranges
+        return out
+
 
 def _runs(lengths):
     """Owner index and position within its run for a ragged concatenation of runs."""
