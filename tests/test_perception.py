@@ -144,3 +144,12 @@ def test_projection_with_a_turned_and_tilted_mount_gives_the_sensors_level_frame
     assert np.abs((local[:, 0] / cyl_l[3]) ** 2 + (local[:, 1] / cyl_l[4]) ** 2 - 1).max() < 0.05
     flat = proj(G.cast(cyl_l[None]), 0.0, 0.0).ranges       # a level turned mount: identity
     assert np.allclose(flat, G.cast(cyl_l[None]), atol=1e-9, equal_nan=True)
+
+
+def test_a_cluster_beside_a_nearer_one_is_flagged_occluded():
+    near, far = [2.0, 0.0, 0.0, 0.2, 0.2], [4.0, 0.5, 0.0, 0.4, 0.3]   # near hides the far one's right part
+    seg = AdaptiveBreakpointSegmenter(G)(scan_of(near, far))
+    by_range = sorted(seg.segments, key=lambda s: s.range)
+    assert [s.occluded for s in by_range] == [False, True]
+    alone = AdaptiveBreakpointSegmenter(G)(scan_of(far))
+    assert not alone.segments[0].occluded

@@ -9,7 +9,9 @@ same cluster when their distance is below
 the gap a surface at incidence ``lambda`` would leave, plus the range noise. Each cluster is
 returned as a full-length scan, NaN outside it (what the detector takes). Clusters with too
 few returns, larger than the largest ellipse the detector knows (walls), or cut by the edge
-of the field of view are refused and counted.
+of the field of view are refused and counted. A cluster whose neighbouring return (across
+the breakpoint) is nearer than its own edge is flagged ``occluded``: something in front may
+hide part of it, so its detection is not a whole view of the object.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ class Segment:
     hits: int         # returns in it
     extent: float     # diagonal of its points' bounding box (m)
     range: float      # nearest return (m)
+    occluded: bool = False   # a nearer return right beside it: the object may be cut off
 
 
 @dataclass
@@ -92,8 +95,11 @@ class AdaptiveBreakpointSegmenter:
                 if self.drop_fov_edge and (beams[0] == 0 or beams[-1] == g.n_beams - 1):
                     refused["fov_edge"] += 1
                     continue
+                before, after = bounds[k] - 1, bounds[k + 1]
+                occluded = bool((before >= 0 and ranges[idx[before]] < ranges[beams[0]])
+                                or (after < len(idx) and ranges[idx[after]] < ranges[beams[-1]]))
                 kept.append(Segment(int(beams[0]), int(beams[-1]), len(beams), extent,
-                                    float(ranges[beams].min())))
+                                    float(ranges[beams].min()), occluded))
         if len(kept) > self.max_segments:
             kept.sort(key=lambda s: s.range)
             refused["too_many"] = len(kept) - self.max_segments
