@@ -1,0 +1,34 @@
+# Semantic mapping (error-state EKF per element, association, life cycle): every number the
+# mapping code uses. Loaded into `ellipsemap.mapping.MappingConfig` (whose defaults equal this
+# file; tests/test_mapping_map.py checks that they agree). Units: m, s, rad.
+# In Hydra: a defaults entry `- runtime/mapping@runtime.mapping` puts these keys under
+# `runtime.mapping`; `MappingConfig.from_dict(cfg.runtime.mapping)` reads them.
+
+# --- process model (eqs. 8-12): continuous white noise, Q = integral over dt -------------
+sigma_a: 0.5          # white acceleration on v, sqrt of its spectral density: m/s^2 per sqrt(Hz)
+sigma_alpha: 1.0      # white angular acceleration on w: rad/s^2 per sqrt(Hz)
+sigma_r: 0.005        # random walk of the radii: m per sqrt(s)
+
+# --- detections (eqs. 13-15): default R when the caller gives none ---------------------
+detection_sigma: [0.03, 0.03, 0.05, 0.02, 0.02]  # sd of [tx, ty, psi, rx, ry] (m, m, rad, m, m)
+detection_sigma_contour: 0.02  # psi sd grows as this / (rx - ry): a circle has no orientation
+detection_sigma_psi_max: 1.5708  # cap of the psi sd (rad), pi/2: no orientation information
+
+# --- association ------------------------------------------------------------------------
+gate_probability: 0.999   # chi-square gate on d^2 = y^T S^-1 y, 5 degrees of freedom
+axis_swap: true           # also try [psi + pi/2, ry, rx] (same ellipse, other axis first)
+assignment_cost: likelihood  # likelihood: d^2 + ln det S; mahalanobis: d^2 alone
+
+# --- initiation (eqs. 16-20) ----------------------------------------------------------
+init_sigma_v: 1.0     # sd of the initial velocity (m/s) around v = 0
+init_sigma_w: 1.0     # sd of the initial turn rate (rad/s) around w = 0
+min_radius: 0.01      # radii are kept at or above this (m) after initiation and updates
+
+# --- life cycle -------------------------------------------------------------------------
+confirm_hits: 3           # tentative -> confirmed after this many hits ...
+confirm_window: 5         # ... within this many scans (occluded scans do not count)
+max_age: 1.0              # delete when neither updated nor predictably occluded for this long (s)
+max_position_trace: 4.0   # delete when trace of the position covariance exceeds this (m^2)
+max_tentative_misses: 3   # delete a tentative element after this many consecutive misses
+occlusion_margin: 0.1     # a return nearer than the element's near side by this much blocks it (m)
+occlusion_fraction: 0.5   # occluded when at least this fraction of its beams is blocked

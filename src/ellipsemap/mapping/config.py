@@ -1,0 +1,70 @@
+"""The mapping's numbers, as one dataclass whose defaults equal ``conf/runtime/mapping.yaml``.
+
+The code holds none of these numbers; a test checks that the defaults below and the YAML agree.
+Units: m, s, rad. See the YAML for what each one means.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+
+@dataclass(frozen=True)
+class MappingConfig:
+    # process model (eqs. 8-12): continuous white noise, Q integrated over dt
+    sigma_a: float = 0.5
+    sigma_alpha: float = 1.0
+    sigma_r: float = 0.005
+    # default detection noise R (eqs. 13-15)
+    detection_sigma: tuple[float, ...] = field(default=(0.03, 0.03, 0.05, 0.02, 0.02))
+    detection_sigma_contour: float = 0.02
+    detection_sigma_psi_max: float = 1.5708
+    # association
+    gate_probability: float = 0.999
+    axis_swap: bool = True
+    assignment_cost: str = "likelihood"
+    # initiation (eqs. 16-20)
+    init_sigma_v: float = 1.0
+    init_sigma_w: float = 1.0
+    min_radius: float = 0.01
+    # life cycle
+    confirm_hits: int = 3
+    confirm_window: int = 5
+    max_age: float = 1.0
+    max_position_trace: float = 4.0
+    max_tentative_misses: int = 3
+    occlusion_margin: float = 0.1
+    occlusion_fraction: float = 0.5
+
+    def __post_init__(self):
+        object.__setattr__(self, "detection_sigma", tuple(float(s) for s in self.detection_sigma))
+        if len(self.detection_sigma) != 5:
+            raise ValueError("detection_sigma needs 5 entries: [tx, ty, psi, rx, ry]")
+        if not 0.0 < self.gate_probability < 1.0:
+            raise ValueError("gate_probability must lie in (0, 1)")
+        if not 1 <= self.confirm_hits <= self.confirm_window <= 64:
+            raise ValueError("need 1 <= confirm_hits <= confirm_window <= 64")
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any] | None = None, **overrides) -> "MappingConfig":
+        """From a mapping (a dict, an OmegaConf node); unknown keys are an error."""
+        values = dict(d or {}, **overrides)
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(values) - names
+        if unknown:
+            raise KeyError(f"unknown mapping config keys: {sorted(unknown)}")
+        return cls(**{k: (tuple(v) if k == "detection_sigma" else v) for k, v in values.items()})
+
+    @classmethod
+    def from_yaml(cls, path: str | Path, **overrides) -> "MappingConfig":
+        """From a YAML file such as ``conf/runtime/mapping.yaml`` (needs PyYAML)."""
+        import yaml  # only here: the runtime itself never needs it
+
+        with open(path) as fh:
+            return cls.from_dict(yaml.safe_load(fh) or {}, **overrides)
+
+    def replace(self, **overrides) -> "MappingConfig":
+        return dataclasses.replace(self, **overrides)

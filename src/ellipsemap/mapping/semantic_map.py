@@ -1,0 +1,248 @@
+"""The semantic map: one error-state EKF per ellipse, kept in stacked arrays.
+
+``SemanticMap.step`` is the tracker loop of Fig. 3's last component, verb by verb:
+predict every element to the scan's time (eqs. 8-12), associate the predictions with the
+detections (gate, pi flip, global assignment), update the matched elements (eqs. 13-15),
+coast the rest (a miss unless predictably occluded), confirm, delete, and initiate new elements
+from the detections left over (eqs. 16-20).
+
+All elements share one filter time. Their states live in ``(n, 9)`` / ``(n, 8, 8)`` arrays so
+that every step is a handful of batched numpy calls; :class:`Element` objects are snapshots
+handed out by :attr:`SemanticMap.elements` and :meth:`SemanticMap.predicted`.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ellipsemap.mapping.association import Association, GlobalNearestNeighbour
+from ellipsemap.mapping.config import MappingConfig
+from ellipsemap.mapping.element import (
+    NDX,
+    NX,
+    NZ,
+    Element,
+    detection_covariance,
+    fx,
+    hx,
+    initiate,
+    measurement_jacobian,
+    process_noise,
+    transition_matrix,
+    update,
+)
+from ellipsemap.mapping.frames import as_calibration, planar_pose
+from ellipsemap.mapping.lifecycle import Confirmer, Deleter
+
+
+@dataclass
+class StepResult:
+    """What one :meth:`SemanticMap.step` did, by element id."""
+
+    updated: list[int] = field(default_factory=list)      # ids updated, in detection order below
+    detections: list[int] = field(default_factory=list)   # detection index that updated each
+    flipped: list[bool] = field(default_factory=list)     # whether that detection was turned by pi
+    missed: list[int] = field(default_factory=list)
+    occluded: list[int] = field(default_factory=list)
+    initiated: list[int] = field(default_factory=list)
+    deleted: list[int] = field(default_factory=list)
+
+
+class SemanticMap:
+    """A map of ellipses from detections in the sensor frame and the (given) robot pose."""
+
+    def __init__(self, config: MappingConfig | None = None, **overrides):
+        cfg = config or MappingConfig()
+        self.config = cfg = cfg.replace(**overrides) if overrides else cfg
+        self.associator = GlobalNearestNeighbour(cfg.gate_probability, cfg.axis_swap,
+                                                 cfg.assignment_cost)
+        self.confirmer = Confirmer(cfg.confirm_hits, cfg.confirm_window)
+        self.deleter = Deleter(cfg.max_age, cfg.max_position_trace, cfg.max_tentative_misses)
+        self.time: float | None = None
+        self.stats: Counter = Counter()
+        self._next_id = 0
+        self._x = np.zeros((0, NX))
+        self._P = np.zeros((0, NDX, NDX))
+        self._id = np.zeros(0, dtype=np.int64)
+        self._created = np.zeros(0)
+        self._last_update = np.zeros(0)
+        self._last_explained = np.zeros(0)
+        self._hits = np.zeros(0, dtype=np.int64)
+        self._misses = np.zeros(0, dtype=np.int64)
+        self._history = np.zeros(0, dtype=np.uint64)
+        self._confirmed = np.zeros(0, dtype=bool)
+
+    _BOOK = ("_x", "_P", "_id", "_created", "_last_update", "_last_explained", "_hits",
+             "_misses", "_history", "_confirmed")
+
+    def __len__(self) -> int:
+        return len(self._id)
+
+    @property
+    def ids(self) -> np.ndarray:
+        return self._id.copy()
+
+    # --- the loop -----------------------------------------------------------------------------
+    def step(self, stamp, detections, R=None, robot_pose=None, calib=None,
+             occluded_fn=None) -> StepResult:
+        """Ingest the detections of one scan taken at ``stamp`` (s).
+
+        ``detections`` (K, 5) ``[tx, ty, psi, rx, ry]`` in the sensor frame; ``R`` None (the
+        config's detection noise), (5, 5) for all or (K, 5, 5) per detection; ``robot_pose``
+        (required) ``(x, y, yaw)`` or ``(x, y, z, roll, pitch, yaw)`` at ``stamp``; ``calib``
+        the sensor's pose in the robot (a :class:`Calibration`, ``(x, y, yaw)``, or None: the
+        same frame); ``occluded_fn(z_pred (m, 5)) -> bool (m,)`` says which unmatched elements,
+        predicted into the sensor frame, could not be seen in this scan (e.g.
+        :meth:`ellipsemap.mapping.lifecycle.OcclusionTest.occluded`, which also counts the
+        bearings outside the field of view); without it every unmatched element is a miss.
+        Detections with a non-finite entry are dropped (``stats['invalid_detections']``); a scan
+        older than the map is skipped (``stats['stale_scans']``).
+        """
+        if robot_pose is None:
+            raise TypeError("robot_pose is required: the robot pose is an input of the map (eq. 7)")
+        stamp = float(stamp)
+        z, R = self._detections(detections, R)
+        if self.time is not None and stamp < self.time:
+            self.stats["stale_scans"] += 1
+            return StepResult()
+        pose, cal = planar_pose(robot_pose), as_calibration(calib)
+        self.stats["scans"] += 1
+        self.stats["detections"] += len(z)
+
+        result = StepResult()
+        self._predict(stamp)                                                  # eqs. 8-12
+        H = measurement_jacobian(pose, cal)                                   # eqs. 13-15
+        zhat = hx(self._x, pose, cal)
+        assoc = self.associator.associate(zhat, H @ self._P @ H.T, z, R)
+        self._update(stamp, assoc, H, zhat, result)
+        self._coast(stamp, assoc.unmatched_elements, zhat, occluded_fn, result)
+        self._confirmed |= self.confirmer.confirmed(self._history)
+        self._delete(stamp, result)
+        new = assoc.unmatched_detections
+        self._initiate(stamp, z[new], R[new], pose, cal, result)              # eqs. 16-20
+        return result
+
+    def _detections(self, detections, R):
+        z = np.asarray(detections, dtype=np.float64).reshape(-1, NZ)
+        cfg = self.config
+        if R is None:
+            R = detection_covariance(z, cfg.detection_sigma, cfg.detection_sigma_contour,
+                                     cfg.detection_sigma_psi_max)
+        else:
+            R = np.broadcast_to(np.asarray(R, dtype=np.float64), (len(z), NZ, NZ)).copy()
+        ok = np.isfinite(z).all(1) & np.isfinite(R).all((1, 2))
+        if not ok.all():
+            self.stats["invalid_detections"] += int((~ok).sum())
+            z, R = z[ok], R[ok]
+        return z, R
+
+    def _predict(self, stamp):
+        """Every element to ``stamp``: ``x = f(x, dt)``, ``P = F P F^T + Q`` (eqs. 8-12)."""
+        if self.time is not None and stamp > self.time and len(self):
+            self._x, self._P = self._predicted_arrays(stamp)
+        self.time = stamp
+
+    def _predicted_arrays(self, stamp):
+        dt = stamp - self.time
+        cfg = self.config
+        F = transition_matrix(dt)
+        P = F @ self._P @ F.T
+        if dt > 0:
+            P = P + process_noise(dt, cfg.sigma_a, cfg.sigma_alpha, cfg.sigma_r)
+        return fx(self._x, dt), P
+
+    def _update(self, stamp, assoc: Association, H, zhat, result):
+        """The matched elements: EKF update with the detection as matched (eqs. 13-15)."""
+        e = assoc.elements
+        if e.size == 0:
+            return
+        self._x[e], self._P[e], _, _ = update(self._x[e], self._P[e], assoc.z, assoc.R, H, zhat[e],
+                                              self.config.min_radius)
+        self._hits[e] += 1
+        self._misses[e] = 0
+        self._history[e] = ((self._history[e] << np.uint64(1)) | np.uint64(1)) & self.confirmer.window
+        self._last_update[e] = self._last_explained[e] = stamp
+        result.updated = self._id[e].tolist()
+        result.detections = assoc.detections.tolist()
+        result.flipped = assoc.flipped.tolist()
+        self.stats["matched"] += int(e.size)
+        self.stats["matched_flipped"] += int(assoc.flipped.sum())
+
+    def _coast(self, stamp, unmatched, zhat, occluded_fn, result):
+        """Unmatched elements keep their prediction; a miss unless predictably occluded."""
+        if unmatched.size == 0:
+            return
+        occluded = (np.zeros(unmatched.size, dtype=bool) if occluded_fn is None
+                    else np.asarray(occluded_fn(zhat[unmatched]), dtype=bool).reshape(-1))
+        hidden, missed = unmatched[occluded], unmatched[~occluded]
+        self._last_explained[hidden] = stamp
+        self._misses[missed] += 1
+        self._history[missed] = (self._history[missed] << np.uint64(1)) & self.confirmer.window
+        result.occluded = self._id[hidden].tolist()
+        result.missed = self._id[missed].tolist()
+        self.stats["occluded"] += int(hidden.size)
+        self.stats["missed"] += int(missed.size)
+
+    def _delete(self, stamp, result):
+        if not len(self):
+            return
+        gone = self.deleter.to_delete(stamp, self._last_explained, self._P, self._confirmed,
+                                      self._misses)
+        if gone.any():
+            result.deleted = self._id[gone].tolist()
+            self.stats["deleted"] += int(gone.sum())
+            for name in self._BOOK:
+                setattr(self, name, getattr(self, name)[~gone])
+
+    def _initiate(self, stamp, z, R, pose, cal, result):
+        """New tentative elements from the unassociated detections (eqs. 16-20)."""
+        k = len(z)
+        if k == 0:
+            return
+        cfg = self.config
+        x, P = initiate(z, R, pose, cal, cfg.init_sigma_v, cfg.init_sigma_w, cfg.min_radius)
+        ids = np.arange(self._next_id, self._next_id + k, dtype=np.int64)
+        self._next_id += k
+        new = dict(_x=x, _P=P, _id=ids, _created=np.full(k, stamp), _last_update=np.full(k, stamp),
+                   _last_explained=np.full(k, stamp), _hits=np.ones(k, dtype=np.int64),
+                   _misses=np.zeros(k, dtype=np.int64), _history=np.ones(k, dtype=np.uint64),
+                   _confirmed=self.confirmer.confirmed(np.ones(k, dtype=np.uint64)))
+        for name in self._BOOK:
+            setattr(self, name, np.concatenate([getattr(self, name), new[name]]))
+        result.initiated = ids.tolist()
+        self.stats["initiated"] += k
+
+    # --- reading the map ----------------------------------------------------------------------
+    @property
+    def elements(self) -> list[Element]:
+        """Snapshots of every element at the map's time."""
+        return self._snapshots(self._x, self._P, self.time)
+
+    def predicted(self, stamp) -> list[Element]:
+        """Snapshots of every element predicted to ``stamp``; the filter is not changed.
+
+        Before the map's time the state is extrapolated back and ``P = F P F^T`` (no noise is
+        taken away).
+        """
+        if self.time is None or not len(self):
+            return []
+        x, P = self._predicted_arrays(float(stamp))
+        return self._snapshots(x, P, float(stamp))
+
+    def element(self, id) -> Element:
+        i = np.nonzero(self._id == id)[0]
+        if i.size == 0:
+            raise KeyError(id)
+        return self._snapshots(self._x[i], self._P[i], self.time)[0]
+
+    def _snapshots(self, x, P, stamp):
+        mask = self.confirmer.window
+        return [Element(id=int(self._id[i]), x=x[i].copy(), P=P[i].copy(), stamp=stamp,
+                        created=float(self._created[i]), last_update=float(self._last_update[i]),
+                        last_explained=float(self._last_explained[i]), hits=int(self._hits[i]),
+                        misses=int(self._misses[i]), confirmed=bool(self._confirmed[i]),
+                        history=int(self._history[i] & mask))
+                for i in range(len(x))]

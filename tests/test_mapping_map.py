@@ -1,0 +1,256 @@
+"""The semantic map's loop: ids, psi through +-90 deg, turn rate, crossing, deletion, occlusion."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ellipsemap.geometry import wrap_angle, wrap_half
+from ellipsemap.mapping import Calibration, Element, MappingConfig, OcclusionTest, SemanticMap
+from ellipsemap.mapping.element import fx, hx, make_state
+
+YAML = Path(__file__).resolve().parents[1] / "conf" / "runtime" / "mapping.yaml"
+DT = 0.05
+ORIGIN = (0.0, 0.0, 0.0)                                  # a robot standing at the world origin
+ANGLE_MIN, ANGLE_INC, N_BEAMS = np.deg2rad(-135.0), np.deg2rad(0.25), 1081
+
+
+def detect(x_true, pose, calib, rng, sd):
+    """What the detector reports for the true states (n, 9): sensor frame, psi modulo pi, noisy."""
+    z = hx(np.atleast_2d(x_true), pose, calib)
+    z = z + rng.normal(0.0, sd, z.shape)
+    z[:, 2] = wrap_half(z[:, 2])
+    return z
+
+
+def ray_cast_circles(centres, radii):
+    """Ranges (N_BEAMS,) of a sensor at the origin seeing circles (sensor frame); NaN: no return."""
+    a = ANGLE_MIN + ANGLE_INC * np.arange(N_BEAMS)
+    d = np.stack([np.cos(a), np.sin(a)], axis=1)
+    ranges = np.full(N_BEAMS, np.inf)
+    for c, r in zip(np.atleast_2d(centres), np.atleast_1d(radii)):
+        b = d @ c
+        disc = b ** 2 - c @ c + r ** 2
+        hit = (disc >= 0) & (b > 0)
+        ranges[hit] = np.minimum(ranges[hit], b[hit] - np.sqrt(disc[hit]))
+    return np.where(np.isfinite(ranges), ranges, np.nan)
+
+
+def test_config_defaults_equal_the_yaml():
+    from_yaml = MappingConfig.from_yaml(YAML)
+    assert from_yaml == MappingConfig()
+    import yaml
+
+    keys = set(yaml.safe_load(YAML.read_text()))
+    assert keys == {f.name for f in dataclasses.fields(MappingConfig)}
+    with pytest.raises(KeyError):
+        MappingConfig.from_dict({"sigma_b": 1.0})
+    assert SemanticMap(sigma_a=0.1).config.sigma_a == 0.1
+
+
+def test_static_ellipse_keeps_one_confirmed_element():
+    rng = np.random.default_rng(0)
+    cfg = MappingConfig()
+    x_true = make_state([3.0, 1.0], [0, 0], 0.5, 0.0, [0.4, 0.2])
+    calib = Calibration.from_pose(0.1, 0.0, 0.2)
+    m = SemanticMap(cfg)
+    for k in range(60):
+        pose = (0.02 * k, 0.0, 0.0, 0.01, -0.02, 0.01 * k)           # 6-DoF pose, x, y, yaw used
+        r = m.step(k * DT, detect(x_true, pose, calib, rng, cfg.detection_sigma),
+                   robot_pose=pose, calib=calib)
+        assert k == 0 or r.updated == [0]
+        assert m.elements[0].confirmed == (k + 1 >= cfg.confirm_hits)
+    (el,) = m.elements
+    assert el.id == 0 and el.hits == 60
+    assert np.linalg.norm(el.t - [3.0, 1.0]) < 0.05
+    np.testing.assert_allclose(el.r, [0.4, 0.2], atol=0.03)
+    assert abs(wrap_half(el.psi - 0.5)) < 0.1
+
+
+def test_psi_crossing_90_deg_stays_continuous():
+    """The detector jumps from +90 to -90 deg; the element's quaternion goes on through 90 deg."""
+    rng = np.random.default_rng(1)
+    cfg = MappingConfig()
+    x_true = make_state([2.5, -0.5], [0, 0], np.pi / 2 - 0.25, 0.25, [0.4, 0.15])
+    m = SemanticMap(cfg)
+    headings, reported = [], []
+    for k in range(80):                                    # psi goes 76 -> 132 deg
+        z = detect(x_true, ORIGIN, None, rng, cfg.detection_sigma)
+        reported.append(z[0, 2])
+        r = m.step(k * DT, z, robot_pose=ORIGIN)
+        assert len(m) == 1 and m.ids.tolist() == [0]
+        headings.append(m.elements[0].heading)
+        x_true = fx(x_true, DT)
+    reported, headings = np.array(reported), np.array(headings)
+    assert reported.max() > 1.4 and reported.min() < -1.4     # the detector did wrap
+    assert np.all(np.abs(wrap_angle(np.diff(headings))) < 0.15)
+    assert headings[-1] > np.pi / 2 + 0.1                      # went on past +90 deg ...
+    assert abs(wrap_angle(headings[-1] - (np.pi / 2 - 0.25 + 0.25 * 79 * DT))) < 0.15
+    assert -np.pi / 2 <= m.elements[0].psi < np.pi / 2         # ... the output is canonical
+    assert m.stats["matched_flipped"] > 0
+
+
+@pytest.mark.parametrize("sigma_alpha", [MappingConfig().sigma_alpha, 0.05])
+def test_rotating_ellipse_gets_its_turn_rate(sigma_alpha):
+    rng = np.random.default_rng(2)
+    cfg = MappingConfig(sigma_alpha=sigma_alpha)
+    x_true = make_state([3.0, 1.0], [0, 0], 0.0, 0.8, [0.4, 0.15])
+    m = SemanticMap(cfg)
+    for k in range(120):                                   # 6 s: psi turns through 4.8 rad
+        m.step(k * DT, detect(x_true, (0.5, 0.2, 0.3), None, rng, cfg.detection_sigma),
+               robot_pose=(0.5, 0.2, 0.3))
+        assert m.ids.tolist() == [0]
+        x_true = fx(x_true, DT)
+    el = m.elements[0]
+    assert abs(el.w - 0.8) < 4 * np.sqrt(el.var_w)
+    if sigma_alpha < 0.1:
+        assert abs(el.w - 0.8) < 0.05
+    assert abs(wrap_half(el.heading - 0.8 * 119 * DT)) < 0.15
+
+
+def test_moving_ellipse_gets_its_velocity():
+    rng = np.random.default_rng(3)
+    cfg = MappingConfig(sigma_a=0.05)
+    x_true = make_state([1.0, 2.0], [0.6, -0.4], 0.3, 0.0, [0.3, 0.15])
+    m = SemanticMap(cfg)
+    for k in range(100):
+        m.step(k * DT, detect(x_true, ORIGIN, None, rng, cfg.detection_sigma), robot_pose=ORIGIN)
+        x_true = fx(x_true, DT)
+    (el,) = m.elements
+    assert np.linalg.norm(el.v - [0.6, -0.4]) < 0.05
+
+
+def test_a_circle_keeps_one_element_though_its_orientation_is_noise():
+    """A barrel: the detector's psi is anything (paper Table VIII); the psi noise model says so."""
+    rng = np.random.default_rng(7)
+    cfg = MappingConfig()
+    m = SemanticMap(cfg)
+    for k in range(60):
+        z = np.array([[2.0, 1.0, rng.uniform(-np.pi / 2, np.pi / 2), 0.3, 0.3]])
+        z[0, [0, 1, 3, 4]] += rng.normal(0, 0.01, 4)
+        z[0, 3:] = np.sort(z[0, 3:])[::-1]
+        m.step(k * DT, z, robot_pose=ORIGIN)
+    assert m.ids.tolist() == [0]
+    assert np.linalg.norm(m.elements[0].t - [2.0, 1.0]) < 0.03
+
+
+def test_two_crossing_elements_keep_their_ids():
+    cfg = MappingConfig()
+    for seed in range(3):
+        rng = np.random.default_rng(10 + seed)
+        # both reach (0, 0) at t = 2 s: A heading up-right, B down-right; identical shapes
+        x_true = np.stack([make_state([-2.0, -1.0], [1.0, 0.5], 0.3, 0.0, [0.3, 0.15]),
+                           make_state([-2.0, 1.0], [1.0, -0.5], 0.3, 0.0, [0.3, 0.15])])
+        pose = (-1.0, -4.0, np.pi / 2)
+        m = SemanticMap(cfg)
+        for k in range(80):
+            m.step(k * DT, detect(x_true, pose, None, rng, cfg.detection_sigma), robot_pose=pose)
+            x_true = fx(x_true, DT)
+        assert m.ids.tolist() == [0, 1], seed
+        els = {e.id: e for e in m.elements}
+        assert np.linalg.norm(els[0].t - x_true[0, :2]) < 0.1, seed
+        assert np.linalg.norm(els[1].t - x_true[1, :2]) < 0.1, seed
+        assert els[0].v[1] > 0.0 > els[1].v[1], seed
+
+
+def test_deletion_after_the_timeout():
+    rng = np.random.default_rng(4)
+    cfg = MappingConfig()
+    x_true = make_state([3.0, 0.0], [0, 0], 0.2, 0.0, [0.3, 0.15])
+    m = SemanticMap(cfg)
+    for k in range(20):
+        m.step(k * DT, detect(x_true, ORIGIN, None, rng, cfg.detection_sigma), robot_pose=ORIGIN)
+    last = 19 * DT
+    k = 20
+    while len(m):
+        r = m.step(k * DT, np.zeros((0, 5)), robot_pose=ORIGIN)
+        if len(m):
+            assert k * DT - last <= cfg.max_age + 1e-9
+        k += 1
+    assert r.deleted == [0]
+    assert (k - 1) * DT - last > cfg.max_age
+    assert (k - 1) * DT - last <= cfg.max_age + DT + 1e-9   # at the first scan past the timeout
+
+
+def test_tentative_element_goes_after_its_misses_and_ids_are_never_reused():
+    cfg = MappingConfig()
+    m = SemanticMap(cfg)
+    m.step(0.0, [[2.0, 0.0, 0.1, 0.3, 0.1]], robot_pose=ORIGIN)       # a one-off: tentative
+    for k in range(1, cfg.max_tentative_misses + 1):
+        r = m.step(k * DT, np.zeros((0, 5)), robot_pose=ORIGIN)
+    assert r.deleted == [0] and len(m) == 0
+    r = m.step(1.0, [[2.0, 0.0, 0.1, 0.3, 0.1], [4.0, 1.0, 0.1, 0.3, 0.1]], robot_pose=ORIGIN)
+    assert r.initiated == [1, 2]
+
+
+def test_occluded_element_is_kept():
+    rng = np.random.default_rng(5)
+    cfg = MappingConfig()
+    target = make_state([4.0, 0.0], [0, 0], 0.3, 0.0, [0.3, 0.15])
+    occluder = np.array([2.0, 0.05, 0.0, 0.4, 0.4])          # a circle between sensor and target
+
+    def run(aware):
+        m = SemanticMap(cfg)
+        for k in range(20):
+            m.step(k * DT, detect(target, ORIGIN, None, rng, cfg.detection_sigma), robot_pose=ORIGIN)
+        assert m.elements[0].confirmed
+        for k in range(20, 60):                                # 2 s behind the occluder
+            scan = ray_cast_circles([occluder[:2], [4.0, 0.0]], [occluder[3], 0.3])
+            test = OcclusionTest(scan, ANGLE_MIN, ANGLE_INC, cfg.occlusion_margin,
+                                 cfg.occlusion_fraction)
+            r = m.step(k * DT, occluder[None] + rng.normal(0, 0.01, (1, 5)), robot_pose=ORIGIN,
+                       occluded_fn=test.occluded if aware else None)
+            if aware and k > 20:
+                assert r.occluded == [0]
+        for k in range(60, 70):                                # visible again
+            z = detect(target, ORIGIN, None, rng, cfg.detection_sigma)
+            r = m.step(k * DT, z, robot_pose=ORIGIN)
+        return m, r
+
+    m, r = run(aware=True)
+    assert 0 in r.updated                                      # the same id again
+    assert np.linalg.norm(m.element(0).t - [4.0, 0.0]) < 0.1
+    m, r = run(aware=False)
+    assert 0 not in m.ids                                      # deleted while hidden
+    assert 0 not in r.updated
+
+
+def test_occlusion_test_sees_nearer_returns_and_the_field_of_view():
+    scan = ray_cast_circles([[2.0, 0.0]], [0.5])
+    test = OcclusionTest(scan, ANGLE_MIN, ANGLE_INC, margin=0.1, min_fraction=0.5, range_max=10.0)
+    z = np.array([[4.0, 0.0, 0, 0.3, 0.1],      # behind the circle: occluded
+                  [1.0, 2.0, 0, 0.3, 0.1],      # beside it: visible
+                  [2.0, 0.0, 0, 0.5, 0.5],      # the circle itself: its own returns never block it
+                  [-3.0, 0.1, 0, 0.3, 0.1],     # behind the sensor (outside 270 deg): not seen
+                  [12.0, 0.0, 0, 0.3, 0.1]])    # beyond range_max
+    assert test.occluded(z).tolist() == [True, False, False, True, True]
+
+
+def test_predicted_does_not_change_the_filter_and_stale_scans_are_skipped():
+    rng = np.random.default_rng(6)
+    cfg = MappingConfig()
+    x_true = make_state([2.0, 1.0], [0.5, 0.0], 0.2, 0.3, [0.3, 0.15])
+    m = SemanticMap(cfg)
+    for k in range(10):
+        m.step(k * DT, detect(x_true, ORIGIN, None, rng, cfg.detection_sigma), robot_pose=ORIGIN)
+        x_true = fx(x_true, DT)
+    before = m.elements[0]
+    ahead = m.predicted(m.time + 0.7)[0]
+    expected = before.copy().predict(0.7, cfg)
+    np.testing.assert_allclose(ahead.x, expected.x)
+    np.testing.assert_allclose(ahead.P, expected.P)
+    assert ahead.stamp == pytest.approx(m.time + 0.7)
+    after = m.elements[0]
+    np.testing.assert_array_equal(after.x, before.x)
+    np.testing.assert_array_equal(after.P, before.P)
+    z = detect(x_true, ORIGIN, None, rng, cfg.detection_sigma)
+    r = m.step(m.time - 0.01, z, robot_pose=ORIGIN)
+    assert m.stats["stale_scans"] == 1 and r.updated == [] and r.initiated == []
+    np.testing.assert_array_equal(m.elements[0].x, before.x)
+    assert isinstance(m.predicted(m.time)[0], Element)
+    assert SemanticMap().predicted(1.0) == []
+    with pytest.raises(TypeError):
+        SemanticMap().step(0.0, np.zeros((0, 5)))                # the robot pose is required
