@@ -153,3 +153,8 @@ def test_a_cluster_beside_a_nearer_one_is_flagged_occluded():
     assert [s.occluded for s in by_range] == [False, True]
     alone = AdaptiveBreakpointSegmenter(G)(scan_of(far))
     assert not alone.segments[0].occluded
+
+
+def test_a_far_away_nearer_cluster_does_not_flag_occlusion():
+    seg = AdaptiveBreakpointSegmenter(G)(scan_of([1.8, -3.0, 0.3, 0.25, 0.15], [3.0, 0.0, 0.7, 0.35, 0.17]))
+    assert [s.occluded for s in seg.segments] == [False, False]

@@ -32,3 +32,6 @@ max_position_trace: 4.0   # delete when trace of the position covariance exceeds
 max_tentative_misses: 3   # delete a tentative element after this many consecutive misses
 occlusion_margin: 0.1     # a return nearer than the element's near side by this much blocks it (m)
 occlusion_fraction: 0.5   # occluded when at least this fraction of its beams is blocked
+partial_inflation: [4.0, 4.0, 100.0, 100.0, 100.0]  # a partial view (cut off by a nearer object) is gated
+                          # with the variances of R times these ([tx, ty, psi, rx, ry]); it keeps the
+                          # element it matches alive without updating it, and starts no element

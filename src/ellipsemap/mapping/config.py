@@ -38,9 +38,13 @@ class MappingConfig:
     max_tentative_misses: int = 3
     occlusion_margin: float = 0.1
     occlusion_fraction: float = 0.5
+    partial_inflation: tuple[float, ...] = field(default=(4.0, 4.0, 100.0, 100.0, 100.0))
 
     def __post_init__(self):
         object.__setattr__(self, "detection_sigma", tuple(float(s) for s in self.detection_sigma))
+        object.__setattr__(self, "partial_inflation", tuple(float(s) for s in self.partial_inflation))
+        if len(self.partial_inflation) != 5:
+            raise ValueError("partial_inflation needs 5 entries: [tx, ty, psi, rx, ry]")
         if len(self.detection_sigma) != 5:
             raise ValueError("detection_sigma needs 5 entries: [tx, ty, psi, rx, ry]")
         if not 0.0 < self.gate_probability < 1.0:
@@ -56,7 +60,8 @@ class MappingConfig:
         unknown = set(values) - names
         if unknown:
             raise KeyError(f"unknown mapping config keys: {sorted(unknown)}")
-        return cls(**{k: (tuple(v) if k == "detection_sigma" else v) for k, v in values.items()})
+        tuples = ("detection_sigma", "partial_inflation")
+        return cls(**{k: (tuple(v) if k in tuples else v) for k, v in values.items()})
 
     @classmethod
     def from_yaml(cls, path: str | Path, **overrides) -> "MappingConfig":

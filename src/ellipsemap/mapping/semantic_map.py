@@ -13,6 +13,7 @@ handed out by :attr:`SemanticMap.elements` and :meth:`SemanticMap.predicted`.
 
 from __future__ import annotations
 
+import dataclasses
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -87,7 +88,7 @@ class SemanticMap:
 
     # --- the loop -----------------------------------------------------------------------------
     def step(self, stamp, detections, R=None, robot_pose=None, calib=None,
-             occluded_fn=None) -> StepResult:
+             occluded_fn=None, partial=None) -> StepResult:
         """Ingest the detections of one scan taken at ``stamp`` (s).
 
         ``detections`` (K, 5) ``[tx, ty, psi, rx, ry]`` in the sensor frame; ``R`` None (the
@@ -98,13 +99,15 @@ class SemanticMap:
         predicted into the sensor frame, could not be seen in this scan (e.g.
         :meth:`ellipsemap.mapping.lifecycle.OcclusionTest.occluded`, which also counts the
         bearings outside the field of view); without it every unmatched element is a miss.
-        Detections with a non-finite entry are dropped (``stats['invalid_detections']``); a scan
+        ``partial`` (K,) bool marks detections of objects that may be cut off (a nearer object
+        beside them): gated with the variances of ``R`` times ``partial_inflation``, they keep
+        the element they match alive without updating it, and never start one. Detections with a non-finite entry are dropped (``stats['invalid_detections']``); a scan
         older than the map is skipped (``stats['stale_scans']``).
         """
         if robot_pose is None:
             raise TypeError("robot_pose is required: the robot pose is an input of the map (eq. 7)")
         stamp = float(stamp)
-        z, R = self._detections(detections, R)
+        z, R, partial = self._detections(detections, R, partial)
         if self.time is not None and stamp < self.time:
             self.stats["stale_scans"] += 1
             return StepResult()
@@ -117,16 +120,19 @@ class SemanticMap:
         H = measurement_jacobian(pose, cal)                                   # eqs. 13-15
         zhat = hx(self._x, pose, cal)
         assoc = self.associator.associate(zhat, H @ self._P @ H.T, z, R)
+        assoc = self._explain_partial(stamp, assoc, partial, result)
         self._update(stamp, assoc, H, zhat, result)
         self._coast(stamp, assoc.unmatched_elements, zhat, occluded_fn, result)
         self._confirmed |= self.confirmer.confirmed(self._history)
         self._delete(stamp, result)
         new = assoc.unmatched_detections
+        new = new[~partial[new]]
         self._initiate(stamp, z[new], R[new], pose, cal, result)              # eqs. 16-20
         return result
 
-    def _detections(self, detections, R):
+    def _detections(self, detections, R, partial=None):
         z = np.asarray(detections, dtype=np.float64).reshape(-1, NZ)
+        partial = np.zeros(len(z), bool) if partial is None else np.asarray(partial, bool).reshape(len(z))
         cfg = self.config
         if R is None:
             R = detection_covariance(z, cfg.detection_sigma, cfg.detection_sigma_contour,
@@ -136,8 +142,11 @@ class SemanticMap:
         ok = np.isfinite(z).all(1) & np.isfinite(R).all((1, 2))
         if not ok.all():
             self.stats["invalid_detections"] += int((~ok).sum())
-            z, R = z[ok], R[ok]
-        return z, R
+            z, R, partial = z[ok], R[ok], partial[ok]
+        if partial.any():   # R -> D R D, D = sqrt(inflation): cut-off views say little of the shape
+            d = np.sqrt(np.asarray(cfg.partial_inflation))
+            R[partial] *= d[:, None] * d[None, :]
+        return z, R, partial
 
     def _predict(self, stamp):
         """Every element to ``stamp``: ``x = f(x, dt)``, ``P = F P F^T + Q`` (eqs. 8-12)."""
@@ -171,6 +180,22 @@ class SemanticMap:
         self.stats["matched"] += int(e.size)
         self.stats["matched_flipped"] += int(assoc.flipped.sum())
 
+    def _explain_partial(self, stamp, assoc: Association, partial, result) -> Association:
+        """A partial view (cut off by a nearer object) that matched an element explains why the
+        element is not seen whole: it is kept alive like an occluded one, not updated (a cut-off
+        shape would pull its orientation and radii, and through them its turn rate)."""
+        part = partial[assoc.detections]
+        if not part.any():
+            return assoc
+        e = assoc.elements[part]
+        self._last_explained[e] = stamp
+        result.occluded += self._id[e].tolist()
+        self.stats["partial_views"] += int(part.sum())
+        keep = ~part
+        return dataclasses.replace(assoc, elements=assoc.elements[keep], detections=assoc.detections[keep],
+                                   z=assoc.z[keep], R=assoc.R[keep], d2=assoc.d2[keep],
+                                   hypothesis=assoc.hypothesis[keep])
+
     def _coast(self, stamp, unmatched, zhat, occluded_fn, result):
         """Unmatched elements keep their prediction; a miss unless predictably occluded."""
         if unmatched.size == 0:
@@ -181,7 +206,7 @@ class SemanticMap:
         self._last_explained[hidden] = stamp
         self._misses[missed] += 1
         self._history[missed] = (self._history[missed] << np.uint64(1)) & self.confirmer.window
-        result.occluded = self._id[hidden].tolist()
+        result.occluded += self._id[hidden].tolist()
         result.missed = self._id[missed].tolist()
         self.stats["occluded"] += int(hidden.size)
         self.stats["missed"] += int(missed.size)

@@ -96,8 +96,11 @@ class AdaptiveBreakpointSegmenter:
                     refused["fov_edge"] += 1
                     continue
                 before, after = bounds[k] - 1, bounds[k + 1]
-                occluded = bool((before >= 0 and ranges[idx[before]] < ranges[beams[0]])
-                                or (after < len(idx) and ranges[idx[after]] < ranges[beams[-1]]))
+                near = self.max_gap + 1    # the neighbour must be right beside the edge
+                occluded = bool(
+                    (before >= 0 and beams[0] - idx[before] <= near and ranges[idx[before]] < ranges[beams[0]])
+                    or (after < len(idx) and idx[after] - beams[-1] <= near
+                        and ranges[idx[after]] < ranges[beams[-1]]))
                 kept.append(Segment(int(beams[0]), int(beams[-1]), len(beams), extent,
                                     float(ranges[beams].min()), occluded))
         if len(kept) > self.max_segments:

@@ -190,7 +190,10 @@ class SituationAwareness:
         return True
 
     def _scan(self, ranges, geometry):
-        r = np.asarray(ranges, dtype=np.float64)
+        try:
+            r = np.asarray(ranges, dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            return None, f"the ranges are not numbers ({err})"
         if r.ndim != 1:
             return None, f"a scan must be 1-D, got shape {r.shape}"
         if geometry is not None and not geometry.same_as(self.geometry):
@@ -233,12 +236,13 @@ class SituationAwareness:
             front = self.front_end(r, pose)
             for k, v in front.segmentation.refused.items():
                 self._stats[f"segments_refused_{k}"] += v
-            detections = self._detect(front.segments)
+            detections, ok = self._detect(front.segments)
+            partial = np.array([seg.occluded for seg in front.segmentation.segments], bool)[ok]
             occlusion = OcclusionTest.from_geometry(front.level, self.geometry, self.map_config.occlusion_margin,
                                                     self.map_config.occlusion_fraction)
             self.semantic_map.step(stamp, detections, robot_pose=pose,
                                    calib=Calibration.from_pose(*front.sensor_in_h),
-                                   occluded_fn=occlusion.occluded)
+                                   occluded_fn=occlusion.occluded, partial=partial)
             self.last_stamp = stamp
             self._stats["scans_processed"] += 1
             return True
@@ -248,12 +252,12 @@ class SituationAwareness:
 
     def _detect(self, segments: np.ndarray) -> np.ndarray:
         if len(segments) == 0:
-            return np.zeros((0, 5))
+            return np.zeros((0, 5)), np.zeros(0, bool)
         z = np.asarray(self.detector.detect(segments), dtype=np.float64)
         ok = np.all(np.isfinite(z), axis=1) & (z[:, 3] > 0) & (z[:, 4] > 0)
         self._stats["detections"] += int(ok.sum())
         self._stats["detections_invalid"] += int((~ok).sum())
-        return z[ok]
+        return z[ok], ok
 
     def detect(self, ranges, geometry: LidarGeometry | None = None, robot_pose=(0, 0, 0)) -> np.ndarray:
         """``(K, 5)`` ellipses seen in one scan (sensor frame, after the front end); the map is untouched."""
@@ -263,7 +267,7 @@ class SituationAwareness:
         pose = as_pose6(robot_pose)
         if pose is None:
             raise ValueError(f"robot_pose {robot_pose!r} must be 3 or 6 finite numbers")
-        return self._detect(self.front_end(r, pose).segments)
+        return self._detect(self.front_end(r, pose).segments)[0]
 
     # --- output --------------------------------------------------------------------------------
     def map(self, stamp=None, confirmed_only: bool = False) -> list[MapElement]:
