@@ -141,9 +141,10 @@ def test_two_crossing_elements_keep_their_ids():
     cfg = MappingConfig()
     for seed in range(3):
         rng = np.random.default_rng(10 + seed)
-        # both reach (0, 0) at t = 2 s: A heading up-right, B down-right; identical shapes
+        # their paths cross; at t = 2 s they pass 0.4 m apart (two solid objects cannot be at the
+        # same place): A heading up-right, B down-right; identical shapes
         x_true = np.stack([make_state([-2.0, -1.0], [1.0, 0.5], 0.3, 0.0, [0.3, 0.15]),
-                           make_state([-2.0, 1.0], [1.0, -0.5], 0.3, 0.0, [0.3, 0.15])])
+                           make_state([-2.4, 1.0], [1.0, -0.5], 0.3, 0.0, [0.3, 0.15])])
         pose = (-1.0, -4.0, np.pi / 2)
         m = SemanticMap(cfg)
         for k in range(80):
@@ -254,3 +255,11 @@ def test_predicted_does_not_change_the_filter_and_stale_scans_are_skipped():
     assert SemanticMap().predicted(1.0) == []
     with pytest.raises(TypeError):
         SemanticMap().step(0.0, np.zeros((0, 5)))                # the robot pose is required
+
+
+def test_duplicate_elements_of_one_object_are_merged():
+    from ellipsemap.mapping.lifecycle import DuplicateTest
+    t = np.array([[0.0, 0.0], [0.05, 0.0], [1.0, 0.0], [1.0, 0.08]])
+    gone = DuplicateTest(0.5).to_delete(t, np.array([0.3, 0.3, 0.2, 0.2]), np.array([10, 3, 5, 5]))
+    assert gone.tolist() == [False, True, False, True]     # fewer hits goes; a tie: the younger
+    assert not DuplicateTest(0.5).to_delete(t[[0, 2]], np.array([0.3, 0.2]), np.array([1, 1])).any()

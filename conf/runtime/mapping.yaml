@@ -28,10 +28,11 @@ min_radius: 0.01      # radii are kept at or above this (m) after initiation and
 confirm_hits: 3           # tentative -> confirmed after this many hits ...
 confirm_window: 5         # ... within this many scans (occluded scans do not count)
 max_age: 1.0              # delete when neither updated nor predictably occluded for this long (s)
-max_position_trace: 4.0   # delete when trace of the position covariance exceeds this (m^2)
+max_position_trace: 16.0  # delete when trace of the position covariance exceeds this (m^2): ~4-5 s of coasting a static object
 max_tentative_misses: 3   # delete a tentative element after this many consecutive misses
 occlusion_margin: 0.1     # a return nearer than the element's near side by this much blocks it (m)
 occlusion_fraction: 0.5   # occluded when at least this fraction of its beams is blocked
+duplicate_fraction: 0.5   # two elements closer than this times the larger major radius are one: the one with fewer hits goes
 partial_inflation: [4.0, 4.0, 100.0, 100.0, 100.0]  # a partial view (cut off by a nearer object) is gated
                           # with the variances of R times these ([tx, ty, psi, rx, ry]); it keeps the
                           # element it matches alive without updating it, and starts no element

@@ -34,10 +34,11 @@ class MappingConfig:
     confirm_hits: int = 3
     confirm_window: int = 5
     max_age: float = 1.0
-    max_position_trace: float = 4.0
+    max_position_trace: float = 16.0
     max_tentative_misses: int = 3
     occlusion_margin: float = 0.1
     occlusion_fraction: float = 0.5
+    duplicate_fraction: float = 0.5
     partial_inflation: tuple[float, ...] = field(default=(4.0, 4.0, 100.0, 100.0, 100.0))
 
     def __post_init__(self):

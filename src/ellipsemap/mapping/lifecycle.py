@@ -9,6 +9,10 @@ stacked bookkeeping arrays, one entry per element.
 - :class:`Deleter`: delete when neither updated nor predictably occluded for more than
   ``max_age`` seconds, when the trace of the position covariance passes ``max_position_trace``,
   or a tentative element after ``max_tentative_misses`` consecutive misses.
+- :class:`DuplicateTest`: two elements whose centres are closer than ``fraction`` of the larger
+  one's major radius describe one object (the second was born while the first was briefly
+  lost); the one with fewer hits goes. Without it, each hides the other from the occlusion
+  test and both live on.
 - :class:`OcclusionTest`: an element is predictably occluded when a nearer return lies along
   enough of its bearings in the scan (or those bearings are outside the field of view or its
   near side is beyond ``range_max``). The map counts such an element as neither hit nor missed.
@@ -59,6 +63,26 @@ class Deleter:
         lost = trace > self.max_position_trace
         failed = ~np.asarray(confirmed, bool) & (np.asarray(misses) >= self.max_tentative_misses)
         return stale | lost | failed
+
+
+@dataclass(frozen=True)
+class DuplicateTest:
+    fraction: float
+
+    def to_delete(self, t, major_radius, hits) -> np.ndarray:
+        """Mask of the elements that duplicate another one with more hits (ties: the older stays)."""
+        t, r, hits = np.asarray(t).reshape(-1, 2), np.asarray(major_radius), np.asarray(hits)
+        n = len(t)
+        if n < 2 or self.fraction <= 0:
+            return np.zeros(n, dtype=bool)
+        d = np.linalg.norm(t[:, None, :] - t[None, :, :], axis=-1)
+        close = d < self.fraction * np.maximum(r[:, None], r[None, :])
+        np.fill_diagonal(close, False)
+        order = np.arange(n)
+        # i loses to j when j has more hits, or as many and is older (lower index)
+        more = hits[None, :] > hits[:, None]
+        older = (hits[None, :] == hits[:, None]) & (order[None, :] < order[:, None])
+        return (close & (more | older)).any(axis=1)
 
 
 @dataclass(eq=False)

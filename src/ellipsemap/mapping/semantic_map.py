@@ -25,6 +25,8 @@ from ellipsemap.mapping.element import (
     NDX,
     NX,
     NZ,
+    X_R,
+    X_T,
     Element,
     detection_covariance,
     fx,
@@ -36,7 +38,7 @@ from ellipsemap.mapping.element import (
     update,
 )
 from ellipsemap.mapping.frames import as_calibration, planar_pose
-from ellipsemap.mapping.lifecycle import Confirmer, Deleter
+from ellipsemap.mapping.lifecycle import Confirmer, Deleter, DuplicateTest
 
 
 @dataclass
@@ -62,6 +64,7 @@ class SemanticMap:
                                                  cfg.assignment_cost)
         self.confirmer = Confirmer(cfg.confirm_hits, cfg.confirm_window)
         self.deleter = Deleter(cfg.max_age, cfg.max_position_trace, cfg.max_tentative_misses)
+        self.duplicates = DuplicateTest(cfg.duplicate_fraction)
         self.time: float | None = None
         self.stats: Counter = Counter()
         self._next_id = 0
@@ -216,6 +219,9 @@ class SemanticMap:
             return
         gone = self.deleter.to_delete(stamp, self._last_explained, self._P, self._confirmed,
                                       self._misses)
+        twin = self.duplicates.to_delete(self._x[:, X_T], self._x[:, X_R].max(axis=1), self._hits)
+        self.stats["merged"] += int((twin & ~gone).sum())
+        gone |= twin
         if gone.any():
             result.deleted = self._id[gone].tolist()
             self.stats["deleted"] += int(gone.sum())
