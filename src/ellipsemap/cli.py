@@ -48,6 +48,13 @@ def _card(args) -> int:
     return 0
 
 
+# name -> (module, function(argv) -> exit code, one-line help): commands with their own parser
+TOOLS = {
+    "replay": ("ellipsemap.runtime.replay.cli", "replay_main",
+               "run the runtime over a ROS 1/2 bag or a CARMEN log; map as JSON lines and MarkerArray bag"),
+}
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ellipsemap",
@@ -56,6 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
     for name, (_, help_) in STAGES.items():
         p = sub.add_parser(name, help=help_, add_help=False)
         p.add_argument("overrides", nargs=argparse.REMAINDER)
+    for name, (_, _, help_) in TOOLS.items():
+        p = sub.add_parser(name, help=help_, add_help=False)
+        p.add_argument("args", nargs=argparse.REMAINDER)
     p = sub.add_parser("params", help="compose conf/ into params.yaml (what `dvc exp run` does)")
     p.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. profile=smoke")
     p.add_argument("--output", default="params.yaml")
@@ -75,6 +85,9 @@ def main(argv=None) -> int:
         sys.argv = [f"ellipsemap {argv[0]}", *argv[1:]]
         module.main()
         return 0
+    if argv and argv[0] in TOOLS:
+        module, func, _ = TOOLS[argv[0]]
+        return int(getattr(importlib.import_module(module), func)(argv[1:]) or 0)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

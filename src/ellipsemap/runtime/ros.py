@@ -17,6 +17,7 @@ The conversions work on any object with the fields of the ROS message: ``rosbags
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -46,7 +47,8 @@ def laser_scan_to_frame(msg, fallback_stamp: float | None = None, pose=None) -> 
     """A ``sensor_msgs/LaserScan`` as a ``ScanFrame``. ``ValueError`` when its fields disagree
     (``angle_max`` vs beams x increment, a non-positive increment, an empty scan ...)."""
     geometry = LidarGeometry.from_laser_scan(msg)
-    ranges = np.array(msg.ranges, dtype=np.float64)
+    with np.errstate(invalid="ignore", over="ignore"):
+        ranges = np.array(msg.ranges, dtype=np.float64)
     frame_id = str(msg.header.frame_id).strip().lstrip("/") or "laser"
     return ScanFrame(stamp=stamp_of(msg.header, fallback_stamp), ranges=ranges, geometry=geometry,
                      pose=pose, frame_id=frame_id)
@@ -123,33 +125,49 @@ _NUMPY = {"bool": np.bool_, "byte": np.uint8, "char": np.uint8, "octet": np.uint
 
 
 def _value(ts, nodetype: int, desc, spec):
-    """A field's value from its ``rosbags`` field description, filled from ``spec`` (or defaults)."""
+    """A field's value from its ``rosbags`` field description, filled from ``spec``."""
     if nodetype == 1:                                   # BASE
+        return spec
+    if nodetype == 2:                                   # NAME: a nested message
+        return build_message(ts, desc, spec)
+    (subtype, subdesc), _ = desc                        # ARRAY (3) or SEQUENCE (4)
+    if subtype == 1 and subdesc[0] in _NUMPY:
+        return np.asarray(spec, dtype=_NUMPY[subdesc[0]])
+    return [_value(ts, subtype, subdesc, item) for item in spec]
+
+
+def _default(ts, nodetype: int, desc):
+    if nodetype == 1:
         name = desc[0]
-        if spec is not None:
-            return spec
         return "" if name in ("string", "wstring") else (False if name == "bool" else
                                                          (0.0 if name.startswith("float") else 0))
-    if nodetype == 2:                                   # NAME: a nested message
-        return build_message(ts, desc, spec or {})
-    (subtype, subdesc), length = desc                    # ARRAY (3) or SEQUENCE (4)
+    if nodetype == 2:
+        return build_message(ts, desc, {})
+    (subtype, subdesc), length = desc
+    n = length if nodetype == 3 else 0
     if subtype == 1 and subdesc[0] in _NUMPY:
-        if spec is not None:
-            return np.asarray(spec, dtype=_NUMPY[subdesc[0]])
-        return np.zeros(length if nodetype == 3 else 0, dtype=_NUMPY[subdesc[0]])
-    items = list(spec) if spec is not None else [None] * (length if nodetype == 3 else 0)
-    return [_value(ts, subtype, subdesc, item) for item in items]
+        return np.zeros(n, dtype=_NUMPY[subdesc[0]])
+    return [_default(ts, subtype, subdesc) for _ in range(n)]
+
+
+_DEFAULTS: dict = {}
 
 
 def build_message(ts, typename: str, spec: dict | None = None):
     """A ``rosbags`` message of ``typename`` with the fields in ``spec`` (nested dicts), the
-    others at their defaults (zeros, empty strings and sequences)."""
-    spec = spec or {}
-    _, fields = ts.fielddefs[typename]
-    unknown = set(spec) - {name for name, _ in fields}
+    others at their defaults (zeros, empty strings and sequences; shared, never to be mutated)."""
+    fields = ts.fielddefs[typename][1]
+    key = (id(ts), typename)
+    defaults = _DEFAULTS.get(key)
+    if defaults is None:
+        defaults = _DEFAULTS[key] = {name: _default(ts, nt, desc) for name, (nt, desc) in fields}
+    if not spec:
+        return ts.types[typename](**defaults)
+    unknown = set(spec) - set(defaults)
     if unknown:
         raise ValueError(f"{typename} has no field(s) {sorted(unknown)}")
-    values = {name: _value(ts, nodetype, desc, spec.get(name)) for name, (nodetype, desc) in fields}
+    values = {name: (_value(ts, nt, desc, spec[name]) if name in spec else defaults[name])
+              for name, (nt, desc) in fields}
     return ts.types[typename](**values)
 
 
@@ -179,15 +197,28 @@ def _plain(x):
 
 
 def element_dict(e) -> dict:
-    return _plain(e.as_dict() if hasattr(e, "as_dict") else dict(e))
+    """``MapElement.as_dict()`` (the same keys and values, without its deep copy: it runs per scan)."""
+    if isinstance(e, dict):
+        return dict(e)
+    if dataclasses.is_dataclass(e) and hasattr(e, "as_dict"):
+        d = {f.name: getattr(e, f.name) for f in dataclasses.fields(e)}
+        d = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in d.items()}
+        if hasattr(e, "status"):
+            d["status"] = e.status
+        return d
+    return e.as_dict()
 
 
 def map_to_json(elements, stamp: float | None = None) -> str:
-    """One line of JSON: ``{"stamp", "n", "n_confirmed", "elements": [MapElement.as_dict()...]}``."""
+    """One line of JSON: ``{"stamp", "n", "n_confirmed", "elements": [MapElement.as_dict()...]}``;
+    numpy scalars as numbers, non-finite numbers as null."""
     items = [element_dict(e) for e in elements]
-    record = {"stamp": _plain(stamp), "n": len(items),
+    record = {"stamp": stamp, "n": len(items),
               "n_confirmed": sum(1 for e in items if e.get("confirmed")), "elements": items}
-    return json.dumps(record, separators=(",", ":"), allow_nan=False)
+    try:
+        return json.dumps(record, separators=(",", ":"), allow_nan=False)
+    except (ValueError, TypeError):   # a NaN / inf, or a numpy bool or int: the slow, careful way
+        return json.dumps(_plain(record), separators=(",", ":"), allow_nan=False)
 
 
 # --- the ROS 2 node ------------------------------------------------------------------------------
@@ -223,8 +254,11 @@ def _flatten_config(config: dict) -> dict:
                 for sub, v in value.items():
                     if v is not None:
                         out[f"{section}.{key}.{sub}"] = v
+            elif isinstance(value, (list, tuple)):
+                if value:   # an empty list has no parameter type
+                    out[f"{section}.{key}"] = list(value)
             elif value is not None:
-                out[f"{section}.{key}"] = list(value) if isinstance(value, (list, tuple)) else value
+                out[f"{section}.{key}"] = value
     return out
 
 
@@ -259,7 +293,6 @@ class SituationAwarenessNode:
     """
 
     def __init__(self, node_name: str = "ellipsemap", sa=None, parameter_overrides=None):
-        import rclpy.node  # noqa: F401  (only on a ROS 2 machine)
         from rclpy.node import Node
         from rclpy.qos import qos_profile_sensor_data
         from std_msgs.msg import String

@@ -284,6 +284,9 @@ class RosBag(Recording):
             return None
         return pose6(*found)
 
+    def no_scans(self) -> str:
+        return f"no messages on {self.topic}"
+
     # --- scans ---------------------------------------------------------------------------------
     def _frames(self):
         for conn, t_ns, raw in self._reader.messages(connections=self._scan_conns):

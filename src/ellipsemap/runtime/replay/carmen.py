@@ -86,6 +86,9 @@ class CarmenLog(Recording):
             raise self.error("empty file")
         self._open = _opener(self.path)
 
+    def no_scans(self) -> str:
+        return "no FLASER or ROBOTLASER1 line: not a CARMEN log?"
+
     def _geometry(self, n: int) -> LidarGeometry:
         g = self._geometries.get(n)
         if g is None:

@@ -104,8 +104,11 @@ class Recording:
         it.close()
         if counts.frames_good == 0:
             if counts.frames_read == 0:
-                raise self.error(f"no scans in {self.topic or 'the file'}")
+                raise self.error(self.no_scans())
             raise self.error(f"none of the {counts.frames_read} scans is usable ({counts.first_problem()})")
+
+    def no_scans(self) -> str:
+        return f"no scans in {self.topic or 'the file'}"
 
     def first_frame(self) -> ScanFrame:
         """The first usable scan (reads the file from its start; ``counts`` are left alone)."""
