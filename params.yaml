@@ -29,4 +29,150 @@ data:
   noise_sd: 0.01
   min_hits: 5
   shard_size: 100000
+model:
+  _target_: ellipsemap.learn.models.build_model
+  name: vgg
+  n_beams: 1081
+  head: log_radii
+  init: kaiming
+train:
+  batch_size: 128
+  lr: 0.001
+  weight_decay: 0.0
+  schedule:
+    name: onecycle
+    warmup: 0.3
+    div_start: 25.0
+    div_final: 10000.0
+  loss: symmetric
+  aux:
+    radii: 1.0
+    orientation: 1.0
+  precision: bf16-mixed
+  max_epochs: -1
+  max_steps: -1
+  max_time:
+    alexnet: 17.5
+    vgg: 22.5
+  normalization: global
+  n_train: null
+  epoch_scans: 50000
+  n_val: 5000
+  n_test: 20000
+  n_eval_train: 10000
+  eval_batch_size: 1024
+  num_workers: 0
+  accelerator: auto
+  devices: auto
+  strategy: auto
+  threads: null
+  monitor: val/loss
+  checkpoint_every_steps: null
+  resume: true
+  log_every_steps: 50
+  progress_bar: 10
+detectors:
+  least_squares:
+    min_hits: 5
+    radius_min: 0.01
+    radius_max: 0.5
+    method: dogbox
+    max_nfev: 200
+    tol: 1.0e-08
+  ransac:
+    min_hits: 5
+    n_iterations: 100
+    inlier_threshold: 0.03
+    seed: 0
+    radius_min: 0.01
+    radius_max: 0.5
+    method: dogbox
+    max_nfev: 200
+    tol: 1.0e-08
+  direct:
+    min_hits: 5
+  sensor_aware:
+    min_hits: 5
+    sigma: 0.01
+    radius_min: 0.05
+    radius_max: 0.5
+    radius_prior_mean: 0.2
+    radius_prior_sd: 0.2
+    free_beams: 2
+    free_weight: 1.0
+    grid_angles: 12
+    grid_aspects:
+    - 0.1
+    - 0.2
+    - 0.35
+    - 0.5
+    - 0.7
+    - 0.9
+    n_starts: 4
+    direct_start: true
+    max_iterations: 15
+    lm_lambda0: 0.001
+    fd_step: 1.0e-07
+    xtol: 0.0001
+    ftol: 0.0001
+    batch_beams: 1024
+export:
+  nets:
+  - alexnet
+  - vgg
+  opset: 17
+  parity_tol: 1.0e-05
+  n_check: 2000
+  int8: true
+evaluate:
+  classical:
+  - least_squares
+  - ransac
+  - direct
+  - sensor_aware
+  nets:
+  - alexnet
+  - vgg
+  splits:
+  - train
+  - val
+  - test
+  n_classical: 2000
+  n_cnn: 20000
+  timing_repeats: 200
+  threads: 2
+sim:
+  scenario: paper
+  duration: null
+  rate_hz: null
+  noise_sd: null
+  seed: null
+  batch: 128
+sitl:
+  detectors:
+  - vgg
+  - alexnet
+  - sensor_aware
+  families:
+  - table6
+  - table7
+  - table8
+  - table9
+  scenes:
+  - multi
+  - multi_moving
+  duration: null
+  seed: 0
+  gate: 1.0
+  mot_distance: 0.5
+  gospa_c: 1.0
+  gospa_p: 2.0
+  visible_hits: 5
+  memory: 5.0
+  figures: true
+  animation:
+    scene: multi
+    seconds: 20.0
+    every: 2
+    fps: 10
 profile_name: laptop

@@ -5,6 +5,16 @@ defaults:
   - _self_
   - sensor: utm30lx
   - data: paper
+  - model: vgg        # the net `python -m ellipsemap.train` trains; DVC's train@<net> sets model.name
+  - train: default
+  - detector@detectors.least_squares: least_squares
+  - detector@detectors.ransac: ransac
+  - detector@detectors.direct: direct
+  - detector@detectors.sensor_aware: sensor_aware
+  - export: default
+  - evaluate: default
+  - sim: default
+  - sitl: default
   - profile: laptop
   - override hydra/job_logging: stdout
 

@@ -4,3 +4,28 @@ profile_name: smoke
 data:
   n_scans: 6000
   shard_size: 1000
+train:                 # a few batches of the real nets, fp32, in seconds
+  batch_size: 32
+  eval_batch_size: 256
+  precision: 32-true
+  max_epochs: 1
+  max_time: null
+  epoch_scans: 128
+  n_val: 128
+  n_test: 128
+  n_eval_train: 128
+  log_every_steps: 1
+  progress_bar: 0
+evaluate:              # every detector on a few scans
+  n_classical: 40
+  n_cnn: 200
+  timing_repeats: 5
+export:
+  n_check: 64
+sitl:                  # one sweep and one scene, a few seconds each
+  detectors: [vgg, direct]
+  families: [table6]
+  scenes: [multi]
+  duration: 3.0
+  animation:
+    seconds: 2.0

@@ -1,0 +1,6 @@
+# ONNX export (DVC stage `export`).
+nets: [alexnet, vgg]
+opset: 17
+parity_tol: 1.0e-5   # max abs difference, ONNX Runtime vs a float64 torch run, on n_check test scans
+n_check: 2000        # test scans for the parity check, the accuracy check and the latency
+int8: true           # also write exports/<net>.int8.onnx (dynamic quantisation) and measure its cost

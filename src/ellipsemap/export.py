@@ -1,0 +1,102 @@
+"""DVC stage `export`: both trained nets to ONNX (normalisation inside), with their cards.
+
+Parity is checked on real test scans: ONNX Runtime against a float64 torch run of the same
+model, max abs difference <= `export.parity_tol`. Optionally an int8 model (dynamic
+quantisation) beside it, its accuracy cost and latency measured and written into the card.
+
+    python -m ellipsemap.export profile=smoke export.nets=[vgg]
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ellipsemap.config import ConfigError, stage
+
+log = logging.getLogger("ellipsemap.export")
+
+
+def _latency(session_run, x, repeats=50) -> float:
+    session_run(x)
+    t = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        session_run(x)
+        t.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(t))
+
+
+def quantize_int8(src: Path, dst: Path) -> None:
+    from onnxruntime.quantization import QuantType, quantize_dynamic
+
+    tmp = dst.with_name(f".{dst.name}.tmp")
+    quantize_dynamic(str(src), str(tmp), weight_type=QuantType.QInt8)
+    tmp.replace(dst)
+
+
+@stage
+def main(cfg):
+    import onnxruntime as ort
+
+
+    from ellipsemap import metrics as detection_metrics
+    from ellipsemap.data import SparseSplit, read_card
+    from ellipsemap.data.store import atomic_write_json
+    from ellipsemap.learn.export import export_onnx, parity
+    from ellipsemap.learn.module import EllipseModule
+
+    e = cfg.export
+    card_data = read_card(cfg.paths.data)
+    test = SparseSplit.open(cfg.paths.data, "test", limit=int(e.n_check))
+    scans, targets = test.gather(np.arange(len(test)), fill=np.nan)
+    out_dir = Path(cfg.paths.exports)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for net in e.nets:
+        ckpt = Path(cfg.paths.models) / net / "best.ckpt"
+        if not ckpt.exists():
+            ckpt = ckpt.with_name("last.ckpt")
+        if not ckpt.exists():
+            raise ConfigError(f"export.nets lists {net!r}, but {ckpt.parent} has no checkpoint: "
+                              f"run `dvc repro train@{net}` first")
+        module = EllipseModule.load_from_checkpoint(ckpt, map_location="cpu")
+        normalizer, ellipse_net = module.net[0], module.ellipse_net.eval()
+        lo, hi = normalizer.lo.numpy(), normalizer.hi.numpy()
+        lo = float(lo) if lo.ndim == 0 else lo
+        hi = float(hi) if hi.ndim == 0 else hi
+        train_metrics = Path(cfg.paths.metrics) / f"train_{net}.json"
+        path = out_dir / f"{net}.onnx"
+        extra = {"dataset_checksum": card_data["checksum"], "checkpoint": ckpt.name,
+                 "normalization_kind": module.hparams.normalization.get("kind"),
+                 "metrics": json.loads(train_metrics.read_text()) if train_metrics.exists() else None}
+        card = export_onnx(ellipse_net, lo, hi, path, test.geometry, name=net, opset=int(e.opset), extra=extra)
+        diff = parity(ellipse_net, lo, hi, path, scans)
+        if diff > float(e.parity_tol):
+            path.unlink()
+            raise RuntimeError(f"ONNX parity failed for {net}: max abs difference {diff:.3g} > {e.parity_tol}")
+        card["parity"] = {"max_abs_diff": diff, "reference": "float64 torch", "scans": len(scans)}
+        sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+        run = lambda x, s=sess: s.run(None, {"ranges": x})[0]  # noqa: E731
+        x32 = scans.astype(np.float32)
+        pred = run(x32)
+        card["check"] = detection_metrics.summarize(pred, targets)
+        card["latency_ms"] = {"batch_1": _latency(run, x32[:1]), "batch_10": _latency(run, x32[:10])}
+        if e.int8:
+            qpath = out_dir / f"{net}.int8.onnx"
+            quantize_int8(path, qpath)
+            qsess = ort.InferenceSession(str(qpath), providers=["CPUExecutionProvider"])
+            qrun = lambda x, s=qsess: s.run(None, {"ranges": x})[0]  # noqa: E731
+            q = detection_metrics.summarize(qrun(x32), targets)
+            card["int8"] = {"file": qpath.name, "check": q, "loss_cost": q["loss"] - card["check"]["loss"],
+                            "latency_ms": {"batch_1": _latency(qrun, x32[:1]), "batch_10": _latency(qrun, x32[:10])}}
+        atomic_write_json(path.with_suffix(".json"), card)
+        log.info("%s: %s (parity %.2g, test-subsample loss %.4f m, %.2f ms for 10 segments)", net, path, diff,
+                 card["check"]["loss"], card["latency_ms"]["batch_10"])
+
+
+if __name__ == "__main__":
+    main()
