@@ -1,3 +1,13 @@
 # @package _global_
 # The default: a 2-core CPU laptop. The full 4M-scan dataset is cheap to generate.
 profile_name: laptop
+train:                 # time-budgeted on 2 CPU cores; each stage adds ~1-2 min (loading, final evaluation)
+  max_epochs: -1
+  max_time:            # minutes of training per net (the default pipeline stays <= 75 min)
+    alexnet: 17.5
+    vgg: 22.5
+  epoch_scans: 50000   # per-epoch curves; epochs walk on through all 2.8M training scans
+  n_val: 5000          # every epoch, inside the budget (~5 s)
+  n_test: 20000
+  n_eval_train: 10000
+  precision: bf16-mixed

@@ -11,6 +11,10 @@ from pathlib import Path
 # name -> (module whose main() is a Hydra stage, one-line help)
 STAGES = {
     "generate": ("ellipsemap.generate", "generate the synthetic dataset (Hydra overrides: key=value ...)"),
+    "train": ("ellipsemap.train", "train one CNN (model=alexnet|vgg, train.lr=..., profile=...)"),
+    "export": ("ellipsemap.export", "export both trained nets to ONNX with their model cards"),
+    "evaluate": ("ellipsemap.evaluate", "every detector on the same scans: Table V, figures"),
+    "sitl": ("ellipsemap.sitl", "simulation in the loop: Tables VI-IX, multi-object scenes"),
 }
 
 

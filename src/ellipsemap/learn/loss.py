@@ -11,6 +11,7 @@ inputs stay float64. The Euclidean norm has a zero gradient, not NaN, where a di
 from __future__ import annotations
 
 import contextlib
+import math
 
 import torch
 
@@ -98,3 +99,70 @@ LOSSES = {
     "mse": mse,
     "mae": mae,
 }
+
+
+# --- canonical form and the training objective ------------------------------------------------
+
+def canonical(params):
+    """Torch twin of :func:`ellipsemap.geometry.canonical`: swap the radii where ``ry > rx``
+    (turning psi by pi/2), then wrap psi to ``[-pi/2, pi/2)``. Differentiable almost everywhere."""
+    tx, ty, psi, rx, ry = params.unbind(-1)
+    swap = ry > rx
+    psi = psi + torch.where(swap, torch.full_like(psi, math.pi / 2), torch.zeros_like(psi))
+    psi = torch.remainder(psi + math.pi / 2, math.pi) - math.pi / 2
+    return torch.stack([tx, ty, psi, torch.where(swap, ry, rx), torch.where(swap, rx, ry)], -1)
+
+
+def radii_loss(pred, target, reduction: str = "mean"):
+    """Auxiliary: mean absolute error of ``rx, ry`` (m)."""
+    with _no_autocast(pred):
+        pred, target = _prepare(pred, target)
+        return _reduce((pred[..., 3:5] - target[..., 3:5]).abs().mean(dim=-1), reduction)
+
+
+def orientation_loss(pred, target, reduction: str = "mean"):
+    """Auxiliary: ``(rx* - ry*) |sin(psi - psi*)|`` (m), i.e. half the distance of the doubled-angle
+    unit vectors ``(cos 2psi, sin 2psi)`` weighted by the target's anisotropy: blind to the
+    psi / psi + pi ambiguity, zero for a circle (whose orientation is undefined)."""
+    with _no_autocast(pred):
+        pred, target = _prepare(pred, target)
+        u = torch.stack([torch.cos(2 * pred[..., 2]), torch.sin(2 * pred[..., 2])], -1)
+        v = torch.stack([torch.cos(2 * target[..., 2]), torch.sin(2 * target[..., 2])], -1)
+        weight = (target[..., 3] - target[..., 4]).clamp(min=0)
+        return _reduce(weight * 0.5 * safe_norm(u - v), reduction)
+
+
+OBJECTIVES = {"eq1": characteristic_points_loss, "symmetric": characteristic_points_loss_symmetric}
+
+
+def objective(pred, target, loss: str = "symmetric", aux_radii: float = 0.0,
+              aux_orientation: float = 0.0):
+    """The training loss: eq. (1) (``"eq1"``) or its psi + pi symmetric form (``"symmetric"``),
+    plus ``aux_radii`` x :func:`radii_loss` and ``aux_orientation`` x :func:`orientation_loss`
+    (both in metres, like eq. 1). Returns ``(total, {name: term})``."""
+    if loss not in OBJECTIVES:
+        raise ValueError(f"loss must be one of {tuple(OBJECTIVES)}, got {loss!r}")
+    terms = {loss: OBJECTIVES[loss](pred, target)}
+    if aux_radii:
+        terms["radii"] = radii_loss(pred, target)
+    if aux_orientation:
+        terms["orientation"] = orientation_loss(pred, target)
+    total = terms[loss]
+    if aux_radii:
+        total = total + aux_radii * terms["radii"]
+    if aux_orientation:
+        total = total + aux_orientation * terms["orientation"]
+    return total, terms
+
+
+def ellipse_metrics(pred, target):
+    """Per-scan evaluation metrics ``{loss, loss_symmetric, mse, mae}`` of predictions put in
+    canonical form first (targets are canonical by construction): eq. (1), its symmetric form,
+    and MSE / MAE over the five outputs (psi in radians), as in the paper's Table IV."""
+    with _no_autocast(pred):
+        pred, target = _prepare(pred, target)
+        pred = canonical(pred)
+        return {"loss": characteristic_points_loss(pred, target, reduction="none"),
+                "loss_symmetric": characteristic_points_loss_symmetric(pred, target, reduction="none"),
+                "mse": mse(pred, target, reduction="none"),
+                "mae": mae(pred, target, reduction="none")}

@@ -1,0 +1,49 @@
+# Training of one net (python -m ellipsemap.train model=vgg ...; DVC stage train@<net>).
+# Profiles set the budget and the sizes; everything else is the recipe.
+# Defaults are the best setup found on the laptop budget (issue 3): symmetric eq. (1) loss plus
+# auxiliary radii and orientation losses, Adam with a one-cycle lr over the budget, bf16 on CPU.
+# The paper-faithful recipe is loss=eq1 aux.radii=0 aux.orientation=0 schedule.name=constant
+# lr=1e-4 (with model.head=paper model.init=glorot).
+
+# --- optimisation ---
+batch_size: 128
+lr: 1.0e-3               # Adam; the peak lr of a schedule
+weight_decay: 0.0
+schedule:
+  name: onecycle         # constant | onecycle | cosine, over the budget (time or steps, see learn/schedule.py)
+  warmup: 0.3            # fraction of the budget spent warming up
+  div_start: 25.0        # lr starts at lr / div_start (onecycle, cosine)
+  div_final: 1.0e4       # and ends at lr / div_final
+loss: symmetric          # eq1 (the paper's) | symmetric (eq. 1 up to psi + pi, the detector's ambiguity)
+aux:                     # weights of auxiliary losses added to `loss` (0 = off), both in metres:
+  radii: 1.0             #   mean |r - r*| of rx, ry
+  orientation: 1.0       #   (rx* - ry*) |sin(psi - psi*)|, the doubled-angle (cos 2psi, sin 2psi) error
+precision: bf16-mixed    # Lightning's: 32-true | bf16-mixed (2.5-3x fp32 on CPU) | 16-mixed (GPU)
+
+# --- budget: whichever ends first; max_time in minutes, a number or per net {alexnet: m, vgg: m} ---
+max_epochs: 200
+max_steps: -1            # -1 = no limit
+max_time: null           # null = no limit
+
+# --- data ---
+normalization: global    # global (one scalar min-max, ranges / ~10 m) | per_beam; fitted on the train scans
+n_train: null            # the first n scans of the train split are the training set (null = all)
+epoch_scans: null        # scans per epoch, walking on through the training set (null = all of it)
+n_val: null              # the first n val scans, evaluated every epoch and at the end (null = all)
+n_test: null             # the first n test scans, evaluated at the end (null = all)
+n_eval_train: 100000     # the first n training scans evaluated at the end (train metrics on a subsample)
+eval_batch_size: 1024
+num_workers: 0           # DataLoader worker processes (0 = in the main process; a batch is one gather)
+
+# --- hardware (Lightning's Trainer) ---
+accelerator: auto        # cpu | gpu | auto
+devices: auto            # a count, a list, or auto
+strategy: auto           # auto | ddp | ...
+threads: null            # torch intra-op threads (null = torch's default, one per core)
+
+# --- checkpoints, logs ---
+monitor: val/loss        # best.ckpt minimises this (eq. 1 on val)
+checkpoint_every_steps: null   # also write last.ckpt every n steps (null = after every epoch)
+resume: true             # continue from models/<net>/last.ckpt when it is from the same config
+log_every_steps: 50
+progress_bar: 10          # Lightning's TQDM bar, refreshed every n steps (0 / false = none)

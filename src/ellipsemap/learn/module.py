@@ -1,0 +1,112 @@
+"""The LightningModule: one of the paper's nets behind its input normaliser, Adam, the
+budget-aware lr schedule, the training objective and the paper's metrics.
+
+``self.net`` is ``nn.Sequential(Normalizer(lo, hi), EllipseNet)``: raw ranges in metres (NaN or 0
+for misses) in, ``[tx, ty, psi, rx, ry]`` out, the graph that is exported and shipped.
+Every number comes from the config dicts given to ``__init__`` (saved as hyperparameters, so
+``EllipseModule.load_from_checkpoint(path)`` rebuilds the same module).
+
+Metrics (val, and the final evaluation of train subsample / val / test), on predictions in
+canonical form (``rx >= ry``, psi wrapped to ``[-pi/2, pi/2)``): ``loss`` = eq. (1), the paper's
+number; ``loss_symmetric`` = eq. (1) up to psi + pi; ``mse`` and ``mae`` over the five outputs.
+Training logs the objective and the same eq. (1) / symmetric losses on its own batches.
+"""
+
+from __future__ import annotations
+
+import hydra.utils
+import lightning as L
+import torch
+from torch import nn
+
+from ellipsemap.learn.datamodule import EVAL_SPLITS
+from ellipsemap.learn.loss import ellipse_metrics, objective
+from ellipsemap.learn.models import EllipseNet, count_parameters, with_normalizer
+from ellipsemap.learn.schedule import budget_progress, lr_factor
+
+METRICS = ("loss", "loss_symmetric", "mse", "mae")
+
+
+def build_net(model: dict) -> EllipseNet:
+    """The net of a ``model`` config (``conf/model/*.yaml``) through ``hydra.utils.instantiate``."""
+    return hydra.utils.instantiate(dict(model), _convert_="all")
+
+
+class EllipseModule(L.LightningModule):
+    """See the module docstring. ``model``, ``train``: the ``cfg.model`` and ``cfg.train`` dicts;
+    ``normalization``: the fitted dict of :mod:`ellipsemap.learn.normalization`;
+    ``fingerprint``: the run's identity (resume only continues a run with the same one)."""
+
+    def __init__(self, model: dict, train: dict, normalization: dict, fingerprint: str = ""):
+        super().__init__()
+        self.save_hyperparameters()
+        self.net = with_normalizer(build_net(model), normalization["lo"], normalization["hi"])
+        self.loss_name = train["loss"]
+        self.aux_radii = float(train["aux"]["radii"])
+        self.aux_orientation = float(train["aux"]["orientation"])
+
+    @property
+    def ellipse_net(self) -> EllipseNet:
+        return self.net[1]
+
+    @property
+    def n_params(self) -> int:
+        return count_parameters(self.net)
+
+    def forward(self, ranges):
+        return self.net(ranges)
+
+    # --- training -----------------------------------------------------------------------------
+    def training_step(self, batch, batch_idx):
+        x, y = batch
+        pred = self.net(x)
+        total, terms = objective(pred, y, self.loss_name, self.aux_radii, self.aux_orientation)
+        with torch.no_grad():
+            m = ellipse_metrics(pred.detach(), y)
+        logged = {"train/objective": total.detach(), "train/loss": m["loss"].mean(),
+                  "train/loss_symmetric": m["loss_symmetric"].mean()}
+        logged.update({f"train/{k}": v.detach() for k, v in terms.items()})
+        self.log_dict(logged, on_step=True, on_epoch=True, batch_size=len(x))
+        self.log("lr", self.optimizers().param_groups[0]["lr"], on_step=True, on_epoch=False,
+                 batch_size=len(x))
+        self.log("loss", m["loss"].mean(), on_step=True, on_epoch=False, prog_bar=True,
+                 logger=False, batch_size=len(x))
+        return {"loss": total, "metrics": {k.split("/", 1)[1]: v for k, v in logged.items()},
+                "n": len(x)}
+
+    def configure_optimizers(self):
+        t = self.hparams.train
+        opt = torch.optim.Adam(self.net.parameters(), lr=float(t["lr"]),
+                               weight_decay=float(t["weight_decay"]))
+        s = t["schedule"]
+        factor = lambda _: lr_factor(budget_progress(self.trainer), s["name"], s["warmup"],  # noqa: E731
+                                     s["div_start"], s["div_final"])
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, factor)
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+
+    # --- evaluation ---------------------------------------------------------------------------
+    def _evaluate(self, batch, prefix, with_objective=False):
+        x, y = batch
+        pred = self.net(x)
+        metrics = {f"{prefix}/{k}": v.mean() for k, v in ellipse_metrics(pred, y).items()}
+        if with_objective:
+            metrics[f"{prefix}/objective"], _ = objective(pred, y, self.loss_name, self.aux_radii,
+                                                          self.aux_orientation)
+        self.log_dict(metrics, on_step=False, on_epoch=True, batch_size=len(x), sync_dist=True,
+                      add_dataloader_idx=False)
+        return metrics
+
+    def validation_step(self, batch, batch_idx):
+        metrics = self._evaluate(batch, "val", with_objective=True)
+        self.log("val_loss", metrics["val/loss"], on_step=False, on_epoch=True, prog_bar=True,
+                 logger=False, batch_size=len(batch[0]), sync_dist=True)
+
+    def test_step(self, batch, batch_idx, dataloader_idx=0):
+        """The final evaluation: dataloader ``i`` is split ``EVAL_SPLITS[i]``."""
+        self._evaluate(batch, f"final/{EVAL_SPLITS[dataloader_idx]}")
+
+
+def load_detector(checkpoint, map_location="cpu") -> nn.Sequential:
+    """``nn.Sequential(Normalizer, EllipseNet)`` of a training checkpoint, in eval mode."""
+    module = EllipseModule.load_from_checkpoint(checkpoint, map_location=map_location)
+    return module.net.eval()
