@@ -124,6 +124,7 @@ export:
   parity_tol: 1.0e-05
   n_check: 2000
   int8: true
+  n_calibration: 512
 evaluate:
   classical:
   - least_squares

@@ -64,3 +64,25 @@ def test_dvc_repro_and_exp_run_drive_the_generate_stage(repo_copy):
     assert "up to date" in status.stdout, status.stdout
     params.write_text(params.read_text().replace("noise_sd: 0.01", "noise_sd: 0.02"))
     assert "changed" in sh("dvc", "status", "generate", cwd=repo_copy).stdout
+
+
+def test_the_whole_smoke_pipeline_runs_every_stage(repo_copy):
+    """`dvc repro` on the smoke profile: generate, train both nets, export, evaluate, sitl."""
+    sh("ellipsemap", "params", "profile=smoke", cwd=repo_copy)
+    out = sh("dvc", "repro", cwd=repo_copy).stdout
+    for name in ("generate", "train@alexnet", "train@vgg", "export", "evaluate", "sitl"):
+        assert f"Running stage '{name}'" in out, name
+    train = json.loads((repo_copy / "metrics/train_vgg.json").read_text())
+    assert train["params"] == 1_846_505 and set(train) >= {"train", "val", "test"}
+    assert json.loads((repo_copy / "metrics/train_alexnet.json").read_text())["params"] == 1_814_105
+    card = json.loads((repo_copy / "exports/vgg.json").read_text())
+    assert card["parity"]["max_abs_diff"] <= 1e-5 and card["sensor"]["n_beams"] == 1081
+    detectors = json.loads((repo_copy / "metrics/detectors.json").read_text())
+    for name in ("least_squares", "ransac", "direct", "sensor_aware", "alexnet", "vgg"):
+        assert {"train", "val", "test", "ms_per_scan"} <= set(detectors[name]), name
+        assert detectors[name]["test"]["loss"] > 0
+    sitl = json.loads((repo_copy / "metrics/sitl.json").read_text())
+    assert "table6/psi=45" in sitl["tables"]["vgg"]["table6"]
+    assert (repo_copy / "reports/sitl.md").exists() and (repo_copy / "reports/detectors.md").exists()
+    assert list((repo_copy / "reports/figures/sitl").glob("*.gif"))
+    assert "Running stage" not in sh("dvc", "repro", cwd=repo_copy).stdout     # all up to date

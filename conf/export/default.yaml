@@ -3,4 +3,5 @@ nets: [alexnet, vgg]
 opset: 17
 parity_tol: 1.0e-5   # max abs difference, ONNX Runtime vs a float64 torch run, on n_check test scans
 n_check: 2000        # test scans for the parity check, the accuracy check and the latency
-int8: true           # also write exports/<net>.int8.onnx (dynamic quantisation) and measure its cost
+int8: true           # also write exports/<net>.int8.onnx (static int8, QDQ) and measure its cost
+n_calibration: 512   # validation scans that calibrate the int8 activations

@@ -79,8 +79,10 @@ def main(cfg):
 
     results = evaluation.to_json(scored, sizes)
     results["_meta"] = {"dataset_checksum": card["checksum"], "machine": machine(),
-                        "scoring": "eq. (1) on canonical predictions; mse/mae over [tx, ty, psi, rx, ry] "
-                                   "with psi modulo pi; no-fits scored with the centroid fallback",
+                        "scoring": "eq. (1) on canonical predictions; mse/mae over [tx, ty, psi, rx, ry] of "
+                                   "canonical forms (raw differences, as the paper and the train stage); "
+                                   "*_wrapped with the psi error modulo pi; no-fits scored with the "
+                                   "centroid fallback",
                         "ms_per_scan": "median latency of one call on one segment (batch 1)"}
     metrics_dir = Path(cfg.paths.metrics)
     metrics_dir.mkdir(parents=True, exist_ok=True)

@@ -88,14 +88,14 @@ def to_json(scored: list[Scored], sizes: dict) -> dict:
 def markdown_table(results: dict, machine: str) -> str:
     lines = ["# Detectors side by side (test split)", "",
              f"eq. (1) loss in metres on canonical predictions; MSE / MAE over the five outputs "
-             f"(psi modulo pi). Timing on {machine}.", "",
+             f"(raw, as the paper; psi modulo pi in brackets). Timing on {machine}.", "",
              "| detector | loss | loss (sym.) | MSE | MAE | no fit | ms / scan | ms / 10 segments | paper loss | scans |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in results.items():
         t = r["test"]
         paper = PAPER.get(name, {}).get("loss")
-        lines.append(f"| {name} | {t['loss']:.5f} | {t['loss_symmetric']:.5f} | {t['mse']:.5f} | "
-                     f"{t['mae']:.5f} | {t['no_fit']:.1%} | {r['ms_per_scan']:.2f} | "
+        lines.append(f"| {name} | {t['loss']:.5f} | {t['loss_symmetric']:.5f} | {t['mse']:.5f} ({t['mse_wrapped']:.5f}) | "
+                     f"{t['mae']:.5f} ({t['mae_wrapped']:.5f}) | {t['no_fit']:.1%} | {r['ms_per_scan']:.2f} | "
                      f"{r['ms_per_10_segments']:.2f} | {paper if paper is not None else '-'} | "
                      f"{r['scans_evaluated']['test']} |")
     lines += ["", "Paper, Table V (test loss): Least Squares 0.34349, RANSAC 0.37044, VGG 0.01408; "
@@ -120,7 +120,7 @@ def figure_examples(path, scored: list[Scored], segments, geometry, n=6):
     dist = np.hypot(target[:, 0], target[:, 1])
     pick = np.argsort(dist)[np.linspace(0, len(dist) - 1, n).astype(int)]
     fig, axes = plt.subplots(2, (n + 1) // 2, figsize=(4 * ((n + 1) // 2), 8))
-    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colours = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:cyan", "tab:olive", "tab:pink"]
     for ax, i in zip(axes.flat, pick):
         pts = geometry.to_points(segments[i])
         ax.plot(pts[:, 0], pts[:, 1], ".", color="k", ms=4, label="scan")

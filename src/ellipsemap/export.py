@@ -1,14 +1,16 @@
 """DVC stage `export`: both trained nets to ONNX (normalisation inside), with their cards.
 
 Parity is checked on real test scans: ONNX Runtime against a float64 torch run of the same
-model, max abs difference <= `export.parity_tol`. Optionally an int8 model (dynamic
-quantisation) beside it, its accuracy cost and latency measured and written into the card.
+model, max abs difference <= `export.parity_tol`. Optionally an int8 model (static
+quantisation, calibrated on validation scans) beside it, its accuracy cost and latency measured and
+written into the card.
 
     python -m ellipsemap.export profile=smoke export.nets=[vgg]
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import time
@@ -31,12 +33,32 @@ def _latency(session_run, x, repeats=50) -> float:
     return 1e3 * float(np.median(t))
 
 
-def quantize_int8(src: Path, dst: Path) -> None:
-    from onnxruntime.quantization import QuantType, quantize_dynamic
+def quantize_int8(src: Path, dst: Path, calibration: np.ndarray, batch: int = 64) -> None:
+    """Static int8 quantisation (QDQ, per-channel int8 weights, uint8 activations) calibrated on
+    ``calibration`` scans: the integer kernels of ONNX Runtime on x86 (VNNI)."""
+    from onnxruntime.quantization import (CalibrationDataReader, QuantFormat, QuantType,
+                                          quant_pre_process, quantize_static)
 
+    class Reader(CalibrationDataReader):
+        def __init__(self):
+            self.batches = iter([calibration[i:i + batch].astype(np.float32)
+                                 for i in range(0, len(calibration), batch)])
+
+        def get_next(self):
+            x = next(self.batches, None)
+            return None if x is None else {"ranges": x}
+
+    pre = dst.with_name(f".{dst.name}.pre")
     tmp = dst.with_name(f".{dst.name}.tmp")
-    quantize_dynamic(str(src), str(tmp), weight_type=QuantType.QInt8)
-    tmp.replace(dst)
+    try:
+        quant_pre_process(str(src), str(pre), skip_symbolic_shape=True)
+        quantize_static(str(pre), str(tmp), Reader(), quant_format=QuantFormat.QDQ, per_channel=True,
+                        op_types_to_quantize=["Conv", "Gemm", "MatMul"],
+                        activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8)
+        tmp.replace(dst)
+    finally:
+        pre.unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
 
 
 @stage
@@ -54,6 +76,8 @@ def main(cfg):
     card_data = read_card(cfg.paths.data)
     test = SparseSplit.open(cfg.paths.data, "test", limit=int(e.n_check))
     scans, targets = test.gather(np.arange(len(test)), fill=np.nan)
+    val = SparseSplit.open(cfg.paths.data, "val", limit=int(e.n_calibration))
+    calibration = val.gather(np.arange(len(val)), fill=np.nan)[0]     # int8 calibration: not the test scans
     out_dir = Path(cfg.paths.exports)
     out_dir.mkdir(parents=True, exist_ok=True)
     for net in e.nets:
@@ -79,6 +103,7 @@ def main(cfg):
             path.unlink()
             raise RuntimeError(f"ONNX parity failed for {net}: max abs difference {diff:.3g} > {e.parity_tol}")
         card["parity"] = {"max_abs_diff": diff, "reference": "float64 torch", "scans": len(scans)}
+        card["precision"] = "float32"
         sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
         run = lambda x, s=sess: s.run(None, {"ranges": x})[0]  # noqa: E731
         x32 = scans.astype(np.float32)
@@ -87,12 +112,17 @@ def main(cfg):
         card["latency_ms"] = {"batch_1": _latency(run, x32[:1]), "batch_10": _latency(run, x32[:10])}
         if e.int8:
             qpath = out_dir / f"{net}.int8.onnx"
-            quantize_int8(path, qpath)
+            quantize_int8(path, qpath, calibration)
             qsess = ort.InferenceSession(str(qpath), providers=["CPUExecutionProvider"])
             qrun = lambda x, s=qsess: s.run(None, {"ranges": x})[0]  # noqa: E731
             q = detection_metrics.summarize(qrun(x32), targets)
             card["int8"] = {"file": qpath.name, "check": q, "loss_cost": q["loss"] - card["check"]["loss"],
                             "latency_ms": {"batch_1": _latency(qrun, x32[:1]), "batch_10": _latency(qrun, x32[:10])}}
+            qcard = {**card, "precision": "int8 (static QDQ, calibrated on validation scans)",
+                     "sha256": hashlib.sha256(qpath.read_bytes()).hexdigest(), "check": q,
+                     "latency_ms": card["int8"]["latency_ms"], "fp32_model": path.name}
+            qcard.pop("int8"), qcard.pop("parity")
+            atomic_write_json(qpath.with_suffix(".json"), qcard)
         atomic_write_json(path.with_suffix(".json"), card)
         log.info("%s: %s (parity %.2g, test-subsample loss %.4f m, %.2f ms for 10 segments)", net, path, diff,
                  card["check"]["loss"], card["latency_ms"]["batch_10"])

@@ -2,9 +2,11 @@
 
 - ``loss``: eq. (1) on the prediction in canonical form (mean distance of the 4 points, m);
 - ``loss_symmetric``: eq. (1) up to psi + pi (the map resolves that ambiguity);
-- ``mse``, ``mae``: over the five outputs ``[tx, ty, psi, rx, ry]`` (m and rad), both in
-  canonical form, with the psi error taken modulo pi (an ellipse turned by pi is the same
-  ellipse; a raw difference would count 3.14 rad for a psi of -pi/2 + eps against pi/2 - eps).
+- ``mse``, ``mae``: over the five outputs ``[tx, ty, psi, rx, ry]`` (m and rad) of prediction
+  and target in canonical form, the raw differences (the paper's, and the training stage's);
+- ``mse_wrapped``, ``mae_wrapped``: the same with the psi error taken modulo pi (an ellipse
+  turned by pi is the same ellipse; the raw difference counts ~3.1 rad for psi = -pi/2 + eps
+  against pi/2 - eps).
 """
 
 from __future__ import annotations
@@ -14,11 +16,11 @@ import numpy as np
 from ellipsemap.geometry import PSI, canonical, points_loss, points_loss_symmetric, wrap_half
 
 
-def parameter_errors(pred, target) -> np.ndarray:
-    """``(N, 5)`` signed errors of canonical predictions, psi modulo pi."""
-    p, t = canonical(pred), canonical(target)
-    err = p - t
-    err[:, PSI] = wrap_half(err[:, PSI])
+def parameter_errors(pred, target, psi_modulo_pi: bool = True) -> np.ndarray:
+    """``(N, 5)`` signed errors of canonical predictions (psi modulo pi unless told otherwise)."""
+    err = canonical(pred) - canonical(target)
+    if psi_modulo_pi:
+        err[:, PSI] = wrap_half(err[:, PSI])
     return err
 
 
@@ -29,8 +31,10 @@ def per_scan(pred, target) -> dict:
 
 
 def summarize(pred, target) -> dict:
-    """``{"loss", "loss_symmetric", "mse", "mae", "n"}`` over the scans."""
+    """``{"loss", "loss_symmetric", "mse", "mae", "mse_wrapped", "mae_wrapped", "n"}`` over the scans."""
     s = per_scan(pred, target)
-    err = s["abs_error"]
+    raw, wrapped = np.abs(parameter_errors(pred, target, psi_modulo_pi=False)), s["abs_error"]
     return {"loss": float(s["loss"].mean()), "loss_symmetric": float(s["loss_symmetric"].mean()),
-            "mse": float((err ** 2).mean()), "mae": float(err.mean()), "n": int(len(err))}
+            "mse": float((raw ** 2).mean()), "mae": float(raw.mean()),
+            "mse_wrapped": float((wrapped ** 2).mean()), "mae_wrapped": float(wrapped.mean()),
+            "n": int(len(raw))}
