@@ -140,6 +140,20 @@ stages:
           cache: false
       - reports/figures/sitl:
           cache: false
+  package:
+    cmd: python -m ellipsemap.package -cd . -cn params
+    deps:
+      - src/ellipsemap
+      - pyproject.toml
+      - README.md
+      - deploy
+      - conf/runtime
+      - exports
+    params:
+      - package
+      - paths.exports
+    outs:
+      - dist
 
 # Fig. 5 of the paper: both nets' train and val eq. (1) loss per epoch on one chart
 # (`dvc plots show`); each train stage also draws its own reports/figures/loss_curves_<net>.png.

@@ -176,4 +176,11 @@ sitl:
     seconds: 20.0
     every: 2
     fps: 10
+package:
+  nets:
+  - vgg
+  default_net: null
+  runtime_config: null
+  deploy: null
+  out: dist
 profile_name: laptop

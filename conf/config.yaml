@@ -15,6 +15,7 @@ defaults:
   - evaluate: default
   - sim: default
   - sitl: default
+  - package: default
   - profile: laptop
   - override hydra/job_logging: stdout
 

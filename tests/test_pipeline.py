@@ -70,7 +70,7 @@ def test_the_whole_smoke_pipeline_runs_every_stage(repo_copy):
     """`dvc repro` on the smoke profile: generate, train both nets, export, evaluate, sitl."""
     sh("ellipsemap", "params", "profile=smoke", cwd=repo_copy)
     out = sh("dvc", "repro", cwd=repo_copy).stdout
-    for name in ("generate", "train@alexnet", "train@vgg", "export", "evaluate", "sitl"):
+    for name in ("generate", "train@alexnet", "train@vgg", "export", "evaluate", "sitl", "package"):
         assert f"Running stage '{name}'" in out, name
     train = json.loads((repo_copy / "metrics/train_vgg.json").read_text())
     assert train["params"] == 1_846_505 and set(train) >= {"train", "val", "test"}
@@ -85,4 +85,6 @@ def test_the_whole_smoke_pipeline_runs_every_stage(repo_copy):
     assert "table6/psi=45" in sitl["tables"]["vgg"]["table6"]
     assert (repo_copy / "reports/sitl.md").exists() and (repo_copy / "reports/detectors.md").exists()
     assert list((repo_copy / "reports/figures/sitl").glob("*.gif"))
+    manifest = json.loads((repo_copy / "dist/MANIFEST.json").read_text())
+    assert any(name.endswith(".whl") for name in json.dumps(manifest).split('"'))
     assert "Running stage" not in sh("dvc", "repro", cwd=repo_copy).stdout     # all up to date

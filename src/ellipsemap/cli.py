@@ -15,6 +15,7 @@ STAGES = {
     "export": ("ellipsemap.export", "export both trained nets to ONNX with their model cards"),
     "evaluate": ("ellipsemap.evaluate", "every detector on the same scans: Table V, figures"),
     "sitl": ("ellipsemap.sitl", "simulation in the loop: Tables VI-IX, multi-object scenes"),
+    "package": ("ellipsemap.package", "the deployable runtime bundle in dist/ (wheel, models, config, manifest)"),
 }
 
 
@@ -56,6 +57,8 @@ def _card(args) -> int:
 TOOLS = {
     "replay": ("ellipsemap.runtime.replay.cli", "replay_main",
                "run the runtime over a ROS 1/2 bag or a CARMEN log; map as JSON lines and MarkerArray bag"),
+    "bench": ("ellipsemap.bench", "bench_main",
+              "end-to-end runtime benchmark (front end, detector, EKF) on simulated scans"),
 }
 
 
