@@ -97,3 +97,10 @@ def test_runtime_detector_runs_where_torch_cannot_be_imported(exported):
     """)
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0 and "ok" in proc.stdout, proc.stderr
+
+
+def test_a_large_batch_is_split_and_gives_the_same_answer(exported):
+    det = Detector.from_onnx(exported[3], max_batch=7)
+    x = scans(20)
+    whole = Detector.from_onnx(exported[3]).detect(x)
+    assert np.allclose(det.detect(x), whole, atol=1e-5)

@@ -3,3 +3,4 @@ threads: 2              # intra-op threads (0 = ONNX Runtime's default)
 providers: [CPUExecutionProvider]   # in order of preference, e.g. [CUDAExecutionProvider, CPUExecutionProvider]
 optimization: all       # graph optimisation: disable | basic | extended | all
 min_radius: 0.001       # m: a detected radius is never below this (the ReLU head can give 0)
+max_batch: 256         # segments per ONNX Runtime call; a larger batch is split (bounded memory)

@@ -26,9 +26,10 @@ def card_path_for(onnx_path) -> Path:
 
 
 class Detector:
-    def __init__(self, session, card: dict, path: Path, min_radius: float = 1e-3):
+    def __init__(self, session, card: dict, path: Path, min_radius: float = 1e-3, max_batch: int = 256):
         self.session, self.card, self.path = session, card, path
         self.min_radius = float(min_radius)
+        self.max_batch = int(max_batch)
         self.geometry = LidarGeometry(**card["sensor"])
         self.input_name = session.get_inputs()[0].name
         self.output_name = session.get_outputs()[0].name
@@ -36,13 +37,14 @@ class Detector:
     @classmethod
     def from_onnx(cls, path, card: dict | None = None, threads: int | None = None,
                   providers=None, optimization: str = "all", verify: bool = True,
-                  min_radius: float = 1e-3) -> "Detector":
+                  min_radius: float = 1e-3, max_batch: int = 256) -> "Detector":
         """Load ``path`` (``<net>.onnx``) with its model card ``<net>.json`` beside it.
 
         ``threads``: intra-op threads (None: ONNX Runtime's default); ``providers``: execution
         providers in order of preference (default: CPU); ``optimization``: graph optimisation
         level (``disable``, ``basic``, ``extended``, ``all``); ``verify``: check the file's sha256
-        against the card; ``min_radius``: the floor of a detected radius (m).
+        against the card; ``min_radius``: the floor of a detected radius (m); ``max_batch``:
+        segments per ONNX Runtime call (a larger batch is split: memory stays bounded).
         """
         import onnxruntime as ort
 
@@ -76,7 +78,7 @@ class Detector:
         if missing:
             raise ValueError(f"execution provider(s) {missing} not available here; available: {available}")
         session = ort.InferenceSession(os.fspath(path), sess_options=opts, providers=wanted)
-        return cls(session, card, path, min_radius)
+        return cls(session, card, path, min_radius, max_batch)
 
     def check_geometry(self, geometry: LidarGeometry) -> None:
         if not geometry.same_as(self.geometry):
@@ -94,7 +96,10 @@ class Detector:
                 f"(N, {self.geometry.n_beams}) scans of {self.geometry.describe()}")
         if len(x) == 0:
             return np.zeros((0, 5), np.float32)
-        return self.session.run([self.output_name], {self.input_name: x})[0]
+        run = lambda chunk: self.session.run([self.output_name], {self.input_name: chunk})[0]  # noqa: E731
+        if len(x) <= self.max_batch:
+            return run(x)
+        return np.concatenate([run(x[i:i + self.max_batch]) for i in range(0, len(x), self.max_batch)])
 
     def detect(self, segments) -> np.ndarray:
         """``(N, 5)`` ellipses ``[tx, ty, psi, rx, ry]`` in the sensor frame, canonical form."""

@@ -27,7 +27,7 @@ from ellipsemap.sensor import LidarGeometry
 
 log = logging.getLogger("ellipsemap.runtime")
 
-DETECTOR_KEYS = {"threads", "providers", "optimization", "min_radius"}
+DETECTOR_KEYS = {"threads", "providers", "optimization", "min_radius", "max_batch"}
 INPUT_KEYS = {"geometry_mismatch", "calibration", "pose_max_age"}
 
 
@@ -146,7 +146,8 @@ class SituationAwareness:
         d = config["detector"]
         detector = Detector.from_onnx(onnx_path, threads=int(d.get("threads", 0)) or None,
                                       providers=d.get("providers"), optimization=d.get("optimization", "all"),
-                                      min_radius=float(d.get("min_radius", 1e-3)))
+                                      min_radius=float(d.get("min_radius", 1e-3)),
+                                      max_batch=int(d.get("max_batch", 256)))
         return cls(detector, detector.geometry, config)
 
     @classmethod
