@@ -218,18 +218,19 @@ def main(argv=None) -> int:
         sim = Simulation(scenario, seed=args.seed)
         print(f"soak: {n_total:,} scans ({args.minutes:g} simulated min at {args.rate:g} Hz) of {scenario.name} "
               f"({len(names)} objects), {detector}, sample every {args.sample_every} scans", flush=True)
-        samples, window, sizes, spent = [], [], [], 0.0
+        samples, window, sizes, spent, spent_cpu = [], [], [], 0.0, 0.0
         max_size = 0
         rss0 = rss_mb()
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         next_print = args.print_every
-        clock = time.perf_counter
+        clock, cpu = time.perf_counter, time.process_time
         for k, frame in enumerate(sim.frames(duration, args.rate), start=1):
-            t0 = clock()
+            t0, c0 = clock(), cpu()
             sa.process(frame.stamp, frame.ranges, frame.robot_pose)
             elements = sa.map(frame.stamp)
             dt = clock() - t0
             spent += dt
+            spent_cpu += cpu() - c0
             window.append(dt)
             tracker.update(frame, elements)
             max_size = max(max_size, len(elements))
@@ -241,7 +242,8 @@ def main(argv=None) -> int:
                      "map_max": max(n for n, _ in sizes), "map_mean": float(np.mean([n for n, _ in sizes])),
                      "confirmed_mean": float(np.mean([c for _, c in sizes])),
                      "id_changes": tracker.total_changes, "id_switches": tracker.total_switches, "ms_per_scan": 1e3 * float(np.mean(window)),
-                     "ms_p95": 1e3 * float(np.percentile(window, 95))}
+                     "ms_p50": 1e3 * float(np.median(window)), "ms_p95": 1e3 * float(np.percentile(window, 95)),
+                     "cpu_s": cpu() - start_cpu}
                 samples.append(s)
                 window, sizes = [], []
                 if s["sim_min"] >= next_print - 1e-9 or k == n_total:
@@ -250,7 +252,7 @@ def main(argv=None) -> int:
                           f"({k / args.rate / wall:5.1f}x real time) | rss {s['rss_mb']:7.1f} MB | map {s['map_size']:2d} "
                           f"({s['confirmed']} confirmed, max {max_size}) | id changes {s['id_changes']} "
                           f"({s['id_switches']} switches)", flush=True)
-        wall = time.perf_counter() - start
+        wall, cpu_total = time.perf_counter() - start, time.process_time() - start_cpu
 
     stats = sa.stats()
     after = [s for s in samples if s["sim_min"] >= warmup_min] or samples
@@ -258,13 +260,20 @@ def main(argv=None) -> int:
     rss = np.array([s["rss_mb"] for s in after])
     tmin = np.array([s["sim_min"] for s in after])
     slope = float(np.polyfit(tmin / 60.0, rss, 1)[0]) if len(after) >= 3 and np.ptp(tmin) > 0 else 0.0
-    growth = float(rss[-1] - base)
+    # the sawtooth of the simulator's batches rides on top: compare the peaks of the first and
+    # the last tenth of the run after the warm-up
+    tenth = max(1, len(rss) // 10)
+    growth = float(rss[-tenth:].max() - rss[:tenth].max())
     per_object = tracker.summary(names)
     result = {
         "scenario": scenario.name, "objects": len(names), "detector": detector,
         "sim_minutes": args.minutes, "rate_hz": args.rate, "scans": samples[-1]["scan"],
         "wall_s": wall, "scans_per_s": samples[-1]["scan"] / wall, "real_time_factor": duration / wall,
         "ms_per_scan": 1e3 * spent / max(1, samples[-1]["scan"]),
+        "ms_per_scan_median": float(np.median([s["ms_p50"] for s in samples])),
+        # CPU time: what the run cost even if the process was descheduled or stopped meanwhile
+        "cpu_s": cpu_total, "scans_per_cpu_s": samples[-1]["scan"] / cpu_total,
+        "runtime_cpu_ms_per_scan": 1e3 * spent_cpu / max(1, samples[-1]["scan"]),
         "machine": f"{os.cpu_count()} CPUs, {sys.platform}",
         "memory": {"rss_start_mb": rss0, "warmup_min": warmup_min, "rss_after_warmup_mb": base,
                    "rss_end_mb": float(rss[-1]), "rss_max_mb": float(max(s["rss_mb"] for s in samples)),
@@ -291,7 +300,13 @@ def main(argv=None) -> int:
     figure(Path(args.figure), samples, result)
     m = result["memory"]
     print(f"soak: {result['scans']:,} scans in {wall:.0f} s ({result['scans_per_s']:.0f} scans/s, "
-          f"{result['real_time_factor']:.1f}x real time, {result['ms_per_scan']:.2f} ms/scan in the runtime)")
+          f"{result['real_time_factor']:.1f}x real time, {result['ms_per_scan']:.2f} ms/scan in the runtime, "
+          f"median {result['ms_per_scan_median']:.2f})")
+    print(f"  cpu: {cpu_total:.0f} s ({result['scans_per_cpu_s']:.0f} scans per CPU second, "
+          f"{result['runtime_cpu_ms_per_scan']:.2f} CPU ms/scan in the runtime)")
+    if wall > 1.5 * cpu_total:
+        print(f"  notice: wall time {wall:.0f} s is {wall / cpu_total:.1f}x the CPU time: the process waited "
+              "(a busy machine, or stopped); the wall-clock rates understate the runtime")
     print(f"  memory: {m['rss_start_mb']:.1f} MB at the start, {m['rss_after_warmup_mb']:.1f} after "
           f"{warmup_min:g} min, {m['rss_end_mb']:.1f} at the end (max {m['rss_max_mb']:.1f}): "
           f"{growth:+.1f} MB, {slope:+.2f} MB/h")

@@ -95,6 +95,7 @@ def test_launch_file_starts_the_node_from_the_install(monkeypatch):
     import importlib.util
 
     _fake_launch(monkeypatch)
+    monkeypatch.setattr(sys, "dont_write_bytecode", True)   # no __pycache__ in deploy/
     spec = importlib.util.spec_from_file_location("ellipsemap_launch", DEPLOY / "ellipsemap.launch.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
