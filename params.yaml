@@ -35,6 +35,7 @@ model:
   n_beams: 1081
   head: log_radii
   init: kaiming
+  psi_frame: world
 train:
   batch_size: 128
   lr: 0.001
@@ -55,6 +56,7 @@ train:
     alexnet: 17.5
     vgg: 22.5
   normalization: global
+  miss: zero
   n_train: null
   epoch_scans: 50000
   n_val: 5000
@@ -110,6 +112,12 @@ detectors:
     - 0.9
     n_starts: 4
     direct_start: true
+    refine_scales:
+    - 1.05
+    - 1.1
+    - 1.2
+    - 1.35
+    - 1.5
     max_iterations: 15
     lm_lambda0: 0.001
     fd_step: 1.0e-07
@@ -178,6 +186,7 @@ sitl:
     fps: 10
 package:
   nets:
+  - vgg.int8
   - vgg
   default_net: null
   runtime_config: null

@@ -15,7 +15,7 @@ fi
 # shellcheck disable=SC1090
 source "$ROS_SETUP"
 
-MODEL="${ELLIPSEMAP_MODEL:-$PREFIX/models/vgg.onnx}"
+MODEL="${ELLIPSEMAP_MODEL:-@MODEL@}"   # install.sh: the bundle's default model
 CONFIG_DIR="${ELLIPSEMAP_CONFIG_DIR:-$PREFIX/config/runtime}"
 export ELLIPSEMAP_CONF="${ELLIPSEMAP_CONF:-$PREFIX/config}"
 args=(--ros-args -r "__node:=${ELLIPSEMAP_NODE_NAME:-ellipsemap}")

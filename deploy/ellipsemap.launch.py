@@ -35,7 +35,7 @@ def default_prefix() -> str:
 # (name, default, description); an empty value is not passed (the node's own default holds)
 ARGUMENTS = [
     ("prefix", default_prefix(), "the install (its venv, models and config)"),
-    ("model", "", "ONNX model (default: <prefix>/models/vgg.onnx)"),
+    ("model", "", "ONNX model (default: the bundle's, default_model in <prefix>/MANIFEST.json)"),
     ("classical", "", "a classical fit instead of the CNN, e.g. sensor_aware"),
     ("config_dir", "", "runtime config directory (default: <prefix>/config/runtime)"),
     ("scan_topic", "/scan", "sensor_msgs/LaserScan input"),
@@ -53,12 +53,23 @@ NODE_PARAMETERS = ("model", "classical", "config_dir", "scan_topic", "pose_type"
                    "markers_topic", "json_topic")
 
 
+def default_model(prefix: str) -> str:
+    """The bundle's default model (MANIFEST.json written by install.sh), else models/vgg.onnx."""
+    import json
+    from pathlib import Path
+
+    try:
+        return json.loads((Path(prefix) / "MANIFEST.json").read_text())["default_model"]
+    except (OSError, ValueError, KeyError):
+        return "models/vgg.onnx"
+
+
 def node_command(values: dict) -> list:
     """The command line of the node for the launch arguments ``values`` (strings)."""
     prefix = values["prefix"]
     v = dict(values)
     if not v.get("classical") and not v.get("model"):
-        v["model"] = f"{prefix}/models/vgg.onnx"
+        v["model"] = f"{prefix}/{default_model(prefix)}"
     v["config_dir"] = v.get("config_dir") or f"{prefix}/config/runtime"
     cmd = [f"{prefix}/venv/bin/python", "-m", "ellipsemap.runtime.ros", "--ros-args",
            "-r", f"__node:={v['node_name']}"]

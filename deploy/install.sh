@@ -107,7 +107,8 @@ if [[ -d "$PREFIX/config/runtime" ]] && ! diff -rq "$HERE/config/runtime" "$PREF
 fi
 replace_dir "$HERE/config/runtime" "$PREFIX/config/runtime"
 mkdir -p "$PREFIX/bin" "$PREFIX/share/ellipsemap"
-sed "s|@PREFIX@|$PREFIX|g" "$HERE/deploy/ellipsemap-node.sh" > "$PREFIX/bin/ellipsemap-node"
+sed -e "s|@PREFIX@|$PREFIX|g" -e "s|@MODEL@|$PREFIX/$DEFAULT_MODEL|g" "$HERE/deploy/ellipsemap-node.sh" \
+  > "$PREFIX/bin/ellipsemap-node"
 chmod 755 "$PREFIX/bin/ellipsemap-node"
 # `ellipsemap` with the installed runtime config as its default (ELLIPSEMAP_CONF=<prefix>/config)
 printf '#!/bin/sh\n: "${ELLIPSEMAP_CONF:=%s/config}"\nexport ELLIPSEMAP_CONF\nexec "%s/venv/bin/ellipsemap" "$@"\n' \

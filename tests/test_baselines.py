@@ -216,3 +216,42 @@ def test_other_sensor_geometry(name):
     est = det.fit(scan, geometry)
     assert points_loss(est, truth) < (5e-3 if name == "sensor_aware" else 1e-4)
     np.testing.assert_array_equal(det.detect(scan[None], geometry)[0], det.fit_batch(scan[None], geometry)[0])
+
+
+def test_detection_sigma_recovers_the_noise_and_ignores_gross_errors():
+    from ellipsemap.metrics import detection_sigma
+
+    rng = np.random.default_rng(3)
+    n = 20000
+    target = np.stack([rng.uniform(1, 5, n), rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n),
+                       rng.uniform(0.3, 0.5, n), rng.uniform(0.05, 0.2, n)], 1)
+    sd = np.array([0.04, 0.02, 0.1, 0.01, 0.015])
+    pred = target + rng.normal(0, 1, (n, 5)) * sd
+    gross = rng.random(n) < 0.03                     # 3 % gross errors: 2 m off
+    pred[gross, 0] += 2.0
+    np.testing.assert_allclose(detection_sigma(pred, target), sd, rtol=0.05)
+
+
+def test_valley_restarts_remove_the_near_and_small_bias_of_the_sensor_aware_fit():
+    """The paper's baseline object (rx 0.35, ry 0.175, psi 45 deg) 3 m ahead, 1 cm range noise:
+    without the restarts the fit sits centimetres too near and too small (the size / depth
+    valley); with them the mean radial error and the rx error are below 1.5 cm."""
+    G = LidarGeometry()
+    rng = np.random.default_rng(11)
+    truth = np.array([[2.2, 0.9, np.pi / 4, 0.35, 0.175], [3.0, -0.4, np.pi / 4, 0.35, 0.175]])
+    scans, targets = [], []
+    for k in range(40):
+        t = truth[k % 2]
+        scans.append(G.apply_window(G.cast(t[None]) + rng.normal(0, 0.01, G.n_beams)))
+        targets.append(t)
+    targets = np.array(targets)
+    bearing = targets[:, :2] / np.linalg.norm(targets[:, :2], axis=1, keepdims=True)
+
+    def bias(**kw):
+        z = np.array(build_detector("sensor_aware", **kw).fit_batch(np.array(scans), G))
+        return np.mean(np.sum((z[:, :2] - targets[:, :2]) * bearing, 1)), np.mean(z[:, 3:].max(1) - targets[:, 3])
+
+    radial0, rx0 = bias(refine_scales=())
+    radial, rx = bias()
+    assert radial0 < -0.02 and rx0 < -0.015          # the bias the restarts are for
+    assert abs(radial) < 0.015 and abs(rx) < 0.015

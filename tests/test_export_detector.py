@@ -104,3 +104,41 @@ def test_a_large_batch_is_split_and_gives_the_same_answer(exported):
     x = scans(20)
     whole = Detector.from_onnx(exported[3]).detect(x)
     assert np.allclose(det.detect(x), whole, atol=1e-5)
+
+
+def test_miss_far_and_bearing_frame_export_with_parity(tmp_path):
+    """The input variant (misses as far) and the head variant (psi relative to the bearing) run in
+    ONNX Runtime as in float64 torch, and the bearing head adds exactly atan2(ty, tx) to psi."""
+    torch.manual_seed(1)
+    net = build_model("vgg", head="log_radii", init="kaiming", psi_frame="bearing")
+    card = export_onnx(net, 0.1, 10.0, tmp_path / "v.onnx", G, name="vgg", miss=10.0)
+    assert card["normalization"]["miss"] == 10.0 and card["architecture"]["psi_frame"] == "bearing"
+    x = scans()
+    assert parity(net, 0.1, 10.0, tmp_path / "v.onnx", x, miss=10.0) <= 1e-5
+    world = build_model("vgg", head="log_radii", init="kaiming", psi_frame="world")
+    world.load_state_dict(net.state_dict())
+    from ellipsemap.learn.models import with_normalizer
+
+    with torch.no_grad():
+        a = with_normalizer(net, 0.1, 10.0, 10.0).double()(torch.as_tensor(x))
+        b = with_normalizer(world, 0.1, 10.0, 10.0).double()(torch.as_tensor(x))
+    np.testing.assert_allclose((a - b)[:, 2].numpy(), torch.atan2(b[:, 1], b[:, 0]).numpy(), atol=1e-9)
+    np.testing.assert_allclose(a[:, [0, 1, 3, 4]].numpy(), b[:, [0, 1, 3, 4]].numpy(), atol=1e-12)
+
+
+def test_runtime_takes_the_detection_noise_from_the_card(exported, tmp_path):
+    from ellipsemap.mapping import MappingConfig
+    from ellipsemap.runtime import SituationAwareness
+
+    _, _, _, path, card = exported
+    sigma = [0.05, 0.06, 0.4, 0.03, 0.025]
+    for f in (path, path.with_suffix(".json")):
+        (tmp_path / f.name).write_bytes(f.read_bytes())
+    (tmp_path / path.with_suffix(".json").name).write_text(json.dumps({**card, "detection_sigma": sigma}))
+    model = tmp_path / path.name
+    assert SituationAwareness.from_model(model).map_config.detection_sigma == tuple(sigma)
+    default = MappingConfig().detection_sigma
+    assert SituationAwareness.from_model(model, noise="mapping").map_config.detection_sigma == default
+    assert SituationAwareness.from_model(path).map_config.detection_sigma == default   # a card without it
+    with pytest.raises(ValueError, match="detector.noise"):
+        SituationAwareness.from_model(model, noise="guess")

@@ -27,6 +27,7 @@ from ellipsemap.mapping.element import (
     residual_z,
     transition_matrix,
     update,
+    update_position,
 )
 
 EPS = 1e-6
@@ -124,6 +125,30 @@ def test_update_is_the_kalman_update_and_joseph_keeps_p_symmetric():
     z2 = z.copy()
     z2[2] += 2 * np.pi
     np.testing.assert_allclose(update(x, P, z2, R, H, zhat)[2], y, atol=1e-12)
+
+
+def test_centre_only_update_is_the_full_update_blind_to_the_shape():
+    """Reference: the full update with psi and radii variances so large they carry nothing."""
+    rng = np.random.default_rng(5)
+    x = state(rng)
+    A = rng.normal(size=(NDX, NDX))
+    P = A @ A.T * 0.01 + 0.01 * np.eye(NDX)
+    H = measurement_jacobian(POSE, CALIB)
+    zhat = hx(x, POSE, CALIB)
+    z = zhat + rng.normal(0, 0.05, NZ)
+    R2 = np.diag([0.25, 0.3]) ** 2
+    x1, P1 = update_position(x, P, z, R2, H, zhat)
+    R = np.zeros((NZ, NZ))
+    R[:2, :2], R[2:, 2:] = R2, np.eye(3) * 1e12
+    x_ref, P_ref, _, _ = update(x, P, z, R, H, zhat)
+    np.testing.assert_allclose(error(x1, x), error(x_ref, x), atol=1e-9)
+    np.testing.assert_allclose(P1, P_ref, atol=1e-9)
+    assert np.trace(P1[:2, :2]) < np.trace(P[:2, :2])          # it did learn the centre
+    # stacked form: the same per element
+    xs, Ps = update_position(np.stack([x, x]), np.stack([P, P]), np.stack([z, z]),
+                             np.stack([R2, R2]), H, np.stack([zhat, zhat]))
+    np.testing.assert_allclose(xs[1], x1, atol=1e-12)
+    np.testing.assert_allclose(Ps[1], P1, atol=1e-12)
 
 
 def test_update_keeps_radii_positive():

@@ -263,3 +263,37 @@ def test_duplicate_elements_of_one_object_are_merged():
     gone = DuplicateTest(0.5).to_delete(t, np.array([0.3, 0.3, 0.2, 0.2]), np.array([10, 3, 5, 5]))
     assert gone.tolist() == [False, True, False, True]     # fewer hits goes; a tie: the younger
     assert not DuplicateTest(0.5).to_delete(t[[0, 2]], np.array([0.3, 0.2]), np.array([1, 1])).any()
+
+
+@pytest.mark.parametrize("sigma", [0.0, 0.25])
+def test_partial_views_keep_a_half_hidden_object_with_a_bounded_covariance(sigma):
+    """An object seen only cut off (partial views) for 20 s: the centre-only update keeps its id and
+    a bounded position covariance, and leaves its shape alone; without it (sigma 0) the coasting
+    covariance grows past max_position_trace and the element is deleted."""
+    rng = np.random.default_rng(7)
+    cfg = MappingConfig(partial_position_sigma=sigma)
+    x_true = make_state([4.0, 0.5], [0, 0], 0.3, 0.0, [0.4, 0.2])
+    m = SemanticMap(cfg)
+    for k in range(20):                                    # seen whole: confirmed
+        m.step(k * DT, detect(x_true, ORIGIN, None, rng, cfg.detection_sigma), robot_pose=ORIGIN)
+    assert m.elements[0].confirmed
+    before = m.predicted(419 * DT)[0]                      # where coasting alone would take it
+    deleted_at = None
+    for k in range(20, 420):                               # then 20 s of partial views only
+        z = detect(x_true, ORIGIN, None, rng, cfg.detection_sigma)
+        z[0, 2] += 0.6                                     # a cut-off shape: psi and radii wrong
+        z[0, 3:] *= 0.5
+        r = m.step(k * DT, z, robot_pose=ORIGIN, partial=[True])
+        assert r.initiated == []                           # a partial view starts nothing
+        if not len(m):
+            deleted_at = k * DT
+            break
+    if sigma == 0.0:
+        assert deleted_at is not None and deleted_at < 10.0
+        return
+    assert deleted_at is None and m.ids.tolist() == [before.id] and m.stats["partial_views"] == 400
+    el = m.elements[0]
+    assert np.trace(el.P[:2, :2]) < 2 * sigma ** 2         # bounded, far below max_position_trace
+    assert np.linalg.norm(el.t - [4.0, 0.5]) < 0.1
+    assert abs(wrap_half(el.psi - before.psi)) < 0.02      # the cut-off shape did not pull psi ...
+    np.testing.assert_allclose(el.r, before.r, atol=0.02)  # ... nor the radii

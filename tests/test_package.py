@@ -91,7 +91,7 @@ def _fake_launch(monkeypatch):
         monkeypatch.setitem(sys.modules, name, mod)
 
 
-def test_launch_file_starts_the_node_from_the_install(monkeypatch):
+def test_launch_file_starts_the_node_from_the_install(monkeypatch, tmp_path):
     import importlib.util
 
     _fake_launch(monkeypatch)
@@ -116,6 +116,10 @@ def test_launch_file_starts_the_node_from_the_install(monkeypatch):
     # a classical fit instead of the CNN: no model parameter
     values.update(classical="sensor_aware")
     assert not any(a.startswith("model:=") for a in mod.node_command(values))
+    # an installed bundle: the model its manifest names
+    (tmp_path / "MANIFEST.json").write_text(json.dumps({"default_model": "models/vgg.int8.onnx"}))
+    values.update(classical="", prefix=str(tmp_path))
+    assert f"model:={tmp_path}/models/vgg.int8.onnx" in mod.node_command(values)
 
 
 def test_runtime_requirements_refuse_torch():
@@ -145,7 +149,8 @@ def bundle(tmp_path_factory):
     export_onnx(build_model("vgg", head="log_radii", init="kaiming"), g.range_min, g.range_max,
                 exports / "vgg.onnx", g, name="vgg", extra={"untrained": True})
     dist = tmp / "dist"
-    proc = run_stage("ellipsemap.package", "profile=smoke", f"paths.exports={exports}", f"package.out={dist}")
+    proc = run_stage("ellipsemap.package", "profile=smoke", f"paths.exports={exports}", f"package.out={dist}",
+                     "package.nets=[vgg]")
     return types.SimpleNamespace(tmp=tmp, exports=exports, dist=dist, log=proc.stdout + proc.stderr)
 
 

@@ -88,6 +88,24 @@ def test_normalization_from_the_train_split_only(dataset, tmp_path, kind):
         assert not np.allclose(dense["val"].max(axis=0), hi, atol=1e-5)
 
 
+def test_miss_far_normalization_puts_misses_at_one(dataset, tmp_path):
+    """train.miss=far: lo, hi over the returns only, and a miss enters the net as hi (input 1)."""
+    from ellipsemap.learn.fit import build_datamodule
+    from ellipsemap.learn.models import Normalizer
+
+    cfg = make_cfg(dataset, tmp_path, "train.miss=far")
+    dm = build_datamodule(cfg, validate_train(cfg))
+    dm.setup("fit")
+    norm = dm.normalization
+    ranges = load_split(dataset, "train")[0]
+    hits = ranges[np.isfinite(ranges)]
+    assert norm["lo"] == pytest.approx(hits.min(), abs=1e-5) and norm["hi"] == pytest.approx(hits.max(), abs=1e-5)
+    assert norm["miss"] == "far" and norm["miss_value"] == norm["hi"]
+    x = Normalizer(norm["lo"], norm["hi"], norm["miss_value"])(torch.as_tensor(ranges[:4]))
+    assert torch.all(x[torch.isnan(torch.as_tensor(ranges[:4]))] == 1.0)
+    assert float(x.min()) >= 0.0
+
+
 def test_normalization_is_shipped_in_the_model(smoke_run):
     out, _ = smoke_run
     norm = json.loads((out / "models" / "vgg" / "normalization.json").read_text())
@@ -154,6 +172,7 @@ def test_alexnet_runs(dataset, tmp_path):
 def test_config_errors(dataset, tmp_path):
     for bad in ("train.loss=l2", "train.lr=0", "train.schedule.name=step", "train.batch_size=0",
                 "train.precision=fp8", "train.normalization=zscore", "model.head=sigmoid",
+                "train.miss=inf", "model.psi_frame=robot",
                 "train.max_epochs=-1"):
         with pytest.raises(ConfigError):
             validate_train(make_cfg(dataset, tmp_path, bad))

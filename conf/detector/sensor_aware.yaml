@@ -13,6 +13,8 @@ grid_angles: 12            # orientations of the start grid over 180 deg
 grid_aspects: [0.1, 0.2, 0.35, 0.5, 0.7, 0.9]   # ry / rx of the start grid
 n_starts: 4                # orientation sectors: the best grid shape of each starts an LM
 direct_start: true         # the direct fit of the points as one more start
+refine_scales: [1.05, 1.1, 1.2, 1.35, 1.5]   # valley restarts: the winner grown by these (radii x scale, centre
+                           # pushed back along the bearing) and solved again; [] = none
 max_iterations: 15         # LM iterations per start
 lm_lambda0: 1.0e-3         # initial Marquardt damping
 fd_step: 1.0e-7            # relative step of the forward-difference Jacobian

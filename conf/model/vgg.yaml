@@ -9,3 +9,6 @@ head: log_radii
 # The paper-faithful setup is head=paper init=glorot. With PyTorch's default init the 12-layer
 # VGG net did not learn the shape; kaiming + log_radii was the first setup that did.
 init: kaiming
+# world: the third output is psi (the paper's) | bearing: psi relative to the bearing of the
+# predicted centre, psi = out + atan2(ty, tx) (no parameters; see learn/models.py).
+psi_frame: world

@@ -2,8 +2,9 @@
 # of ellipsemap, the exported models with their cards, the runtime config, the deploy files
 # and MANIFEST.json (sha256 of every file). What it holds runs on numpy, scipy and
 # onnxruntime: no torch, Lightning or Hydra on the robot.
-nets: [vgg]            # exported models to ship: ${paths.exports}/<net>.onnx + <net>.json
-default_net: null      # the model the service starts with; null: the first of `nets`
+nets: [vgg.int8, vgg]  # exported models to ship: ${paths.exports}/<net>.onnx + <net>.json
+default_net: null      # the model the service starts with; null: the first of `nets`: the int8 VGG,
+                       # 2.5x the fp32 one end to end (bench) for +0.01 m of eq. (1) (its card)
 runtime_config: null   # the runtime YAML copied into config/runtime/; null: <conf>/runtime
 deploy: null           # install.sh, systemd unit, launch file, runbook; null: deploy/ of the checkout
 out: dist              # written atomically: built beside it, then renamed

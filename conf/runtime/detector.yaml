@@ -4,3 +4,5 @@ providers: [CPUExecutionProvider]   # in order of preference, e.g. [CUDAExecutio
 optimization: all       # graph optimisation: disable | basic | extended | all
 min_radius: 0.001       # m: a detected radius is never below this (the ReLU head can give 0)
 max_batch: 256         # segments per ONNX Runtime call; a larger batch is split (bounded memory)
+noise: card            # the detection noise R of the map: card (the sd of each output measured on test
+                       # scans at export, `detection_sigma` in the model card) | mapping (mapping.yaml's)

@@ -35,4 +35,6 @@ occlusion_fraction: 0.5   # occluded when at least this fraction of its beams is
 duplicate_fraction: 0.5   # two elements closer than this times the larger major radius are one: the one with fewer hits goes
 partial_inflation: [4.0, 4.0, 100.0, 100.0, 100.0]  # a partial view (cut off by a nearer object) is gated
                           # with the variances of R times these ([tx, ty, psi, rx, ry]); it keeps the
-                          # element it matches alive without updating it, and starts no element
+                          # element it matches alive, updates only its centre, and starts no element
+partial_position_sigma: 0.25  # sd of the centre of a partial view (m) in that centre-only update: it
+                          # bounds the position covariance of a half-hidden object (0 = no update)

@@ -27,6 +27,7 @@ max_time: null           # null = no limit
 
 # --- data ---
 normalization: global    # global (one scalar min-max, ranges / ~10 m) | per_beam; fitted on the train scans
+miss: zero               # what a miss (NaN) is before the min-max: zero (the paper's) | far (range_max)
 n_train: null            # the first n scans of the train split are the training set (null = all)
 epoch_scans: null        # scans per epoch, walking on through the training set (null = all of it)
 n_val: null              # the first n val scans, evaluated every epoch and at the end (null = all)

@@ -92,13 +92,15 @@ def main(cfg):
         lo, hi = normalizer.lo.numpy(), normalizer.hi.numpy()
         lo = float(lo) if lo.ndim == 0 else lo
         hi = float(hi) if hi.ndim == 0 else hi
+        miss = float(normalizer.miss)
         train_metrics = Path(cfg.paths.metrics) / f"train_{net}.json"
         path = out_dir / f"{net}.onnx"
         extra = {"dataset_checksum": card_data["checksum"], "checkpoint": ckpt.name,
                  "normalization_kind": module.hparams.normalization.get("kind"),
                  "metrics": json.loads(train_metrics.read_text()) if train_metrics.exists() else None}
-        card = export_onnx(ellipse_net, lo, hi, path, test.geometry, name=net, opset=int(e.opset), extra=extra)
-        diff = parity(ellipse_net, lo, hi, path, scans)
+        card = export_onnx(ellipse_net, lo, hi, path, test.geometry, name=net, opset=int(e.opset),
+                           extra=extra, miss=miss)
+        diff = parity(ellipse_net, lo, hi, path, scans, miss=miss)
         if diff > float(e.parity_tol):
             path.unlink()
             raise RuntimeError(f"ONNX parity failed for {net}: max abs difference {diff:.3g} > {e.parity_tol}")
@@ -109,17 +111,20 @@ def main(cfg):
         x32 = scans.astype(np.float32)
         pred = run(x32)
         card["check"] = detection_metrics.summarize(pred, targets)
+        card["detection_sigma"] = detection_metrics.detection_sigma(pred, targets)  # R of the map
         card["latency_ms"] = {"batch_1": _latency(run, x32[:1]), "batch_10": _latency(run, x32[:10])}
         if e.int8:
             qpath = out_dir / f"{net}.int8.onnx"
             quantize_int8(path, qpath, calibration)
             qsess = ort.InferenceSession(str(qpath), providers=["CPUExecutionProvider"])
             qrun = lambda x, s=qsess: s.run(None, {"ranges": x})[0]  # noqa: E731
-            q = detection_metrics.summarize(qrun(x32), targets)
+            qpred = qrun(x32)
+            q = detection_metrics.summarize(qpred, targets)
             card["int8"] = {"file": qpath.name, "check": q, "loss_cost": q["loss"] - card["check"]["loss"],
                             "latency_ms": {"batch_1": _latency(qrun, x32[:1]), "batch_10": _latency(qrun, x32[:10])}}
             qcard = {**card, "precision": "int8 (static QDQ, calibrated on validation scans)",
                      "sha256": hashlib.sha256(qpath.read_bytes()).hexdigest(), "check": q,
+                     "detection_sigma": detection_metrics.detection_sigma(qpred, targets),
                      "latency_ms": card["int8"]["latency_ms"], "fp32_model": path.name}
             qcard.pop("int8"), qcard.pop("parity")
             atomic_write_json(qpath.with_suffix(".json"), qcard)

@@ -38,3 +38,20 @@ def summarize(pred, target) -> dict:
             "mse": float((raw ** 2).mean()), "mae": float(raw.mean()),
             "mse_wrapped": float((wrapped ** 2).mean()), "mae_wrapped": float(wrapped.mean()),
             "n": int(len(raw))}
+
+
+MAD_TO_SD = 1.482602218505602  # sd of a Gaussian = 1.4826 x its median absolute deviation
+
+
+def detection_sigma(pred, target, min_anisotropy: float = 1.2) -> list[float]:
+    """Robust sd (1.4826 x median absolute deviation) of each error ``[tx, ty, psi, rx, ry]`` of
+    canonical predictions: the detection noise R of the map (eqs. 13-15) as measured, robust to
+    the few gross errors the association gate rejects anyway. Psi modulo pi, over targets with
+    ``rx >= min_anisotropy ry`` (a near circle's orientation has no error to measure)."""
+    err = parameter_errors(pred, target)
+    elongated = np.asarray(target)[:, 3] >= min_anisotropy * np.asarray(target)[:, 4]
+    sd = []
+    for k in range(5):
+        e = err[elongated, k] if k == PSI else err[:, k]
+        sd.append(float(MAD_TO_SD * np.median(np.abs(e - np.median(e)))) if len(e) else float("nan"))
+    return sd

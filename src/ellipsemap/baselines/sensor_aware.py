@@ -27,9 +27,18 @@ subject to ``radius_min <= rx, ry <= radius_max`` (the dataset's prior: radii in
   (``direct_start``), start a Levenberg-Marquardt (forward-difference Jacobian, radius bounds
   as an active set, at most ``max_iterations``). All starts, and in ``fit_batch`` all scans of
   a chunk, are solved at once (vectorised); the start with the lowest cost wins.
+- Valley restarts: with range noise, the best start often stops too small and too near. Size
+  and depth along the bearing trade off along a shallow valley of the cost (the back of the
+  object is never seen), in which the starts end short of the minimum: on the paper's psi =
+  45 deg scene the fit sat 2.7 cm too near with rx 2.1 cm too small, while an LM started at
+  the truth finds a lower cost in 6 of 10 scans. So the winner is grown by each of
+  ``refine_scales`` (radii times the scale, centre pushed back along the bearing by the growth
+  of the mean radius, the near side staying put) and solved again; the lowest cost wins.
+  On that scene the bias falls to 1.0 cm and 0.7 cm; on the dataset eq. (1) 0.0695 -> 0.065 m
+  for ~1.3x the time.
 
-On the paper's distribution its eq. (1) loss is about 0.07 m, a fifth of ``least_squares``'
-0.36 m (``benchmarks/bench_baselines.py``). What remains is mostly orientation: near-circles
+On the paper's distribution its eq. (1) loss is about 0.065 m, a fifth of ``least_squares``'
+0.34 m (``benchmarks/bench_baselines.py``). What remains is mostly orientation: near-circles
 whose psi the scan cannot tell, and the psi = +-pi/2 wrap of eq. (1) (the symmetric loss is
 about 0.05 m). Adding the true ellipse as a start lowers it only to about 0.06 m: the search
 is close to the global minimum of this cost.
@@ -79,6 +88,7 @@ class SensorAwareDetector(Detector):
     grid_aspects: tuple = (0.1, 0.2, 0.35, 0.5, 0.7, 0.9)   # ry / rx of the grid
     n_starts: int = 4                # orientation sectors, one LM start each
     direct_start: bool = True        # the direct fit of the points as one more start
+    refine_scales: tuple = (1.05, 1.1, 1.2, 1.35, 1.5)   # valley restarts from the winner, grown by these
     max_iterations: int = 15
     lm_lambda0: float = 1e-3
     fd_step: float = 1e-7            # relative step of the finite-difference Jacobian
@@ -90,6 +100,7 @@ class SensorAwareDetector(Detector):
 
     def __post_init__(self):
         self.grid_aspects = tuple(float(k) for k in self.grid_aspects)
+        self.refine_scales = tuple(float(k) for k in self.refine_scales)
         if self.grid_angles % self.n_starts:
             raise ValueError(f"grid_angles={self.grid_angles} must be a multiple of n_starts={self.n_starts}")
 
@@ -265,9 +276,27 @@ class SensorAwareDetector(Detector):
         x0 = self.starts(data, phi, alpha, near)
         if self.direct_start:
             x0 = np.concatenate([x0, self._direct_starts(hits_list, x0)], axis=1)
-        x, cost = self.solve(x0, data)
+        x, cost = self._best(*self.solve(x0, data))
+        if self.refine_scales:
+            x2, cost2 = self._best(*self.solve(self._valley_starts(x, phi), data))
+            x = np.where((cost2 < cost)[:, None], x2, x)
+        return x
+
+    @staticmethod
+    def _best(x, cost):
+        """The lowest-cost start of each scan: ``x (N, 5)``, ``cost (N,)``."""
         best = np.argmin(np.where(np.isfinite(cost), cost, np.inf), axis=-1)
-        return np.take_along_axis(x, best[:, None, None], axis=1)[:, 0]
+        return (np.take_along_axis(x, best[:, None, None], axis=1)[:, 0],
+                np.take_along_axis(cost, best[:, None], axis=1)[:, 0])
+
+    def _valley_starts(self, x, phi):
+        """``(N, len(refine_scales), 5)``: ``x`` grown along the size / depth valley (docstring)."""
+        u = np.stack([np.cos(phi), np.sin(phi)], axis=-1)
+        out = np.repeat(x[:, None, :], len(self.refine_scales), axis=1)
+        for k, scale in enumerate(self.refine_scales):
+            out[:, k, 3:] *= scale
+            out[:, k, :2] += ((scale - 1.0) * 0.5 * (x[:, 3] + x[:, 4]))[:, None] * u
+        return out
 
     def _fit(self, hits: Hits, geometry) -> np.ndarray:
         return self._solve_hits([hits], geometry)[0]

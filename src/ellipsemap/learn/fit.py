@@ -62,8 +62,8 @@ def _positive_or_null(t, key, *, integer=True):
 def validate_train(cfg) -> dict:
     """The resolved ``cfg.train`` of this net as a plain dict, or a :class:`ConfigError`."""
     from ellipsemap.learn.loss import OBJECTIVES
-    from ellipsemap.learn.models import HEADS, INITS, MODEL_NAMES
-    from ellipsemap.learn.normalization import KINDS
+    from ellipsemap.learn.models import HEADS, INITS, MODEL_NAMES, PSI_FRAMES
+    from ellipsemap.learn.normalization import KINDS, MISSES
     from ellipsemap.learn.schedule import SCHEDULES
 
     if "model" not in cfg or "train" not in cfg:
@@ -75,6 +75,8 @@ def validate_train(cfg) -> dict:
         raise ConfigError(f"model.head={m.get('head')!r} must be one of: {', '.join(HEADS)}")
     if m.get("init") not in INITS:
         raise ConfigError(f"model.init={m.get('init')!r} must be one of: {', '.join(INITS)}")
+    if m.get("psi_frame", "world") not in PSI_FRAMES:
+        raise ConfigError(f"model.psi_frame={m.get('psi_frame')!r} must be one of: {', '.join(PSI_FRAMES)}")
     net = m["name"]
     t = OmegaConf.to_container(cfg.train, resolve=True)
     t["max_time"] = per_net(t.get("max_time"), net, "train.max_time")
@@ -107,6 +109,8 @@ def validate_train(cfg) -> dict:
         raise ConfigError(f"train.precision={t.get('precision')!r} must be one of: {', '.join(PRECISIONS)}")
     if t.get("normalization") not in KINDS:
         raise ConfigError(f"train.normalization={t.get('normalization')!r} must be one of: {', '.join(KINDS)}")
+    if t.get("miss") not in MISSES:
+        raise ConfigError(f"train.miss={t.get('miss')!r} must be one of: {', '.join(MISSES)}")
     unlimited_steps = t.get("max_epochs") in (-1, None) and t.get("max_steps") in (-1, None)
     if unlimited_steps and t["max_time"] is None:
         raise ConfigError("train.max_epochs, train.max_steps and train.max_time are all unlimited: "
@@ -179,7 +183,7 @@ def build_datamodule(cfg, t: dict):
                           eval_batch_size=t["eval_batch_size"], n_train=t["n_train"],
                           epoch_scans=t["epoch_scans"], n_val=t["n_val"], n_test=t["n_test"],
                           n_eval_train=t["n_eval_train"], normalization=t["normalization"],
-                          num_workers=t["num_workers"], seed=int(cfg.seed))
+                          miss=t["miss"], num_workers=t["num_workers"], seed=int(cfg.seed))
 
 
 def build_trainer(t: dict, out_dir: Path | None, callbacks=(), logger=True, **overrides):

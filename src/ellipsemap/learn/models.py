@@ -16,6 +16,13 @@ Heads (the last FC is linear; only the radii are transformed):
 - ``"paper"``: ReLU on ``rx, ry`` (the paper, DESIGN.md).
 - ``"log_radii"``: ``exp`` on ``rx, ry``, i.e. the net regresses log radii (same parameter count).
 
+Orientation frame (``psi_frame``, no parameters either way):
+- ``"world"``: the third output is psi (the paper's).
+- ``"bearing"``: the third output is the orientation relative to the bearing of the predicted
+  centre, ``psi = z + atan2(ty, tx)``: what a scan shows of the shape (its outline seen along
+  the ray) does not depend on where the object is, so the net need not learn the bearing of
+  every beam. The centre is not moved by the psi loss (the bearing is detached).
+
 Init: ``"default"`` (PyTorch's), ``"kaiming"`` (Kaiming-normal fan-in, ReLU gain, on every conv
 and linear weight; zero biases) or ``"glorot"`` (Glorot-uniform weights, zero biases: what
 Keras, the paper's framework, does by default).
@@ -29,6 +36,8 @@ from torch import nn
 
 MODEL_NAMES = ("alexnet", "vgg")
 HEADS = ("paper", "log_radii")
+PSI_FRAMES = ("world", "bearing")
+MISS = 0.0  # the paper's: a miss (NaN) enters the net as a range of 0
 INITS = ("default", "kaiming", "glorot")
 
 # Paper recipes: (out_channels, kernel, stride, padding) per conv; "pool" = MaxPool1d(2).
@@ -45,44 +54,60 @@ LOG_RADIUS_MAX = 10.0
 
 
 class Normalizer(nn.Module):
-    """Scan preprocessing inside the graph: misses (NaN, +-inf) -> 0, then min-max normalisation.
+    """Scan preprocessing inside the graph: misses -> ``miss``, then min-max normalisation.
 
     ``lo`` and ``hi`` are scalars or per-beam arrays ``(n_beams,)`` computed on the training
-    split; ``forward(x) = (x' - lo) / (hi - lo)`` with ``x'`` the scan with misses set to 0.
-    A zero span (a beam constant over the training set) divides by 1 instead.
+    split; ``forward(x) = (x' - lo) / (hi - lo)`` with ``x'`` the scan with every miss (NaN,
+    +-inf, or a range <= 0) replaced by ``miss`` metres: 0 (the paper's) or ``hi`` (a miss is
+    "far", so an object is a dip in a flat background). A zero span divides by 1 instead.
     """
 
-    def __init__(self, lo, hi):
+    def __init__(self, lo, hi, miss=MISS):
         super().__init__()
         self.register_buffer("lo", torch.as_tensor(np.asarray(lo), dtype=torch.float32).clone())
         self.register_buffer("hi", torch.as_tensor(np.asarray(hi), dtype=torch.float32).clone())
+        self.register_buffer("miss", torch.as_tensor(float(miss), dtype=torch.float32))
 
     def forward(self, x):
-        x = torch.where(torch.isfinite(x), x, torch.zeros_like(x))
+        x = torch.where(torch.isfinite(x) & (x > 0), x, self.miss.to(x.dtype))
         span = self.hi - self.lo
         span = torch.where(span > 0, span, torch.ones_like(span))
         return (x - self.lo) / span
 
 
-class RadiusHead(nn.Module):
-    """``[tx, ty, psi]`` linear, ``[rx, ry]`` through ReLU (``"paper"``) or exp (``"log_radii"``)."""
+def bearing(y, x):
+    """``atan2(y, x)`` from Atan and Where (ONNX has no Atan2; the legacy exporter's is the same)."""
+    safe_x = torch.where(x == 0, torch.full_like(x, 1e-12), x)
+    base = torch.atan(y / safe_x)
+    turn = torch.where(y >= 0, torch.full_like(x, torch.pi), torch.full_like(x, -torch.pi))
+    return torch.where(x < 0, base + turn, base)
 
-    def __init__(self, mode: str = "paper"):
+
+class RadiusHead(nn.Module):
+    """``[tx, ty, psi]`` linear, ``[rx, ry]`` through ReLU (``"paper"``) or exp (``"log_radii"``);
+    psi as is (``psi_frame="world"``) or relative to the centre's bearing (``"bearing"``)."""
+
+    def __init__(self, mode: str = "paper", psi_frame: str = "world"):
         super().__init__()
         if mode not in HEADS:
             raise ValueError(f"head must be one of {HEADS}, got {mode!r}")
-        self.mode = mode
+        if psi_frame not in PSI_FRAMES:
+            raise ValueError(f"psi_frame must be one of {PSI_FRAMES}, got {psi_frame!r}")
+        self.mode, self.psi_frame = mode, psi_frame
 
     def forward(self, z):
-        pose, radii = z[..., :3], z[..., 3:5]
+        t, psi, radii = z[..., :2], z[..., 2:3], z[..., 3:5]
+        if self.psi_frame == "bearing":
+            td = t.detach()
+            psi = psi + bearing(td[..., 1:2], td[..., 0:1])
         if self.mode == "paper":
             radii = torch.relu(radii)
         else:
             radii = torch.exp(torch.clamp(radii, max=LOG_RADIUS_MAX))
-        return torch.cat([pose, radii], dim=-1)
+        return torch.cat([t, psi, radii], dim=-1)
 
     def extra_repr(self):
-        return f"mode={self.mode!r}"
+        return f"mode={self.mode!r}, psi_frame={self.psi_frame!r}"
 
 
 class EllipseNet(nn.Module):
@@ -159,7 +184,7 @@ def init_weights(model: nn.Module, init: str = "default") -> nn.Module:
 
 
 def build_model(name: str, n_beams: int = 1081, head: str = "paper", init: str = "default",
-                ) -> EllipseNet:
+                psi_frame: str = "world") -> EllipseNet:
     """One of the paper's nets (``"alexnet"`` or ``"vgg"``) for scans of ``n_beams`` beams.
 
     The input must already be normalised (see :class:`Normalizer` and :func:`with_normalizer`).
@@ -173,13 +198,13 @@ def build_model(name: str, n_beams: int = 1081, head: str = "paper", init: str =
     channels = [item[0] for item in recipe if item != "pool"][-1]
     flatten_size = channels * _output_length(recipe, n_beams)
     net = EllipseNet(name, _conv_stack(recipe), _fc_stack(flatten_size, hidden),
-                     RadiusHead(head), n_beams, flatten_size)
+                     RadiusHead(head, psi_frame), n_beams, flatten_size)
     return init_weights(net, init)
 
 
-def with_normalizer(net: nn.Module, lo, hi) -> nn.Sequential:
-    """``nn.Sequential(Normalizer(lo, hi), net)``: raw ranges (NaN for misses) in, ellipse out."""
-    return nn.Sequential(Normalizer(lo, hi), net)
+def with_normalizer(net: nn.Module, lo, hi, miss=MISS) -> nn.Sequential:
+    """``nn.Sequential(Normalizer(lo, hi, miss), net)``: raw ranges (NaN for misses) in, ellipse out."""
+    return nn.Sequential(Normalizer(lo, hi, miss), net)
 
 
 def count_parameters(model: nn.Module) -> int:

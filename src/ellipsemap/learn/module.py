@@ -40,7 +40,8 @@ class EllipseModule(L.LightningModule):
     def __init__(self, model: dict, train: dict, normalization: dict, fingerprint: str = ""):
         super().__init__()
         self.save_hyperparameters()
-        self.net = with_normalizer(build_net(model), normalization["lo"], normalization["hi"])
+        self.net = with_normalizer(build_net(model), normalization["lo"], normalization["hi"],
+                                   normalization.get("miss_value", 0.0))
         self.loss_name = train["loss"]
         self.aux_radii = float(train["aux"]["radii"])
         self.aux_orientation = float(train["aux"]["orientation"])

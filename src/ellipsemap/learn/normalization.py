@@ -12,6 +12,12 @@ Two kinds (``train.normalization``):
   at the edge of the field of view, rarely hit, gets a small span that amplifies its noise; and
   the same object gives a different input depending on its bearing.
 
+What a miss becomes (``train.miss``), before the min-max:
+- ``zero`` (the paper's): a range of 0, so ``lo`` is 0 and a near object (0.1 m -> 0.01) is
+  barely different from nothing.
+- ``far``: ``hi`` (the farthest training range, ~ range_max): the scan is a flat background at 1
+  with the object as a dip, deeper the nearer it is; ``lo``, ``hi`` are then over the returns only.
+
 Computed from the sparse storage without densifying: every beam outside a scan's run and every
 miss inside it is 0, so only the stored runs need reading.
 """
@@ -26,14 +32,17 @@ import numpy as np
 from ellipsemap.data.store import MISS, SparseSplit, atomic_write_json
 
 KINDS = ("global", "per_beam")
+MISSES = ("zero", "far")
 FILENAME = "normalization.json"
-FORMULA = "x = (r' - lo) / (hi - lo) with r' the ranges (m), misses (NaN) set to 0; hi - lo = 0 -> 1"
+FORMULA = "x = (r' - lo) / (hi - lo) with r' the ranges (m), misses (NaN) set to miss_value; hi - lo = 0 -> 1"
 
 
-def fit(split: SparseSplit, kind: str = "global") -> dict:
-    """``{"kind", "lo", "hi", ...}`` of ``split`` (the training split) after NaN -> 0."""
+def fit(split: SparseSplit, kind: str = "global", miss: str = "zero") -> dict:
+    """``{"kind", "lo", "hi", "miss", "miss_value", ...}`` of ``split`` (the training split)."""
     if kind not in KINDS:
         raise ValueError(f"normalization must be one of {KINDS}, got {kind!r}")
+    if miss not in MISSES:
+        raise ValueError(f"miss must be one of {MISSES}, got {miss!r}")
     if len(split) == 0:
         raise ValueError("cannot fit the normalisation on an empty training split")
     n_beams = split.geometry.n_beams
@@ -44,7 +53,7 @@ def fit(split: SparseSplit, kind: str = "global") -> dict:
         # A zero (a miss, or a beam outside a scan's run) exists unless every beam of every scan hit.
         has_zero = bool((split.count < n_beams).any() or not hit.all())
         lo, hi = float(table[codes.min()]), float(table[codes.max()])
-        if has_zero:
+        if has_zero and miss == "zero":
             lo, hi = min(lo, 0.0), max(hi, 0.0)
     else:
         within = np.arange(len(split.ranges)) - np.repeat(split.offset, split.count)
@@ -55,10 +64,17 @@ def fit(split: SparseSplit, kind: str = "global") -> dict:
         np.minimum.at(lo_code, col, codes)
         hits_per_beam = np.bincount(col, minlength=n_beams)
         lo_b = np.where(hits_per_beam > 0, table[np.minimum(lo_code, int(MISS) - 1)], 0.0)
-        lo_b = np.where(hits_per_beam < len(split), np.minimum(lo_b, 0.0), lo_b)
+        if miss == "zero":
+            lo_b = np.where(hits_per_beam < len(split), np.minimum(lo_b, 0.0), lo_b)
         hi_b = np.where(hits_per_beam > 0, table[hi_code], 0.0)
+        if miss == "far":  # a beam never hit sees only misses: its input is 1 like every miss
+            far = float(table[codes.max()])
+            hi_b = np.where(hits_per_beam > 0, hi_b, far)
+            lo_b = np.where(hits_per_beam > 0, lo_b, 0.0)
         lo, hi = lo_b.tolist(), hi_b.tolist()
-    return {"kind": kind, "lo": lo, "hi": hi, "n_beams": n_beams, "fitted_on": "train",
+    miss_value = 0.0 if miss == "zero" else float(np.max(hi))
+    return {"kind": kind, "lo": lo, "hi": hi, "miss": miss, "miss_value": miss_value,
+            "n_beams": n_beams, "fitted_on": "train",
             "n_scans": len(split), "formula": FORMULA}
 
 

@@ -40,6 +40,7 @@ class MappingConfig:
     occlusion_fraction: float = 0.5
     duplicate_fraction: float = 0.5
     partial_inflation: tuple[float, ...] = field(default=(4.0, 4.0, 100.0, 100.0, 100.0))
+    partial_position_sigma: float = 0.25
 
     def __post_init__(self):
         object.__setattr__(self, "detection_sigma", tuple(float(s) for s in self.detection_sigma))
@@ -48,6 +49,8 @@ class MappingConfig:
             raise ValueError("partial_inflation needs 5 entries: [tx, ty, psi, rx, ry]")
         if len(self.detection_sigma) != 5:
             raise ValueError("detection_sigma needs 5 entries: [tx, ty, psi, rx, ry]")
+        if self.partial_position_sigma < 0:
+            raise ValueError("partial_position_sigma must be >= 0 (0 = a partial view updates nothing)")
         if not 0.0 < self.gate_probability < 1.0:
             raise ValueError("gate_probability must lie in (0, 1)")
         if not 1 <= self.confirm_hits <= self.confirm_window <= 64:

@@ -220,6 +220,27 @@ def update(x, P, z, R, H, zhat, min_radius=0.0):
     return x, P, y, S
 
 
+def update_position(x, P, z, R, H, zhat):
+    """EKF update with the centre ``[tx, ty]`` of the detection only; returns ``x, P``.
+
+    For a partial view (an object cut off by a nearer one): its shape is not to be trusted, but
+    its centre still says where the object is, so the element's position covariance stays
+    bounded while it is half hidden. ``R`` (..., 2, 2) is the centre's noise; the rows of
+    eqs. 13-15 for ``t_S`` only (``H[Z_T]``), the same Joseph form as :func:`update`. Psi, w and
+    the radii move only through their correlation with the centre.
+    """
+    x, P = np.asarray(x, dtype=np.float64), np.asarray(P, dtype=np.float64)
+    Ht = H[Z_T]                                            # (2, 8)
+    y = np.asarray(z)[..., Z_T] - np.asarray(zhat)[..., Z_T]
+    HP = Ht @ P                                            # (..., 2, 8)
+    S = HP @ Ht.T + R
+    K = np.swapaxes(np.linalg.solve(S, HP), -1, -2)        # (..., 8, 2)
+    x = inject(x, np.einsum("...ij,...j->...i", K, y))
+    IKH = _I8 - K @ Ht
+    P = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)
+    return x, 0.5 * (P + np.swapaxes(P, -1, -2))
+
+
 # --- initiation (eqs. 16-20) ------------------------------------------------------------------
 
 def initiation_function(z, robot_pose, calib=None) -> np.ndarray:

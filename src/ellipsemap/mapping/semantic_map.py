@@ -36,6 +36,7 @@ from ellipsemap.mapping.element import (
     process_noise,
     transition_matrix,
     update,
+    update_position,
 )
 from ellipsemap.mapping.frames import as_calibration, planar_pose
 from ellipsemap.mapping.lifecycle import Confirmer, Deleter, DuplicateTest
@@ -104,7 +105,8 @@ class SemanticMap:
         bearings outside the field of view); without it every unmatched element is a miss.
         ``partial`` (K,) bool marks detections of objects that may be cut off (a nearer object
         beside them): gated with the variances of ``R`` times ``partial_inflation``, they keep
-        the element they match alive without updating it, and never start one. Detections with a non-finite entry are dropped (``stats['invalid_detections']``); a scan
+        the element they match alive, update only its centre (with sd ``partial_position_sigma``),
+        and never start one. Detections with a non-finite entry are dropped (``stats['invalid_detections']``); a scan
         older than the map is skipped (``stats['stale_scans']``).
         """
         if robot_pose is None:
@@ -123,7 +125,7 @@ class SemanticMap:
         H = measurement_jacobian(pose, cal)                                   # eqs. 13-15
         zhat = hx(self._x, pose, cal)
         assoc = self.associator.associate(zhat, H @ self._P @ H.T, z, R)
-        assoc = self._explain_partial(stamp, assoc, partial, result)
+        assoc = self._explain_partial(stamp, assoc, partial, H, zhat, result)
         self._update(stamp, assoc, H, zhat, result)
         self._coast(stamp, assoc.unmatched_elements, zhat, occluded_fn, result)
         self._confirmed |= self.confirmer.confirmed(self._history)
@@ -183,14 +185,19 @@ class SemanticMap:
         self.stats["matched"] += int(e.size)
         self.stats["matched_flipped"] += int(assoc.flipped.sum())
 
-    def _explain_partial(self, stamp, assoc: Association, partial, result) -> Association:
+    def _explain_partial(self, stamp, assoc: Association, partial, H, zhat, result) -> Association:
         """A partial view (cut off by a nearer object) that matched an element explains why the
-        element is not seen whole: it is kept alive like an occluded one, not updated (a cut-off
-        shape would pull its orientation and radii, and through them its turn rate)."""
+        element is not seen whole: it is kept alive like an occluded one and only its centre is
+        updated (a cut-off shape would pull its orientation and radii, and through them its turn
+        rate; its centre, loosely, still bounds where the object is)."""
         part = partial[assoc.detections]
         if not part.any():
             return assoc
         e = assoc.elements[part]
+        sigma = self.config.partial_position_sigma
+        if sigma > 0:
+            R = np.broadcast_to(np.eye(2) * sigma ** 2, (e.size, 2, 2))
+            self._x[e], self._P[e] = update_position(self._x[e], self._P[e], assoc.z[part], R, H, zhat[e])
         self._last_explained[e] = stamp
         result.occluded += self._id[e].tolist()
         self.stats["partial_views"] += int(part.sum())

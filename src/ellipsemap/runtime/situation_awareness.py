@@ -27,7 +27,7 @@ from ellipsemap.sensor import LidarGeometry
 
 log = logging.getLogger("ellipsemap.runtime")
 
-DETECTOR_KEYS = {"threads", "providers", "optimization", "min_radius", "max_batch"}
+DETECTOR_KEYS = {"threads", "providers", "optimization", "min_radius", "max_batch", "noise"}
 INPUT_KEYS = {"geometry_mismatch", "calibration", "pose_max_age"}
 
 
@@ -148,6 +148,13 @@ class SituationAwareness:
                                       providers=d.get("providers"), optimization=d.get("optimization", "all"),
                                       min_radius=float(d.get("min_radius", 1e-3)),
                                       max_batch=int(d.get("max_batch", 256)))
+        noise = d.get("noise", "card")
+        if noise not in ("card", "mapping"):
+            raise ValueError(f"detector.noise={noise!r} must be card or mapping")
+        sigma = detector.card.get("detection_sigma")
+        if noise == "card" and sigma and not any(k.endswith("detection_sigma") for k in overrides):
+            # R (eqs. 13-15) from the errors of this model measured at export, not a guess
+            config["mapping"] = {**config.get("mapping", {}), "detection_sigma": [float(s) for s in sigma]}
         return cls(detector, detector.geometry, config)
 
     @classmethod
