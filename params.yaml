@@ -33,9 +33,12 @@ model:
   _target_: ellipsemap.learn.models.build_model
   name: vgg
   n_beams: 1081
+  angle_min_deg: -135.0
+  angle_increment_deg: 0.25
   head: log_radii
   init: kaiming
   psi_frame: world
+  frame: segment
 train:
   batch_size: 128
   lr: 0.001
@@ -55,7 +58,10 @@ train:
   max_time:
     alexnet: 17.5
     vgg: 22.5
-  normalization: global
+  normalization: relative
+  relative:
+    offset: 0.1
+    span: 1.0
   miss: zero
   n_train: null
   epoch_scans: 50000
@@ -129,7 +135,7 @@ export:
   - alexnet
   - vgg
   opset: 17
-  parity_tol: 1.0e-05
+  parity_tol: 0.0001
   n_check: 2000
   int8: true
   n_calibration: 512

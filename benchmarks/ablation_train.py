@@ -39,7 +39,7 @@ def run_row(name, overrides, spec):
     cmd = [sys.executable, "-m", "ellipsemap.train", f"model={net}",
            f"train.max_time.{net}={spec['minutes']}", f"train.threads={spec['threads']}",
            "train.progress_bar=0", f"paths.models={out}/models", f"paths.metrics={out}/metrics",
-           f"paths.figures={out}/figures", *overrides]
+           f"paths.figures={out}/figures", *spec.get("base", []), *overrides]
     out.mkdir(parents=True, exist_ok=True)
     log = open(out / "train.log", "w")
     return subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
@@ -108,14 +108,16 @@ def main(argv):
             results[name] = breakdown(name, spec, scans, target)
     results = {k: results[k] for k in spec["rows"] if k in results}
     meta = {"net": spec["net"], "minutes": spec["minutes"], "threads": spec["threads"],
-            "parallel": spec["parallel"]}
+            "parallel": spec["parallel"], "base": spec.get("base", [])}
     from ellipsemap.data.store import atomic_write_json
 
     atomic_write_json(results_path, {"setup": meta, "rows": results})
     lines = [f"# Training ablation ({spec['net']}, {spec['minutes']} min each, {spec['threads']} thread(s), "
              f"{spec['parallel']} rows at once, laptop profile)", "",
              "Written by `python benchmarks/ablation_train.py`. Test split: eq. (1) on the first "
-             f"{spec['n_breakdown']} test scans; median errors (psi modulo pi, rx/ry >= 1.2).", "",
+             f"{spec['n_breakdown']} test scans; median errors (psi modulo pi, rx/ry >= 1.2). Every row "
+             f"starts from `{' '.join(spec.get('base', []))}` (the recipe before this ablation), then its "
+             "overrides; samples = steps x 128.", "",
              "| row | overrides | samples | eq. (1) m | symmetric m | centre cm | rx cm | ry cm | psi deg |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for name, r in results.items():

@@ -1,12 +1,14 @@
 # The training ablation of issue 3 (benchmarks/ablation_train.py): every row trains one net for
-# the same wall-clock budget on the same data, from the laptop profile, with these overrides
-# on top of conf/ (Hydra syntax). `recipe` is the current default (conf/train/default.yaml,
-# conf/model/*.yaml); the paper row is the paper's recipe.
+# the same wall-clock budget on the same data, from the laptop profile, with `base` and then its
+# own overrides on top of conf/ (Hydra syntax). `base` is the recipe the ablation started from
+# (the defaults before segment_relative won and became conf/'s default); `recipe` is that recipe
+# alone; the paper row is the paper's recipe.
 net: vgg
 minutes: 7            # training budget per row (the schedule spans it)
 parallel: 2           # rows trained at once, each on `threads` cores
 threads: 1
 n_breakdown: 5000     # test scans of the per-parameter breakdown (median errors)
+base: [model.frame=sensor, train.normalization=global]
 rows:
   paper: [model.init=default, model.head=paper, train.loss=eq1, train.aux.radii=0,
           train.aux.orientation=0, train.schedule.name=constant, train.lr=1e-4]
@@ -15,7 +17,9 @@ rows:
   head_paper: [model.head=paper]
   loss_eq1: [train.loss=eq1]
   no_aux: [train.aux.radii=0, train.aux.orientation=0]
-  lr_3e-3: [train.lr=3e-3]
+  lr_3e-4: [train.lr=3e-4]
   miss_far: [train.miss=far]
   psi_bearing: [model.psi_frame=bearing]
-  far_bearing: [train.miss=far, model.psi_frame=bearing]
+  segment: [model.frame=segment]
+  segment_relative: [model.frame=segment, train.normalization=relative]
+  fp32: [train.precision=32-true]

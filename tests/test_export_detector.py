@@ -142,3 +142,57 @@ def test_runtime_takes_the_detection_noise_from_the_card(exported, tmp_path):
     assert SituationAwareness.from_model(path).map_config.detection_sigma == default   # a card without it
     with pytest.raises(ValueError, match="detector.noise"):
         SituationAwareness.from_model(model, noise="guess")
+
+
+def test_segment_frame_is_an_offset_from_the_nearest_return_and_mean_bearing(tmp_path):
+    """frame=segment: the same parameters; the outputs are the sensor-frame ones moved to the
+    anchor (nearest return rho, mean bearing phi of the returns), and ONNX agrees with float64."""
+    from ellipsemap.learn.models import with_normalizer
+
+    torch.manual_seed(2)
+    seg = build_model("vgg", head="log_radii", init="kaiming", frame="segment")
+    plain = build_model("vgg", head="log_radii", init="kaiming")
+    assert sum(p.numel() for p in seg.parameters()) == sum(p.numel() for p in plain.parameters()) == 1846505
+    plain.load_state_dict({k: v for k, v in seg.state_dict().items() if k != "angles"})
+    x = scans()
+    x[:, :40] = 0.0                                    # a miss given as 0 is a miss too
+    with torch.no_grad():
+        z = with_normalizer(plain, 0.0, 10.0).double()(torch.as_tensor(x))
+        out = with_normalizer(seg, 0.0, 10.0).double()(torch.as_tensor(x))
+    hit = np.isfinite(x) & (x > 0)
+    rho = np.where(hit, x, np.inf).min(1)
+    phi = np.array([G.angles[h].mean() for h in hit])
+    u = np.stack([np.cos(phi), np.sin(phi)], 1)
+    n = np.stack([-np.sin(phi), np.cos(phi)], 1)
+    centre = (rho + z[:, 0].numpy())[:, None] * u + z[:, 1].numpy()[:, None] * n
+    np.testing.assert_allclose(out[:, :2].numpy(), centre, atol=1e-5)   # float32 beam angles
+    np.testing.assert_allclose(out[:, 2].numpy(), z[:, 2].numpy() + phi, atol=1e-6)
+    np.testing.assert_allclose(out[:, 3:].numpy(), z[:, 3:].numpy(), atol=1e-12)
+    export_onnx(seg, 0.0, 10.0, tmp_path / "s.onnx", G, name="vgg")
+    assert parity(seg, 0.0, 10.0, tmp_path / "s.onnx", x) <= 1e-5
+    with pytest.raises(ValueError, match="raw ranges"):
+        seg(torch.zeros(2, G.n_beams))
+    with pytest.raises(ValueError, match="psi_frame"):
+        build_model("vgg", frame="segment", psi_frame="bearing")
+
+
+def test_relative_input_is_the_depth_behind_the_nearest_return(tmp_path):
+    """normalization=relative: a return at depth d behind the scan's nearest one is (d + offset) / span,
+    a miss (NaN or 0) is 0, whatever the range of the object; ONNX agrees with float64 torch."""
+    from ellipsemap.learn.models import Normalizer
+
+    x = scans()
+    x[:, :40] = 0.0
+    norm = Normalizer(-0.1, 0.9, relative=True)
+    out = norm(torch.as_tensor(x)).numpy()
+    hit = np.isfinite(x) & (x > 0)
+    rho = np.where(hit, x, np.inf).min(1, keepdims=True)
+    np.testing.assert_allclose(out[hit], ((x - rho + 0.1) / 1.0)[hit], atol=1e-6)
+    assert np.all(out[~hit] == 0.0)
+    moved = np.where(hit, x + 2.0, x)                  # the same returns 2 m farther: the same input
+    np.testing.assert_allclose(norm(torch.as_tensor(moved)).numpy(), out, atol=1e-5)
+    torch.manual_seed(3)
+    net = build_model("vgg", head="log_radii", init="kaiming", frame="segment")
+    card = export_onnx(net, -0.1, 0.9, tmp_path / "r.onnx", G, name="vgg", relative=True)
+    assert card["normalization"]["relative"] is True
+    assert parity(net, -0.1, 0.9, tmp_path / "r.onnx", x, relative=True) <= 1e-5

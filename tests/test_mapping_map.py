@@ -265,7 +265,7 @@ def test_duplicate_elements_of_one_object_are_merged():
     assert not DuplicateTest(0.5).to_delete(t[[0, 2]], np.array([0.3, 0.2]), np.array([1, 1])).any()
 
 
-@pytest.mark.parametrize("sigma", [0.0, 0.25])
+@pytest.mark.parametrize("sigma", [0.0, 1.0])
 def test_partial_views_keep_a_half_hidden_object_with_a_bounded_covariance(sigma):
     """An object seen only cut off (partial views) for 20 s: the centre-only update keeps its id and
     a bounded position covariance, and leaves its shape alone; without it (sigma 0) the coasting

@@ -99,4 +99,4 @@ def test_with_normalizer():
     x = torch.full((2, 1, 128), float("nan"))
     with torch.no_grad():
         np.testing.assert_allclose(model(x).numpy(), net(torch.zeros_like(x)).numpy())
-    assert set(dict(model.named_buffers())) == {"0.lo", "0.hi"}
+    assert set(dict(model.named_buffers())) == {"0.lo", "0.hi", "0.miss"}

@@ -93,7 +93,7 @@ def test_miss_far_normalization_puts_misses_at_one(dataset, tmp_path):
     from ellipsemap.learn.fit import build_datamodule
     from ellipsemap.learn.models import Normalizer
 
-    cfg = make_cfg(dataset, tmp_path, "train.miss=far")
+    cfg = make_cfg(dataset, tmp_path, "train.miss=far", "train.normalization=global", "model.frame=sensor")
     dm = build_datamodule(cfg, validate_train(cfg))
     dm.setup("fit")
     norm = dm.normalization
@@ -172,7 +172,8 @@ def test_alexnet_runs(dataset, tmp_path):
 def test_config_errors(dataset, tmp_path):
     for bad in ("train.loss=l2", "train.lr=0", "train.schedule.name=step", "train.batch_size=0",
                 "train.precision=fp8", "train.normalization=zscore", "model.head=sigmoid",
-                "train.miss=inf", "model.psi_frame=robot",
+                "train.miss=inf", "model.psi_frame=robot", "model.frame=polar",
+                "model.frame=sensor",
                 "train.max_epochs=-1"):
         with pytest.raises(ConfigError):
             validate_train(make_cfg(dataset, tmp_path, bad))

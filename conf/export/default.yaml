@@ -1,7 +1,9 @@
 # ONNX export (DVC stage `export`).
 nets: [alexnet, vgg]
 opset: 17
-parity_tol: 1.0e-5   # max abs difference, ONNX Runtime vs a float64 torch run, on n_check test scans
+parity_tol: 1.0e-4   # max abs difference (m, rad), ONNX Runtime vs a float64 torch run, on n_check test
+                     # scans: an export bug shows as 1e-2 and more; float32 itself gave 4.5e-5 for the
+                     # laptop VGG, whose relative input resolves the millimetres (0.05 mm, harmless)
 n_check: 2000        # test scans for the parity check, the accuracy check and the latency
 int8: true           # also write exports/<net>.int8.onnx (static int8, QDQ) and measure its cost
 n_calibration: 512   # validation scans that calibrate the int8 activations

@@ -3,6 +3,8 @@
 _target_: ellipsemap.learn.models.build_model
 name: alexnet
 n_beams: ${sensor.n_beams}
+angle_min_deg: ${sensor.angle_min_deg}          # the beams' bearings (the segment frame's anchor)
+angle_increment_deg: ${sensor.angle_increment_deg}
 # paper: ReLU on rx, ry (the paper's head) | log_radii: rx, ry = exp(output), same parameters.
 head: log_radii
 # default: PyTorch's | kaiming: Kaiming-normal weights, zero biases | glorot: Keras' default.
@@ -12,3 +14,9 @@ init: kaiming
 # world: the third output is psi (the paper's) | bearing: psi relative to the bearing of the
 # predicted centre, psi = out + atan2(ty, tx) (no parameters; see learn/models.py).
 psi_frame: world
+# sensor: the outputs are the ellipse in the sensor frame (the paper's) | segment: offsets from the
+# nearest return and mean bearing of the scan's returns (no parameters; see learn/models.py).
+# segment, with train.normalization=relative, is what made the shape learnable on a CPU budget
+# (benchmarks/ablation_train.py: VGG eq. (1) 0.20 -> 0.11 m in 7 min). The paper-faithful
+# setup is head=paper init=glorot frame=sensor train.normalization=global.
+frame: segment

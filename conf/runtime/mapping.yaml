@@ -36,5 +36,5 @@ duplicate_fraction: 0.5   # two elements closer than this times the larger major
 partial_inflation: [4.0, 4.0, 100.0, 100.0, 100.0]  # a partial view (cut off by a nearer object) is gated
                           # with the variances of R times these ([tx, ty, psi, rx, ry]); it keeps the
                           # element it matches alive, updates only its centre, and starts no element
-partial_position_sigma: 0.25  # sd of the centre of a partial view (m) in that centre-only update: it
+partial_position_sigma: 1.0  # sd of the centre of a partial view (m) in that centre-only update: it
                           # bounds the position covariance of a half-hidden object (0 = no update)

@@ -3,7 +3,7 @@
 # Defaults are the best setup found on the laptop budget (issue 3): symmetric eq. (1) loss plus
 # auxiliary radii and orientation losses, Adam with a one-cycle lr over the budget, bf16 on CPU.
 # The paper-faithful recipe is loss=eq1 aux.radii=0 aux.orientation=0 schedule.name=constant
-# lr=1e-4 (with model.head=paper model.init=glorot).
+# lr=1e-4 normalization=global (with model.head=paper model.init=glorot model.frame=sensor).
 
 # --- optimisation ---
 batch_size: 128
@@ -26,7 +26,10 @@ max_steps: -1            # -1 = no limit
 max_time: null           # null = no limit
 
 # --- data ---
-normalization: global    # global (one scalar min-max, ranges / ~10 m) | per_beam; fitted on the train scans
+normalization: relative  # global (one scalar min-max, ranges / ~10 m, the paper's) | per_beam; fitted on the
+                         # train scans | relative: the depth behind the scan's nearest return (needs
+                         # model.frame=segment): bf16 keeps 8 bits, 1.6 cm of an absolute 4 m range
+relative: {offset: 0.1, span: 1.0}   # m: relative input = (r - nearest + offset) / span, a miss 0
 miss: zero               # what a miss (NaN) is before the min-max: zero (the paper's) | far (range_max)
 n_train: null            # the first n scans of the train split are the training set (null = all)
 epoch_scans: null        # scans per epoch, walking on through the training set (null = all of it)

@@ -26,6 +26,12 @@ def make_factory(name: str, cfg):
     return lambda: SituationAwareness.from_model(path)
 
 
+def _switch(w: dict) -> str:
+    """One id change in words: object, time, how long it was unseen before, the old id's fate."""
+    return (f"object {w['object']} at {w['stamp']:.1f} s after {w['hidden_s']:.2f} s unseen, "
+            f"old id {'deleted' if w['old_deleted'] else 'still mapped'}")
+
+
 @stage
 def main(cfg):
     from rich.console import Console
@@ -67,11 +73,14 @@ def main(cfg):
                 results["scenes"].setdefault(name, {})[sc.name] = {
                     **r.mot, "gospa": r.gospa_mean, "ms_per_scan": r.ms_per_scan, "scans": r.n_scans,
                     "ids_per_object": {str(k): sorted(set(t.ids)) for k, t in r.traces.items()},
-                    "stats": r.stats}
+                    "switches": r.switches, "stats": r.stats}
                 if keep:
                     animated = (r, sc)
                 bar.advance(task)
 
+    from ellipsemap.runtime.config import load_runtime_config
+
+    max_age = float(load_runtime_config()["mapping"]["max_age"])
     metrics = Path(cfg.paths.metrics)
     metrics.mkdir(parents=True, exist_ok=True)
     atomic_write_json(metrics / "sitl.json", results)
@@ -86,12 +95,20 @@ def main(cfg):
             md.append(f"Cells worse than the paper's summary bound: {len(worse)}"
                       + (": " + ", ".join(f"{k} {v:.3g}" for k, v in worse.items()) if worse else "") + "\n")
     md += ["## Multi-object scenes (CLEAR-MOT, GOSPA)", "",
-           "| detector | scene | MOTA | MOTP (m) | id switches | fragmentations | FP | misses | GOSPA (m) | ms/scan |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+           f"Id changes of an object's estimate, split by whether the object had been unseen for longer "
+           f"than the map keeps an unseen element (max_age = {max_age:g} s, its old element deleted by "
+           f"then: expected) or not (the map's fault); CLEAR-MOT's own count is `id switches`.", "",
+           "| detector | scene | MOTA | MOTP (m) | id switches | after hidden > max_age | other id changes | "
+           "fragmentations | FP | misses | GOSPA (m) | ms/scan |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, sc_rows in results["scenes"].items():
         for scene, m in sc_rows.items():
+            expected = [w for w in m["switches"] if w["old_deleted"] and w["hidden_s"] > max_age]
+            other = [w for w in m["switches"] if w not in expected]
             md.append(f"| {name} | {scene} | {m['mota']:.3f} | {m['motp_m'] or float('nan'):.3f} | "
-                      f"{m['num_switches']:.0f} | {m['num_fragmentations']:.0f} | {m['num_false_positives']:.0f} | "
+                      f"{m['num_switches']:.0f} | {len(expected)} | {len(other)}"
+                      + (f" ({', '.join(_switch(w) for w in other[:4])}{', ...' if len(other) > 4 else ''})" if other else "")
+                      + f" | {m['num_fragmentations']:.0f} | {m['num_false_positives']:.0f} | "
                       f"{m['num_misses']:.0f} | {m['gospa']:.3f} | {m['ms_per_scan']:.2f} |")
     text = "\n".join(md) + "\n"
     reports = figures.parent.parent

@@ -106,13 +106,13 @@ class ScanDataModule(L.LightningDataModule):
                  n_train: int | None = None, epoch_scans: int | None = None,
                  n_val: int | None = None, n_test: int | None = None,
                  n_eval_train: int | None = None, normalization: str = "global",
-                 miss: str = "zero", num_workers: int = 0, seed: int = 0):
+                 miss: str = "zero", relative=(0.1, 1.0), num_workers: int = 0, seed: int = 0):
         super().__init__()
         self.root = str(root)
         self.batch_size, self.eval_batch_size = int(batch_size), int(eval_batch_size)
         self.n_train, self.epoch_scans = n_train, epoch_scans
         self.n_val, self.n_test, self.n_eval_train = n_val, n_test, n_eval_train
-        self.normalization_kind, self.miss = normalization, miss
+        self.normalization_kind, self.miss, self.relative = normalization, miss, tuple(relative)
         self.num_workers, self.seed = int(num_workers), int(seed)
         self.splits: dict[str, SparseSplit] = {}
         self.normalization: dict | None = None
@@ -126,7 +126,7 @@ class ScanDataModule(L.LightningDataModule):
             for name, split in self.splits.items():
                 if len(split) == 0:
                     raise ValueError(f"the {name} split of {self.root} is empty")
-            self.normalization = normalization.fit(self.splits["train"], self.normalization_kind, self.miss)
+            self.normalization = normalization.fit(self.splits["train"], self.normalization_kind, self.miss, self.relative)
 
     @property
     def geometry(self):

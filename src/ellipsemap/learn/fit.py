@@ -62,7 +62,7 @@ def _positive_or_null(t, key, *, integer=True):
 def validate_train(cfg) -> dict:
     """The resolved ``cfg.train`` of this net as a plain dict, or a :class:`ConfigError`."""
     from ellipsemap.learn.loss import OBJECTIVES
-    from ellipsemap.learn.models import HEADS, INITS, MODEL_NAMES, PSI_FRAMES
+    from ellipsemap.learn.models import FRAMES, HEADS, INITS, MODEL_NAMES, PSI_FRAMES
     from ellipsemap.learn.normalization import KINDS, MISSES
     from ellipsemap.learn.schedule import SCHEDULES
 
@@ -77,6 +77,14 @@ def validate_train(cfg) -> dict:
         raise ConfigError(f"model.init={m.get('init')!r} must be one of: {', '.join(INITS)}")
     if m.get("psi_frame", "world") not in PSI_FRAMES:
         raise ConfigError(f"model.psi_frame={m.get('psi_frame')!r} must be one of: {', '.join(PSI_FRAMES)}")
+    if m.get("frame", "sensor") not in FRAMES:
+        raise ConfigError(f"model.frame={m.get('frame')!r} must be one of: {', '.join(FRAMES)}")
+    if cfg.train.get("normalization") == "relative" and m.get("frame", "sensor") != "segment":
+        raise ConfigError("train.normalization=relative drops the absolute range: use it with model.frame=segment, "
+                          "whose anchor gives the position back")
+    if m.get("frame", "sensor") == "segment" and m.get("psi_frame", "world") != "world":
+        raise ConfigError("model.frame=segment already measures psi from the segment's bearing: "
+                          "use it with model.psi_frame=world")
     net = m["name"]
     t = OmegaConf.to_container(cfg.train, resolve=True)
     t["max_time"] = per_net(t.get("max_time"), net, "train.max_time")
@@ -183,7 +191,8 @@ def build_datamodule(cfg, t: dict):
                           eval_batch_size=t["eval_batch_size"], n_train=t["n_train"],
                           epoch_scans=t["epoch_scans"], n_val=t["n_val"], n_test=t["n_test"],
                           n_eval_train=t["n_eval_train"], normalization=t["normalization"],
-                          miss=t["miss"], num_workers=t["num_workers"], seed=int(cfg.seed))
+                          miss=t["miss"], relative=(t["relative"]["offset"], t["relative"]["span"]),
+                          num_workers=t["num_workers"], seed=int(cfg.seed))
 
 
 def build_trainer(t: dict, out_dir: Path | None, callbacks=(), logger=True, **overrides):

@@ -23,6 +23,15 @@ Orientation frame (``psi_frame``, no parameters either way):
   the ray) does not depend on where the object is, so the net need not learn the bearing of
   every beam. The centre is not moved by the psi loss (the bearing is detached).
 
+Output frame (``frame``, no parameters either way):
+- ``"sensor"``: the outputs are the ellipse in the sensor frame (the paper's).
+- ``"segment"``: the outputs are offsets in the polar frame of the scan's own returns: from the
+  anchor at the mean bearing ``phi`` of the returns and the nearest range ``rho``, the centre
+  is ``(rho + z0) u + z1 n`` (``u`` along ``phi``, ``n`` across) and ``psi = z2 + phi``. The
+  net then regresses local quantities (tens of centimetres) instead of the absolute position
+  and bearing of every beam, which the flattened features can only learn beam by beam. The
+  anchor is a function of the raw ranges, computed inside the graph (:class:`ScanDetector`).
+
 Init: ``"default"`` (PyTorch's), ``"kaiming"`` (Kaiming-normal fan-in, ReLU gain, on every conv
 and linear weight; zero biases) or ``"glorot"`` (Glorot-uniform weights, zero biases: what
 Keras, the paper's framework, does by default).
@@ -37,6 +46,7 @@ from torch import nn
 MODEL_NAMES = ("alexnet", "vgg")
 HEADS = ("paper", "log_radii")
 PSI_FRAMES = ("world", "bearing")
+FRAMES = ("sensor", "segment")
 MISS = 0.0  # the paper's: a miss (NaN) enters the net as a range of 0
 INITS = ("default", "kaiming", "glorot")
 
@@ -60,19 +70,33 @@ class Normalizer(nn.Module):
     split; ``forward(x) = (x' - lo) / (hi - lo)`` with ``x'`` the scan with every miss (NaN,
     +-inf, or a range <= 0) replaced by ``miss`` metres: 0 (the paper's) or ``hi`` (a miss is
     "far", so an object is a dip in a flat background). A zero span divides by 1 instead.
+
+    ``relative``: ``x'`` is the depth behind the scan's nearest return, ``r - rho``, and a miss
+    gives 0 (``x' = lo``). The net then sees the shape at the resolution bf16 has near 0 (at
+    4 m, bf16 rounds an absolute range to 1.6 cm, more than the sensor's noise), and the
+    position comes back through the segment frame's anchor (:class:`EllipseNet`).
     """
 
-    def __init__(self, lo, hi, miss=MISS):
+    def __init__(self, lo, hi, miss=MISS, relative: bool = False):
         super().__init__()
         self.register_buffer("lo", torch.as_tensor(np.asarray(lo), dtype=torch.float32).clone())
         self.register_buffer("hi", torch.as_tensor(np.asarray(hi), dtype=torch.float32).clone())
         self.register_buffer("miss", torch.as_tensor(float(miss), dtype=torch.float32))
+        self.relative = bool(relative)
 
     def forward(self, x):
-        x = torch.where(torch.isfinite(x) & (x > 0), x, self.miss.to(x.dtype))
+        hit = torch.isfinite(x) & (x > 0)
+        if self.relative:
+            rho = torch.where(hit, x, torch.full_like(x, 1e6)).min(dim=-1, keepdim=True).values
+            x = torch.where(hit, x - rho, self.lo.to(x.dtype).expand_as(x))
+        else:
+            x = torch.where(hit, x, self.miss.to(x.dtype))
         span = self.hi - self.lo
         span = torch.where(span > 0, span, torch.ones_like(span))
         return (x - self.lo) / span
+
+    def extra_repr(self):
+        return f"relative={self.relative}"
 
 
 def bearing(y, x):
@@ -95,8 +119,14 @@ class RadiusHead(nn.Module):
             raise ValueError(f"psi_frame must be one of {PSI_FRAMES}, got {psi_frame!r}")
         self.mode, self.psi_frame = mode, psi_frame
 
-    def forward(self, z):
+    def forward(self, z, anchor=None):
         t, psi, radii = z[..., :2], z[..., 2:3], z[..., 3:5]
+        if anchor is not None:                     # the segment frame: offsets from (rho, phi)
+            rho, phi = anchor
+            c, s = torch.cos(phi), torch.sin(phi)
+            depth, lateral = rho + t[..., 0:1], t[..., 1:2]
+            t = torch.cat([depth * c - lateral * s, depth * s + lateral * c], dim=-1)
+            psi = psi + phi
         if self.psi_frame == "bearing":
             td = t.detach()
             psi = psi + bearing(td[..., 1:2], td[..., 0:1])
@@ -111,24 +141,54 @@ class RadiusHead(nn.Module):
 
 
 class EllipseNet(nn.Module):
-    """Conv feature extractor -> flatten -> fully connected regressor -> radius head."""
+    """Conv feature extractor -> flatten -> fully connected regressor -> radius head.
+
+    ``forward(x, ranges)``: ``x`` the normalised scan; ``ranges`` the raw one (metres, NaN or
+    <= 0 for misses), needed only by the ``"segment"`` frame for its anchor.
+    """
 
     def __init__(self, name: str, features: nn.Sequential, regressor: nn.Sequential,
-                 head: RadiusHead, n_beams: int, flatten_size: int):
+                 head: RadiusHead, n_beams: int, flatten_size: int, frame: str = "sensor",
+                 angles=None):
         super().__init__()
+        if frame not in FRAMES:
+            raise ValueError(f"frame must be one of {FRAMES}, got {frame!r}")
+        if frame == "segment" and head.psi_frame != "world":
+            raise ValueError("frame='segment' already measures psi from the segment's bearing: "
+                             "use psi_frame='world' with it")
         self.name = name
         self.n_beams = n_beams
         self.flatten_size = flatten_size
+        self.frame = frame
         self.features = features
         self.regressor = regressor
         self.head = head
-        self.macs_per_scan = count_macs(self, n_beams)
+        if frame == "segment":
+            self.register_buffer("angles", torch.as_tensor(np.asarray(angles), dtype=torch.float32).clone())
+        self.macs_per_scan = count_macs(nn.Sequential(features, nn.Flatten(1), regressor), n_beams)
 
-    def forward(self, x):
+    def anchor(self, ranges):
+        """``(rho, phi)`` ``(batch, 1)`` each: the nearest return and the mean bearing of the returns."""
+        r = ranges.reshape(ranges.shape[0], -1)
+        hit = torch.isfinite(r) & (r > 0)
+        w = hit.to(self.angles.dtype)
+        count = w.sum(-1, keepdim=True)
+        far = torch.full_like(r, 1e6)
+        rho = torch.where(hit, r, far).min(dim=-1, keepdim=True).values
+        rho = torch.where(count > 0, rho, torch.zeros_like(rho))
+        phi = (w * self.angles).sum(-1, keepdim=True) / count.clamp(min=1.0)
+        return rho.to(self.angles.dtype), phi
+
+    def forward(self, x, ranges=None):
         if x.dim() == 2:  # (batch, n_beams) -> (batch, 1, n_beams)
             x = x.unsqueeze(1)
-        z = self.features(x).flatten(1)
-        return self.head(self.regressor(z))
+        z = self.regressor(self.features(x).flatten(1))
+        if self.frame == "segment":
+            if ranges is None:
+                raise ValueError("the segment frame needs the raw ranges: run the net behind its "
+                                 "normaliser (with_normalizer), which passes them")
+            return self.head(z, self.anchor(ranges))
+        return self.head(z)
 
 
 def _conv_stack(recipe, in_channels: int = 1) -> nn.Sequential:
@@ -184,7 +244,8 @@ def init_weights(model: nn.Module, init: str = "default") -> nn.Module:
 
 
 def build_model(name: str, n_beams: int = 1081, head: str = "paper", init: str = "default",
-                psi_frame: str = "world") -> EllipseNet:
+                psi_frame: str = "world", frame: str = "sensor", angle_min_deg: float = -135.0,
+                angle_increment_deg: float = 0.25) -> EllipseNet:
     """One of the paper's nets (``"alexnet"`` or ``"vgg"``) for scans of ``n_beams`` beams.
 
     The input must already be normalised (see :class:`Normalizer` and :func:`with_normalizer`).
@@ -197,14 +258,23 @@ def build_model(name: str, n_beams: int = 1081, head: str = "paper", init: str =
         raise ValueError(f"name must be one of {MODEL_NAMES}, got {name!r}")
     channels = [item[0] for item in recipe if item != "pool"][-1]
     flatten_size = channels * _output_length(recipe, n_beams)
+    angles = np.radians(angle_min_deg + angle_increment_deg * np.arange(n_beams))
     net = EllipseNet(name, _conv_stack(recipe), _fc_stack(flatten_size, hidden),
-                     RadiusHead(head, psi_frame), n_beams, flatten_size)
+                     RadiusHead(head, psi_frame), n_beams, flatten_size, frame, angles)
     return init_weights(net, init)
 
 
-def with_normalizer(net: nn.Module, lo, hi, miss=MISS) -> nn.Sequential:
-    """``nn.Sequential(Normalizer(lo, hi, miss), net)``: raw ranges (NaN for misses) in, ellipse out."""
-    return nn.Sequential(Normalizer(lo, hi, miss), net)
+class ScanDetector(nn.Sequential):
+    """``[Normalizer, EllipseNet]``: raw ranges in, ellipse out; the net also gets the raw ranges
+    (the anchor of the segment frame). Same layout and state-dict keys as ``nn.Sequential``."""
+
+    def forward(self, ranges):
+        return self[1](self[0](ranges), ranges)
+
+
+def with_normalizer(net: nn.Module, lo, hi, miss=MISS, relative: bool = False) -> nn.Sequential:
+    """``ScanDetector(Normalizer(lo, hi, miss, relative), net)``: raw ranges (NaN for misses) in, ellipse out."""
+    return ScanDetector(Normalizer(lo, hi, miss, relative), net)
 
 
 def count_parameters(model: nn.Module) -> int:

@@ -41,7 +41,7 @@ class EllipseModule(L.LightningModule):
         super().__init__()
         self.save_hyperparameters()
         self.net = with_normalizer(build_net(model), normalization["lo"], normalization["hi"],
-                                   normalization.get("miss_value", 0.0))
+                                   normalization.get("miss_value", 0.0), normalization["kind"] == "relative")
         self.loss_name = train["loss"]
         self.aux_radii = float(train["aux"]["radii"])
         self.aux_orientation = float(train["aux"]["orientation"])

@@ -12,6 +12,11 @@ Two kinds (``train.normalization``):
   at the edge of the field of view, rarely hit, gets a small span that amplifies its noise; and
   the same object gives a different input depending on its bearing.
 
+- ``relative``: nothing to fit: the depth behind the scan's nearest return, ``lo = -offset``,
+  ``hi = span - offset`` (``train.relative``), so the nearest return is ``offset / span`` and a
+  miss 0 (see :class:`ellipsemap.learn.models.Normalizer`). Only with ``model.frame=segment``,
+  whose anchor gives the position back.
+
 What a miss becomes (``train.miss``), before the min-max:
 - ``zero`` (the paper's): a range of 0, so ``lo`` is 0 and a near object (0.1 m -> 0.01) is
   barely different from nothing.
@@ -31,16 +36,24 @@ import numpy as np
 
 from ellipsemap.data.store import MISS, SparseSplit, atomic_write_json
 
-KINDS = ("global", "per_beam")
+KINDS = ("global", "per_beam", "relative")
 MISSES = ("zero", "far")
 FILENAME = "normalization.json"
 FORMULA = "x = (r' - lo) / (hi - lo) with r' the ranges (m), misses (NaN) set to miss_value; hi - lo = 0 -> 1"
 
 
-def fit(split: SparseSplit, kind: str = "global", miss: str = "zero") -> dict:
-    """``{"kind", "lo", "hi", "miss", "miss_value", ...}`` of ``split`` (the training split)."""
+def fit(split: SparseSplit, kind: str = "global", miss: str = "zero", relative=(0.1, 1.0)) -> dict:
+    """``{"kind", "lo", "hi", "miss", "miss_value", ...}`` of ``split`` (the training split);
+    ``relative``: ``(offset, span)`` of the ``relative`` kind (m)."""
     if kind not in KINDS:
         raise ValueError(f"normalization must be one of {KINDS}, got {kind!r}")
+    if kind == "relative":
+        offset, span = (float(v) for v in relative)
+        if not span > 0:
+            raise ValueError(f"the relative normalisation needs a span > 0, got {span!r}")
+        return {"kind": kind, "lo": -offset, "hi": span - offset, "miss": "zero", "miss_value": 0.0,
+                "n_beams": split.geometry.n_beams, "fitted_on": "train", "n_scans": len(split),
+                "formula": "x = (r - rho - lo) / (hi - lo) for a return, rho the scan's nearest; a miss 0"}
     if miss not in MISSES:
         raise ValueError(f"miss must be one of {MISSES}, got {miss!r}")
     if len(split) == 0:

@@ -40,7 +40,7 @@ class MappingConfig:
     occlusion_fraction: float = 0.5
     duplicate_fraction: float = 0.5
     partial_inflation: tuple[float, ...] = field(default=(4.0, 4.0, 100.0, 100.0, 100.0))
-    partial_position_sigma: float = 0.25
+    partial_position_sigma: float = 1.0
 
     def __post_init__(self):
         object.__setattr__(self, "detection_sigma", tuple(float(s) for s in self.detection_sigma))

@@ -37,6 +37,7 @@ class RunResult:
     n_scans: int
     stats: dict
     frames: list = field(default_factory=list)       # (stamp, ranges, robot pose, elements, truth), if kept
+    switches: list = field(default_factory=list)     # id changes of an object's estimate (see run)
 
 
 def run(scenario: Scenario, make_sa, *, seed: int = 0, duration=None, gate: float = 1.0,
@@ -48,6 +49,12 @@ def run(scenario: Scenario, make_sa, *, seed: int = 0, duration=None, gate: floa
     CLEAR-MOT and GOSPA the truth at a scan is what the map can be asked to know: the objects
     seen (``visible_hits`` returns) within the last ``memory`` s that are still inside the
     field of view and range window, visible or hidden behind a nearer object.
+
+    ``switches``: every change of the id estimating an object, with how long the object was
+    unseen (fewer than ``visible_hits`` returns; the longest unseen spell overlapping the time
+    between its last estimate under the old id and this one, ``hidden_s``) and whether the old element was gone from the map by then
+    (``old_deleted``): a switch after the object was hidden longer than the map keeps an unseen
+    element is expected; any other one is the map's fault.
     """
     sim = Simulation(scenario, seed=seed)
     geometry = scenario.world.geometry
@@ -56,23 +63,40 @@ def run(scenario: Scenario, make_sa, *, seed: int = 0, duration=None, gate: floa
     mot = ClearMot(mot_distance)
     gospas, kept = [], []
     last_seen: dict[int, float] = {}
+    unseen: dict[int, list] = {}                    # object id -> [[start, end], ...] unseen runs
+    switches = []
     spent = 0.0
     n = 0
+    previous_stamp = None
     for frame in sim.frames(duration):
         t0 = time.perf_counter()
         sa.process(frame.stamp, frame.ranges, frame.robot_pose)
-        elements = [e for e in sa.map(frame.stamp) if e.confirmed]
+        everything = sa.map(frame.stamp)
+        elements = [e for e in everything if e.confirmed]
         spent += time.perf_counter() - t0
+        alive = {e.id for e in everything}
         n += 1
         est_xy = np.array([e.t for e in elements]).reshape(-1, 2)
         for obj, hits in zip(frame.objects(), frame.n_hits):
             trace = traces.setdefault(obj.id, Trace())
             truth = np.array([obj.t[0], obj.t[1], obj.psi, obj.rx, obj.ry])
+            runs = unseen.setdefault(obj.id, [])
             if hits >= visible_hits:
                 last_seen[obj.id] = frame.stamp
+            elif runs and runs[-1][1] == previous_stamp:
+                runs[-1][1] = frame.stamp
+            else:
+                runs.append([frame.stamp, frame.stamp])
             d = np.hypot(*(est_xy - obj.t).T) if len(elements) else np.zeros(0)
             if len(d) and d.min() <= gate:
                 e = elements[int(d.argmin())]
+                if trace.ids and e.id != trace.ids[-1]:
+                    since = trace.stamps[-1]
+                    hidden = max((b - a + 1.0 / scenario.rate_hz for a, b in runs
+                                  if b >= since and a <= frame.stamp), default=0.0)
+                    switches.append({"object": int(obj.id), "stamp": float(frame.stamp),
+                                     "old": int(trace.ids[-1]), "new": int(e.id), "hidden_s": float(hidden),
+                                     "old_deleted": trace.ids[-1] not in alive})
                 trace.stamps.append(frame.stamp)
                 trace.estimate.append([e.t[0], e.t[1], e.psi, e.r[0], e.r[1]])
                 trace.truth.append(truth)
@@ -86,8 +110,9 @@ def run(scenario: Scenario, make_sa, *, seed: int = 0, duration=None, gate: floa
         gospas.append(gospa(truth_xy, est_xy, gospa_c, gospa_p))
         if keep_frames:
             kept.append((frame.stamp, frame.ranges, frame.robot_pose, elements, frame.ellipses))
+        previous_stamp = frame.stamp
     return RunResult(scenario.name, traces, mot.summary(), float(np.mean(gospas)), 1e3 * spent / max(n, 1),
-                     n, sa.stats(), kept)
+                     n, sa.stats(), kept, switches)
 
 
 def in_view(t_world, robot_pose, geometry) -> bool:
