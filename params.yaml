@@ -192,8 +192,8 @@ sitl:
     fps: 10
 package:
   nets:
-  - vgg.int8
   - vgg
+  - vgg.int8
   default_net: null
   runtime_config: null
   deploy: null
