@@ -23,3 +23,5 @@ rows:
   segment: [model.frame=segment]
   segment_relative: [model.frame=segment, train.normalization=relative]
   fp32: [train.precision=32-true]
+  segment_relative_eq1: [model.frame=segment, train.normalization=relative, train.loss=eq1]
+  segment_relative_lr3e-4: [model.frame=segment, train.normalization=relative, train.lr=3e-4]
