@@ -28,7 +28,7 @@ max_time: null           # null = no limit
 # --- data ---
 normalization: relative  # global (one scalar min-max, ranges / ~10 m, the paper's) | per_beam; fitted on the
                          # train scans | relative: the depth behind the scan's nearest return (needs
-                         # model.frame=segment): bf16 keeps 8 bits, 1.6 cm of an absolute 4 m range
+                         # model.frame=segment): bf16's 8 significant bits: 2 cm steps at 4 m absolute
 relative: {offset: 0.1, span: 1.0}   # m: relative input = (r - nearest + offset) / span, a miss 0
 miss: zero               # what a miss (NaN) is before the min-max: zero (the paper's) | far (range_max)
 n_train: null            # the first n scans of the train split are the training set (null = all)

@@ -63,6 +63,14 @@ VGG_HIDDEN = (250, 250)
 LOG_RADIUS_MAX = 10.0
 
 
+def nearest_return(ranges):
+    """``(hit, rho)``: the returns of each scan (finite and > 0) and its nearest one ``(..., 1)``
+    (1e6 m for a scan without returns)."""
+    hit = torch.isfinite(ranges) & (ranges > 0)
+    rho = torch.where(hit, ranges, torch.full_like(ranges, 1e6)).min(dim=-1, keepdim=True).values
+    return hit, rho
+
+
 class Normalizer(nn.Module):
     """Scan preprocessing inside the graph: misses -> ``miss``, then min-max normalisation.
 
@@ -73,7 +81,8 @@ class Normalizer(nn.Module):
 
     ``relative``: ``x'`` is the depth behind the scan's nearest return, ``r - rho``, and a miss
     gives 0 (``x' = lo``). The net then sees the shape at the resolution bf16 has near 0 (at
-    4 m, bf16 rounds an absolute range to 1.6 cm, more than the sensor's noise), and the
+    4 m, bf16's 8 significant bits leave steps of 2 cm in an absolute range, more than the
+    sensor's noise), and the
     position comes back through the segment frame's anchor (:class:`EllipseNet`).
     """
 
@@ -85,12 +94,11 @@ class Normalizer(nn.Module):
         self.relative = bool(relative)
 
     def forward(self, x):
-        hit = torch.isfinite(x) & (x > 0)
         if self.relative:
-            rho = torch.where(hit, x, torch.full_like(x, 1e6)).min(dim=-1, keepdim=True).values
+            hit, rho = nearest_return(x)
             x = torch.where(hit, x - rho, self.lo.to(x.dtype).expand_as(x))
         else:
-            x = torch.where(hit, x, self.miss.to(x.dtype))
+            x = torch.where(torch.isfinite(x) & (x > 0), x, self.miss.to(x.dtype))
         span = self.hi - self.lo
         span = torch.where(span > 0, span, torch.ones_like(span))
         return (x - self.lo) / span
@@ -169,12 +177,9 @@ class EllipseNet(nn.Module):
 
     def anchor(self, ranges):
         """``(rho, phi)`` ``(batch, 1)`` each: the nearest return and the mean bearing of the returns."""
-        r = ranges.reshape(ranges.shape[0], -1)
-        hit = torch.isfinite(r) & (r > 0)
+        hit, rho = nearest_return(ranges.reshape(ranges.shape[0], -1))
         w = hit.to(self.angles.dtype)
         count = w.sum(-1, keepdim=True)
-        far = torch.full_like(r, 1e6)
-        rho = torch.where(hit, r, far).min(dim=-1, keepdim=True).values
         rho = torch.where(count > 0, rho, torch.zeros_like(rho))
         phi = (w * self.angles).sum(-1, keepdim=True) / count.clamp(min=1.0)
         return rho.to(self.angles.dtype), phi

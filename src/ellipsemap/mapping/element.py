@@ -206,18 +206,24 @@ def update(x, P, z, R, H, zhat, min_radius=0.0):
     rx < ry after an update is left alone: an element's axes are fixed at creation, and only the
     output (:attr:`Element.params`) is put into canonical form.
     """
-    x, P = np.asarray(x, dtype=np.float64), np.asarray(P, dtype=np.float64)
     y = residual_z(z, zhat)
-    HP = H @ P                                             # (..., 5, 8)
+    x, P, S = _kalman_step(x, P, y, R, H)
+    x[..., X_R] = np.maximum(x[..., X_R], min_radius)
+    return x, P, y, S
+
+
+def _kalman_step(x, P, y, R, H):
+    """``x (+) K y`` and the Joseph-form ``P`` for innovation ``y`` with rows ``H`` (m, 8) and
+    noise ``R`` (..., m, m); returns ``x, P, S``. Shared by :func:`update` and
+    :func:`update_position`."""
+    x, P = np.asarray(x, dtype=np.float64), np.asarray(P, dtype=np.float64)
+    HP = H @ P                                             # (..., m, 8)
     S = HP @ H.T + R
     K = np.swapaxes(np.linalg.solve(S, HP), -1, -2)        # K = P H^T S^-1  (P, S symmetric)
-    dx = np.einsum("...ij,...j->...i", K, y)
-    x = inject(x, dx)
-    x[..., X_R] = np.maximum(x[..., X_R], min_radius)
+    x = inject(x, np.einsum("...ij,...j->...i", K, y))
     IKH = _I8 - K @ H
     P = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)
-    P = 0.5 * (P + np.swapaxes(P, -1, -2))
-    return x, P, y, S
+    return x, 0.5 * (P + np.swapaxes(P, -1, -2)), S
 
 
 def update_position(x, P, z, R, H, zhat):
@@ -229,16 +235,9 @@ def update_position(x, P, z, R, H, zhat):
     eqs. 13-15 for ``t_S`` only (``H[Z_T]``), the same Joseph form as :func:`update`. Psi, w and
     the radii move only through their correlation with the centre.
     """
-    x, P = np.asarray(x, dtype=np.float64), np.asarray(P, dtype=np.float64)
-    Ht = H[Z_T]                                            # (2, 8)
     y = np.asarray(z)[..., Z_T] - np.asarray(zhat)[..., Z_T]
-    HP = Ht @ P                                            # (..., 2, 8)
-    S = HP @ Ht.T + R
-    K = np.swapaxes(np.linalg.solve(S, HP), -1, -2)        # (..., 8, 2)
-    x = inject(x, np.einsum("...ij,...j->...i", K, y))
-    IKH = _I8 - K @ Ht
-    P = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)
-    return x, 0.5 * (P + np.swapaxes(P, -1, -2))
+    x, P, _ = _kalman_step(x, P, y, R, H[Z_T])
+    return x, P
 
 
 # --- initiation (eqs. 16-20) ------------------------------------------------------------------
