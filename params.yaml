@@ -136,7 +136,14 @@ export:
   - vgg
   opset: 17
   parity_tol: 0.0001
-  n_check: 2000
+  n_check: 4000
+  noise_ranges:
+  - 0
+  - 2
+  - 4
+  - 6
+  - 8
+  - 10.5
   int8: true
   n_calibration: 512
 evaluate:

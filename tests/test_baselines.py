@@ -232,6 +232,31 @@ def test_detection_sigma_recovers_the_noise_and_ignores_gross_errors():
     np.testing.assert_allclose(detection_sigma(pred, target), sd, rtol=0.05)
 
 
+def test_detection_sigma_polar_splits_the_centre_error_along_and_across_the_line_of_sight():
+    from ellipsemap.metrics import detection_sigma_polar
+
+    rng = np.random.default_rng(4)
+    n = 40000
+    d, b = rng.uniform(1, 9, n), rng.uniform(-2.3, 2.3, n)
+    target = np.stack([d * np.cos(b), d * np.sin(b), rng.uniform(-1.5, 1.5, n),
+                       rng.uniform(0.3, 0.5, n), rng.uniform(0.05, 0.2, n)], 1)
+    k = np.digitize(d, [3, 6])                            # depth error grows with range, cross-range too
+    along, across = np.array([0.015, 0.02, 0.03])[k], np.array([0.002, 0.005, 0.008])[k]
+    e = rng.normal(0, 1, n) * along, rng.normal(0, 1, n) * across
+    pred = target.copy()
+    pred[:, 0] += e[0] * np.cos(b) - e[1] * np.sin(b)
+    pred[:, 1] += e[0] * np.sin(b) + e[1] * np.cos(b)
+    table = detection_sigma_polar(pred, target, [0, 3, 6, 9.5], min_count=50)
+    r = np.array(table["range"])
+    assert len(r) == 3 and sum(table["n"]) == n
+    sigma = np.array(table["sigma"])
+    np.testing.assert_allclose(r, [2, 4.5, 7.5], rtol=0.03)   # each row at its scans' median range
+    np.testing.assert_allclose(sigma[:, 0], [0.015, 0.02, 0.03], rtol=0.04)
+    np.testing.assert_allclose(sigma[:, 1], [0.002, 0.005, 0.008], rtol=0.04)
+    assert np.all(sigma[:, 2:] < 1e-9)                    # no shape error was added
+    assert len(detection_sigma_polar(pred[:10], target[:10], [0, 3, 6, 9.5])["range"]) == 0   # too few: left out
+
+
 def test_valley_restarts_remove_the_near_and_small_bias_of_the_sensor_aware_fit():
     """The paper's baseline object (rx 0.35, ry 0.175, psi 45 deg) 3 m ahead, 1 cm range noise:
     without the restarts the fit sits centimetres too near and too small (the size / depth

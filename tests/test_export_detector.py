@@ -134,9 +134,16 @@ def test_runtime_takes_the_detection_noise_from_the_card(exported, tmp_path):
     sigma = [0.05, 0.06, 0.4, 0.03, 0.025]
     for f in (path, path.with_suffix(".json")):
         (tmp_path / f.name).write_bytes(f.read_bytes())
-    (tmp_path / path.with_suffix(".json").name).write_text(json.dumps({**card, "detection_sigma": sigma}))
+    table = {"range": [2.0, 6.0], "sigma": [[0.02, 0.004, 0.4, 0.04, 0.02], [0.03, 0.008, 0.2, 0.03, 0.02]],
+             "n": [100, 100]}
+    (tmp_path / path.with_suffix(".json").name).write_text(json.dumps({**card, "detection_sigma": sigma,
+                                                                       "detection_sigma_polar": table}))
     model = tmp_path / path.name
-    assert SituationAwareness.from_model(model).map_config.detection_sigma == tuple(sigma)
+    cfg = SituationAwareness.from_model(model).map_config
+    assert cfg.detection_sigma == tuple(sigma) and cfg.detection_frame == "sensor"
+    polar = SituationAwareness.from_model(model, noise="card_polar").map_config
+    assert polar.detection_frame == "polar" and polar.detection_sigma_range == (2.0, 6.0)
+    assert polar.detection_sigma == tuple(tuple(row) for row in table["sigma"])
     default = MappingConfig().detection_sigma
     assert SituationAwareness.from_model(model, noise="mapping").map_config.detection_sigma == default
     assert SituationAwareness.from_model(path).map_config.detection_sigma == default   # a card without it

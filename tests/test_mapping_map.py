@@ -297,3 +297,78 @@ def test_partial_views_keep_a_half_hidden_object_with_a_bounded_covariance(sigma
     assert np.linalg.norm(el.t - [4.0, 0.5]) < 0.1
     assert abs(wrap_half(el.psi - before.psi)) < 0.02      # the cut-off shape did not pull psi ...
     np.testing.assert_allclose(el.r, before.r, atol=0.02)  # ... nor the radii
+
+
+def _confirmed_map(x_true, cfg, rng, scans=20):
+    m = SemanticMap(cfg)
+    for k in range(scans):
+        m.step(k * DT, detect(x_true, ORIGIN, None, rng, cfg.detection_sigma), robot_pose=ORIGIN)
+    assert len(m) == 1 and m.elements[0].confirmed
+    return m
+
+
+@pytest.mark.parametrize("clearance", [0.0, 1.0])
+def test_a_detection_centred_inside_an_element_starts_no_duplicate(clearance):
+    """A bad detection of a tracked object (centre 22 cm off in depth, outside the gate) starts no
+    element when it lies inside the element (solid objects do not overlap); with the clearance
+    off (0) it starts a duplicate, the id-stealing the sitl scenes showed (issue 6)."""
+    rng = np.random.default_rng(3)
+    cfg = MappingConfig(initiation_clearance=clearance)
+    x_true = make_state([7.0, 0.5], [0, 0], 1.4, 0.0, [0.25, 0.15])
+    m = _confirmed_map(x_true, cfg, rng)
+    z = detect(x_true, ORIGIN, None, rng, np.zeros(5))
+    z[0, 0] -= 0.22                                        # 7 sd of tx, inside rx = 0.25: outside the gate
+    r = m.step(20 * DT, z, robot_pose=ORIGIN)
+    assert r.updated == []                                 # it did fail the gate
+    if clearance == 0.0:
+        assert len(r.initiated) == 1 and len(m) == 2
+    else:
+        assert r.initiated == [] and len(m) == 1 and m.stats["initiations_suppressed"] == 1
+    far = detect(make_state([7.0, 1.5], [0, 0], 0.0, 0.0, [0.25, 0.15]), ORIGIN, None, rng, np.zeros(5))
+    assert len(m.step(21 * DT, far, robot_pose=ORIGIN).initiated) == 1   # a new object 1 m away does
+
+
+@pytest.mark.parametrize("reach", [4.0, 1e9])
+def test_a_partial_view_out_of_reach_does_not_drag_the_element(reach):
+    """A partial view 1.5 m from an element of major radius 0.25 m is another object's, cut off:
+    out of reach (4 x 0.25 = 1 m) it leaves the element where it is; without the reach test the
+    centre-only update pulls the element towards it, scan after scan."""
+    rng = np.random.default_rng(5)
+    cfg = MappingConfig(partial_reach=reach)
+    x_true = make_state([6.0, 0.0], [0, 0], 1.4, 0.0, [0.25, 0.15])
+    m = _confirmed_map(x_true, cfg, rng)
+    m._P[0, :2, :2] = np.eye(2) * 1.0                      # a long-coasting element: a wide gate
+    other = detect(make_state([6.0, -1.5], [0, 0], 0.3, 0.0, [0.5, 0.2]), ORIGIN, None, rng, np.zeros(5))
+    for k in range(20, 40):
+        m.step(k * DT, other, robot_pose=ORIGIN, partial=[True])
+    moved = np.linalg.norm(m.elements[0].t - [6.0, 0.0])
+    if reach == 4.0:
+        assert moved < 0.05 and m.stats["partial_views_out_of_reach"] == 20
+    else:
+        assert moved > 0.3 and m.stats["partial_views_out_of_reach"] == 0
+
+
+def test_detection_noise_polar_and_per_range():
+    """R in the polar frame: the centre's sd along the line of sight is the first entry whatever the
+    bearing; a table per range is interpolated at the detection's range."""
+    from ellipsemap.mapping.element import detection_noise
+
+    cfg = MappingConfig(detection_sigma=[[0.02, 0.004, 0.3, 0.05, 0.02], [0.04, 0.01, 0.2, 0.03, 0.03]],
+                        detection_sigma_range=[2.0, 8.0], detection_frame="polar")
+    b = np.deg2rad([0.0, 30.0, 90.0, -120.0])
+    z = np.column_stack([5.0 * np.cos(b), 5.0 * np.sin(b), np.zeros(4), np.full(4, 0.4), np.full(4, 0.2)])
+    R = detection_noise(z, cfg)
+    los = np.column_stack([np.cos(b), np.sin(b)])
+    along = np.einsum("ki,kij,kj->k", los, R[:, :2, :2], los)
+    across = np.einsum("ki,kij,kj->k", los @ np.array([[0, 1], [-1, 0]]), R[:, :2, :2], los @ np.array([[0, 1], [-1, 0]]))
+    np.testing.assert_allclose(np.sqrt(along), 0.03)       # halfway between 2 m and 8 m
+    np.testing.assert_allclose(np.sqrt(across), 0.007)
+    np.testing.assert_allclose(np.sqrt(R[:, 3, 3]), 0.04)
+    near = detection_noise(np.array([[1.0, 0.0, 0.0, 0.4, 0.2]]), cfg)   # below the table: its first row
+    np.testing.assert_allclose(np.sqrt(near[0, 0, 0]), 0.02)
+    sensor = detection_noise(z, MappingConfig(detection_sigma=[0.02, 0.004, 0.3, 0.05, 0.02]))
+    np.testing.assert_allclose(np.sqrt(sensor[:, 0, 0]), 0.02)          # the sensor frame: tx whatever the bearing
+    with pytest.raises(ValueError, match="one such row per"):
+        MappingConfig(detection_sigma=[[0.02] * 5], detection_sigma_range=[2.0, 8.0])
+    with pytest.raises(ValueError, match="detection_frame"):
+        MappingConfig(detection_frame="cartesian")

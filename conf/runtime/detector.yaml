@@ -5,4 +5,6 @@ optimization: all       # graph optimisation: disable | basic | extended | all
 min_radius: 0.001       # m: a detected radius is never below this (the ReLU head can give 0)
 max_batch: 256         # segments per ONNX Runtime call; a larger batch is split (bounded memory)
 noise: card            # the detection noise R of the map: card (the sd of each output measured on test
-                       # scans at export, `detection_sigma` in the model card) | mapping (mapping.yaml's)
+                       # scans at export, `detection_sigma` in the model card) | card_polar (the card's
+                       # table per range, along / across the line of sight: `detection_sigma_polar`;
+                       # measured in sitl: MOTA 0.01-0.02 below card) | mapping (mapping.yaml's)

@@ -13,6 +13,11 @@ sigma_r: 0.005        # random walk of the radii: m per sqrt(s)
 detection_sigma: [0.03, 0.03, 0.05, 0.02, 0.02]  # sd of [tx, ty, psi, rx, ry] (m, m, rad, m, m)
 detection_sigma_contour: 0.02  # psi sd grows as this / (rx - ry): a circle has no orientation
 detection_sigma_psi_max: 1.5708  # cap of the psi sd (rad), pi/2: no orientation information
+detection_frame: sensor   # sensor: detection_sigma's first two are the sd of tx, ty | polar: of the range
+                          # and cross-range of the centre, about the detection's bearing (a model card's
+                          # detection_sigma_polar: a scan's centre error is mostly in depth)
+detection_sigma_range: [] # ranges (m): detection_sigma is then one row per range, interpolated at each
+                          # detection's range (a model card's table; [] = one row for every range)
 
 # --- association ------------------------------------------------------------------------
 gate_probability: 0.999   # chi-square gate on d^2 = y^T S^-1 y, 5 degrees of freedom
@@ -33,8 +38,15 @@ max_tentative_misses: 3   # delete a tentative element after this many consecuti
 occlusion_margin: 0.1     # a return nearer than the element's near side by this much blocks it (m)
 occlusion_fraction: 0.5   # occluded when at least this fraction of its beams is blocked
 duplicate_fraction: 0.5   # two elements closer than this times the larger major radius are one: the one with fewer hits goes
+initiation_clearance: 1.0 # a detection centred within this times an element's major radius of it starts
+                          # no element (solid objects do not overlap: it is that element, badly seen)
 partial_inflation: [4.0, 4.0, 100.0, 100.0, 100.0]  # a partial view (cut off by a nearer object) is gated
                           # with the variances of R times these ([tx, ty, psi, rx, ry]); it keeps the
                           # element it matches alive, updates only its centre, and starts no element
 partial_position_sigma: 1.0  # sd of the centre of a partial view (m) in that centre-only update: it
                           # bounds the position covariance of a half-hidden object (0 = no update)
+partial_reach: 4.0        # a partial view explains an element only when its centre lies within this
+                          # times the element's major radius of the predicted centre: a coasting
+                          # element's wide gate must not take a cut-off view of another object. A
+                          # sliver's centre scatters widely (sitl, VGG: 2 loses true views, MOTA 0.91
+                          # on multi; 3-4: 0.93; none: 0.92, and 0.90 on multi_moving against 0.92)

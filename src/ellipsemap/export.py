@@ -112,6 +112,7 @@ def main(cfg):
         pred = run(x32)
         card["check"] = detection_metrics.summarize(pred, targets)
         card["detection_sigma"] = detection_metrics.detection_sigma(pred, targets)  # R of the map
+        card["detection_sigma_polar"] = detection_metrics.detection_sigma_polar(pred, targets, list(e.noise_ranges))
         card["latency_ms"] = {"batch_1": _latency(run, x32[:1]), "batch_10": _latency(run, x32[:10])}
         if e.int8:
             qpath = out_dir / f"{net}.int8.onnx"
@@ -125,6 +126,8 @@ def main(cfg):
             qcard = {**card, "precision": "int8 (static QDQ, calibrated on validation scans)",
                      "sha256": hashlib.sha256(qpath.read_bytes()).hexdigest(), "check": q,
                      "detection_sigma": detection_metrics.detection_sigma(qpred, targets),
+                     "detection_sigma_polar": detection_metrics.detection_sigma_polar(qpred, targets,
+                                                                                      list(e.noise_ranges)),
                      "latency_ms": card["int8"]["latency_ms"], "fp32_model": path.name}
             qcard.pop("int8"), qcard.pop("parity")
             atomic_write_json(qpath.with_suffix(".json"), qcard)

@@ -43,15 +43,48 @@ def summarize(pred, target) -> dict:
 MAD_TO_SD = 1.482602218505602  # sd of a Gaussian = 1.4826 x its median absolute deviation
 
 
-def detection_sigma(pred, target, min_anisotropy: float = 1.2) -> list[float]:
+def detection_sigma(pred, target, min_anisotropy: float = 1.2, errors: bool = False,
+                    elongated=None) -> list[float]:
     """Robust sd (1.4826 x median absolute deviation) of each error ``[tx, ty, psi, rx, ry]`` of
     canonical predictions: the detection noise R of the map (eqs. 13-15) as measured, robust to
     the few gross errors the association gate rejects anyway. Psi modulo pi, over targets with
-    ``rx >= min_anisotropy ry`` (a near circle's orientation has no error to measure)."""
-    err = parameter_errors(pred, target)
-    elongated = np.asarray(target)[:, 3] >= min_anisotropy * np.asarray(target)[:, 4]
+    ``rx >= min_anisotropy ry`` (a near circle's orientation has no error to measure).
+    ``errors=True``: ``pred`` holds the errors already, and ``elongated`` which rows count for psi."""
+    err = np.asarray(pred, dtype=np.float64) if errors else parameter_errors(pred, target)
+    if elongated is None:
+        elongated = np.asarray(target)[:, 3] >= min_anisotropy * np.asarray(target)[:, 4]
     sd = []
     for k in range(5):
         e = err[elongated, k] if k == PSI else err[:, k]
         sd.append(float(MAD_TO_SD * np.median(np.abs(e - np.median(e)))) if len(e) else float("nan"))
     return sd
+
+
+def detection_sigma_polar(pred, target, range_edges, min_count: int = 50,
+                          min_anisotropy: float = 1.2) -> dict:
+    """The detection noise R per range, with the centre's error split along and across the line of
+    sight: ``{"range": [m per row], "sigma": [[s_range, s_cross, psi, rx, ry] per row], "n": [...]}``.
+
+    A scan sees an object's near side, so the centre's error is mostly in depth and grows with
+    the range (fewer beams); across the line of sight it is a fraction of the beam spacing. Rows
+    are the bins of the true centre's range between ``range_edges``, each at the median range of
+    its scans, robust sd as :func:`detection_sigma`; bins with fewer than ``min_count`` scans are
+    left out. The map interpolates the rows at each detection's range (``detection_frame: polar``).
+    """
+    pred, target = canonical(pred), canonical(target)
+    err = parameter_errors(pred, target)
+    d = np.hypot(target[:, 0], target[:, 1])
+    los = target[:, :2] / np.maximum(d, 1e-9)[:, None]
+    along = (err[:, :2] * los).sum(1)
+    across = err[:, 1] * los[:, 0] - err[:, 0] * los[:, 1]
+    polar = np.column_stack([along, across, err[:, 2:]])
+    rows = {"range": [], "sigma": [], "n": []}
+    for lo, hi in zip(range_edges[:-1], range_edges[1:]):
+        k = (d >= lo) & (d < hi)
+        if k.sum() < min_count:
+            continue
+        rows["range"].append(float(np.median(d[k])))
+        rows["sigma"].append(detection_sigma(polar[k], np.zeros_like(polar[k]), errors=True,
+                                             elongated=target[k, 3] >= min_anisotropy * target[k, 4]))
+        rows["n"].append(int(k.sum()))
+    return rows

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class MappingConfig:
@@ -22,6 +24,8 @@ class MappingConfig:
     detection_sigma: tuple[float, ...] = field(default=(0.03, 0.03, 0.05, 0.02, 0.02))
     detection_sigma_contour: float = 0.02
     detection_sigma_psi_max: float = 1.5708
+    detection_frame: str = "sensor"
+    detection_sigma_range: tuple[float, ...] = ()
     # association
     gate_probability: float = 0.999
     axis_swap: bool = True
@@ -39,18 +43,33 @@ class MappingConfig:
     occlusion_margin: float = 0.1
     occlusion_fraction: float = 0.5
     duplicate_fraction: float = 0.5
+    initiation_clearance: float = 1.0
     partial_inflation: tuple[float, ...] = field(default=(4.0, 4.0, 100.0, 100.0, 100.0))
     partial_position_sigma: float = 1.0
+    partial_reach: float = 4.0
 
     def __post_init__(self):
-        object.__setattr__(self, "detection_sigma", tuple(float(s) for s in self.detection_sigma))
+        rows = np.atleast_2d(np.asarray(self.detection_sigma, dtype=np.float64))
+        ranges = tuple(float(r) for r in self.detection_sigma_range)
+        object.__setattr__(self, "detection_sigma_range", ranges)
+        if rows.shape[1:] != (5,) or len(rows) != max(len(ranges), 1) or not np.all(rows > 0):
+            raise ValueError("detection_sigma needs 5 positive sd [tx, ty, psi, rx, ry], or one such row per "
+                             f"range of detection_sigma_range (got {len(rows)} row(s) of {rows.shape[1:]}, "
+                             f"{len(ranges)} range(s))")
+        if len(ranges) > 1 and np.any(np.diff(ranges) <= 0):
+            raise ValueError("detection_sigma_range must increase")
+        object.__setattr__(self, "detection_sigma", tuple(float(v) for v in rows[0]) if not ranges
+                           else tuple(tuple(float(v) for v in row) for row in rows))
         object.__setattr__(self, "partial_inflation", tuple(float(s) for s in self.partial_inflation))
         if len(self.partial_inflation) != 5:
             raise ValueError("partial_inflation needs 5 entries: [tx, ty, psi, rx, ry]")
-        if len(self.detection_sigma) != 5:
-            raise ValueError("detection_sigma needs 5 entries: [tx, ty, psi, rx, ry]")
         if self.partial_position_sigma < 0:
             raise ValueError("partial_position_sigma must be >= 0 (0 = a partial view updates nothing)")
+        if self.detection_frame not in ("sensor", "polar"):
+            raise ValueError(f"detection_frame={self.detection_frame!r}: sensor ([tx, ty] sd) or polar "
+                             "([range, cross-range] sd about the detection's bearing)")
+        if self.partial_reach <= 0:
+            raise ValueError("partial_reach must be > 0 (times the element's major radius)")
         if not 0.0 < self.gate_probability < 1.0:
             raise ValueError("gate_probability must lie in (0, 1)")
         if not 1 <= self.confirm_hits <= self.confirm_window <= 64:
@@ -64,7 +83,7 @@ class MappingConfig:
         unknown = set(values) - names
         if unknown:
             raise KeyError(f"unknown mapping config keys: {sorted(unknown)}")
-        tuples = ("detection_sigma", "partial_inflation")
+        tuples = ("detection_sigma", "partial_inflation", "detection_sigma_range")
         return cls(**{k: (tuple(v) if k in tuples else v) for k, v in values.items()})
 
     @classmethod

@@ -27,6 +27,7 @@ from ellipsemap.geometry import (
     quat_boxminus,
     quat_from_angle,
     quat_to_angle,
+    rot2,
     wrap_angle,
     wrap_half,
 )
@@ -177,12 +178,23 @@ def residual_z(z, zhat) -> np.ndarray:
     return y
 
 
-def detection_covariance(z, sigma, sigma_contour, sigma_psi_max) -> np.ndarray:
-    """Default detection noise ``R`` (..., 5, 5): diagonal, sd ``sigma`` of ``[tx, ty, psi, rx, ry]``.
+DETECTION_FRAMES = ("sensor", "polar")
 
+
+def detection_covariance(z, sigma, sigma_contour, sigma_psi_max, frame: str = "sensor") -> np.ndarray:
+    """Default detection noise ``R`` (..., 5, 5) from the sd ``sigma`` of the five errors.
+
+    ``frame="sensor"``: ``sigma`` is the sd of ``[tx, ty, psi, rx, ry]``, R diagonal.
+    ``frame="polar"``: the first two are the sd along the detection's line of sight (range) and
+    across it; the centre's block is ``U diag(s_range^2, s_cross^2) U^T``, ``U`` the rotation by
+    the bearing ``atan2(ty, tx)``. A scan sees the near side of an object: its centre's error is
+    mostly in depth (the CNNs: 2.5 cm in range, 0.7 cm across), which a diagonal R in the sensor
+    frame puts on x for an object ahead and on y for one to the side.
     The orientation of a near circle is not observable (paper Table VIII), so the psi sd grows as
     ``hypot(sigma_psi, sigma_contour / |rx - ry|)``, capped at ``sigma_psi_max``.
     """
+    if frame not in DETECTION_FRAMES:
+        raise ValueError(f"detection frame {frame!r}: one of {', '.join(DETECTION_FRAMES)}")
     z = np.asarray(z, dtype=np.float64)
     sd = np.broadcast_to(np.asarray(sigma, dtype=np.float64), z.shape).copy()
     with np.errstate(divide="ignore"):
@@ -191,7 +203,25 @@ def detection_covariance(z, sigma, sigma_contour, sigma_psi_max) -> np.ndarray:
     R = np.zeros(z.shape[:-1] + (NZ, NZ))
     idx = np.arange(NZ)
     R[..., idx, idx] = sd ** 2
+    if frame == "polar":
+        U = rot2(np.arctan2(z[..., 1], z[..., 0]))
+        R[..., :2, :2] = U @ (R[..., :2, :2] @ np.swapaxes(U, -1, -2))
     return R
+
+
+def detection_noise(z, cfg) -> np.ndarray:
+    """``R`` of detections ``z`` from a :class:`MappingConfig` (its ``detection_*`` settings).
+
+    With ``detection_sigma_range`` the sd is a table, one row per range (m): each detection's
+    row is interpolated linearly at the range of its centre (held constant beyond the ends).
+    """
+    z = np.asarray(z, dtype=np.float64)
+    sigma = np.asarray(cfg.detection_sigma, dtype=np.float64)
+    if cfg.detection_sigma_range:
+        d = np.hypot(z[..., 0], z[..., 1])
+        sigma = np.stack([np.interp(d, cfg.detection_sigma_range, sigma[:, k]) for k in range(NZ)], -1)
+    return detection_covariance(z, sigma, cfg.detection_sigma_contour, cfg.detection_sigma_psi_max,
+                                cfg.detection_frame)
 
 
 def update(x, P, z, R, H, zhat, min_radius=0.0):
@@ -330,8 +360,7 @@ class Element:
         """A new (tentative) element from one detection in the sensor frame (eqs. 16-20)."""
         cfg = config or MappingConfig()
         if R is None:
-            R = detection_covariance(z, cfg.detection_sigma, cfg.detection_sigma_contour,
-                                     cfg.detection_sigma_psi_max)
+            R = detection_noise(z, cfg)
         x, P = initiate(z, R, robot_pose, calib, cfg.init_sigma_v, cfg.init_sigma_w, cfg.min_radius)
         return cls(id=id, x=x, P=P, stamp=stamp, created=stamp, last_update=stamp)
 
@@ -350,8 +379,7 @@ class Element:
         """
         cfg = config or MappingConfig()
         if R is None:
-            R = detection_covariance(z, cfg.detection_sigma, cfg.detection_sigma_contour,
-                                     cfg.detection_sigma_psi_max)
+            R = detection_noise(z, cfg)
         H = measurement_jacobian(robot_pose, calib)
         zhat = hx(self.x, robot_pose, calib)
         self.x, self.P, y, S = update(self.x, self.P, z, R, H, zhat, cfg.min_radius)

@@ -28,7 +28,7 @@ from ellipsemap.mapping.element import (
     X_R,
     X_T,
     Element,
-    detection_covariance,
+    detection_noise,
     fx,
     hx,
     initiate,
@@ -53,6 +53,11 @@ class StepResult:
     occluded: list[int] = field(default_factory=list)
     initiated: list[int] = field(default_factory=list)
     deleted: list[int] = field(default_factory=list)
+
+
+def _keep(assoc: Association, keep: np.ndarray) -> dict:
+    """The matched pairs of ``assoc`` selected by ``keep``, as fields for ``dataclasses.replace``."""
+    return {name: getattr(assoc, name)[keep] for name in ("elements", "detections", "z", "R", "d2", "hypothesis")}
 
 
 class SemanticMap:
@@ -131,7 +136,7 @@ class SemanticMap:
         self._confirmed |= self.confirmer.confirmed(self._history)
         self._delete(stamp, result)
         new = assoc.unmatched_detections
-        new = new[~partial[new]]
+        new = new[~partial[new] & self._clear_of_elements(z[new], zhat)]
         self._initiate(stamp, z[new], R[new], pose, cal, result)              # eqs. 16-20
         return result
 
@@ -140,8 +145,7 @@ class SemanticMap:
         partial = np.zeros(len(z), bool) if partial is None else np.asarray(partial, bool).reshape(len(z))
         cfg = self.config
         if R is None:
-            R = detection_covariance(z, cfg.detection_sigma, cfg.detection_sigma_contour,
-                                     cfg.detection_sigma_psi_max)
+            R = detection_noise(z, cfg)
         else:
             R = np.broadcast_to(np.asarray(R, dtype=np.float64), (len(z), NZ, NZ)).copy()
         ok = np.isfinite(z).all(1) & np.isfinite(R).all((1, 2))
@@ -193,6 +197,21 @@ class SemanticMap:
         part = partial[assoc.detections]
         if not part.any():
             return assoc
+        # a view of part of the object overlaps it: its centre lies within partial_reach major
+        # radii of the prediction (the chi-square gate alone, on a coasting element's covariance,
+        # lets it take a cut-off view of another object and be dragged there)
+        reach = self.config.partial_reach * zhat[assoc.elements, 3:5].max(axis=1)
+        far = part & (np.hypot(*(assoc.z[:, :2] - zhat[assoc.elements, :2]).T) > reach)
+        if far.any():
+            self.stats["partial_views_out_of_reach"] += int(far.sum())
+            unmatched = np.sort(np.concatenate([assoc.unmatched_elements, assoc.elements[far]]))
+            assoc = dataclasses.replace(assoc, unmatched_elements=unmatched,
+                                        unmatched_detections=np.sort(np.concatenate(
+                                            [assoc.unmatched_detections, assoc.detections[far]])),
+                                        **_keep(assoc, ~far))
+            part = part[~far]
+            if not part.any():
+                return assoc
         e = assoc.elements[part]
         sigma = self.config.partial_position_sigma
         if sigma > 0:
@@ -201,10 +220,7 @@ class SemanticMap:
         self._last_explained[e] = stamp
         result.occluded += self._id[e].tolist()
         self.stats["partial_views"] += int(part.sum())
-        keep = ~part
-        return dataclasses.replace(assoc, elements=assoc.elements[keep], detections=assoc.detections[keep],
-                                   z=assoc.z[keep], R=assoc.R[keep], d2=assoc.d2[keep],
-                                   hypothesis=assoc.hypothesis[keep])
+        return dataclasses.replace(assoc, **_keep(assoc, ~part))
 
     def _coast(self, stamp, unmatched, zhat, occluded_fn, result):
         """Unmatched elements keep their prediction; a miss unless predictably occluded."""
@@ -234,6 +250,20 @@ class SemanticMap:
             self.stats["deleted"] += int(gone.sum())
             for name in self._BOOK:
                 setattr(self, name, getattr(self, name)[~gone])
+
+    def _clear_of_elements(self, z, zhat) -> np.ndarray:
+        """Which detections may start an element: those whose centre lies outside every element's
+        bounding circle (times ``initiation_clearance``). Two solid objects do not overlap, so a
+        detection centred inside an element is that element's object seen badly (outside its
+        gate), not a new one; a new element there would be a duplicate that steals the object's
+        id until the duplicate test removes it."""
+        ok = np.ones(len(z), dtype=bool)
+        if len(z) and len(zhat) and self.config.initiation_clearance > 0:
+            d = np.linalg.norm(z[:, None, :2] - zhat[None, :, :2], axis=-1)
+            inside = d < self.config.initiation_clearance * zhat[None, :, 3:5].max(axis=-1)
+            ok = ~inside.any(axis=1)
+            self.stats["initiations_suppressed"] += int((~ok).sum())
+        return ok
 
     def _initiate(self, stamp, z, R, pose, cal, result):
         """New tentative elements from the unassociated detections (eqs. 16-20)."""

@@ -104,6 +104,21 @@ def as_pose6(robot_pose):
     return p
 
 
+def card_noise(card: dict, polar: bool = False) -> dict:
+    """The mapping settings of the detection noise R (eqs. 13-15) measured for this model at export
+    (its card), not a guess: one sd per output in the sensor frame (``detection_sigma``), or with
+    ``polar`` the card's table per range, along and across the line of sight
+    (``detection_sigma_polar``) where it has one; {} for neither."""
+    table = card.get("detection_sigma_polar") if polar else None
+    if table and table.get("sigma"):
+        return {"detection_sigma": [[float(v) for v in row] for row in table["sigma"]],
+                "detection_sigma_range": [float(r) for r in table["range"]], "detection_frame": "polar"}
+    if card.get("detection_sigma"):
+        return {"detection_sigma": [float(s) for s in card["detection_sigma"]], "detection_sigma_range": [],
+                "detection_frame": "sensor"}
+    return {}
+
+
 class SituationAwareness:
     def __init__(self, detector, geometry: LidarGeometry, config: dict):
         self.detector, self.geometry = detector, geometry
@@ -149,12 +164,10 @@ class SituationAwareness:
                                       min_radius=float(d.get("min_radius", 1e-3)),
                                       max_batch=int(d.get("max_batch", 256)))
         noise = d.get("noise", "card")
-        if noise not in ("card", "mapping"):
-            raise ValueError(f"detector.noise={noise!r} must be card or mapping")
-        sigma = detector.card.get("detection_sigma")
-        if noise == "card" and sigma and not any(k.endswith("detection_sigma") for k in overrides):
-            # R (eqs. 13-15) from the errors of this model measured at export, not a guess
-            config["mapping"] = {**config.get("mapping", {}), "detection_sigma": [float(s) for s in sigma]}
+        if noise not in ("card", "card_polar", "mapping"):
+            raise ValueError(f"detector.noise={noise!r} must be card, card_polar or mapping")
+        if noise in ("card", "card_polar") and not any("detection_" in k for k in overrides):
+            config["mapping"] = {**config.get("mapping", {}), **card_noise(detector.card, polar=noise == "card_polar")}
         return cls(detector, detector.geometry, config)
 
     @classmethod
