@@ -45,6 +45,14 @@ def run_row(name, overrides, spec):
     return subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
 
 
+def batch_size(spec, name) -> int:
+    """The row's training batch: its ``train.batch_size`` override, else conf/train/default.yaml's."""
+    for o in [*spec.get("base", []), *spec["rows"][name]][::-1]:
+        if o.startswith("train.batch_size="):
+            return int(o.split("=", 1)[1])
+    return int(yaml.safe_load((ROOT / "conf" / "train" / "default.yaml").read_text())["batch_size"])
+
+
 def breakdown(name, spec, scans, target):
     import torch
 
@@ -63,7 +71,7 @@ def breakdown(name, spec, scans, target):
     m = json.loads((out / "metrics" / f"train_{spec['net']}.json").read_text())
     return {"overrides": spec["rows"][name], "test_loss": m["test"]["loss"],
             "test_loss_symmetric": m["test"]["loss_symmetric"],
-            "steps": m["steps"], "samples": m["steps"] * 128, "train_seconds": m["train_seconds"],
+            "steps": m["steps"], "samples": m["steps"] * batch_size(spec, name), "train_seconds": m["train_seconds"],
             "breakdown": {"loss": float(s["loss"].mean()), "loss_symmetric": float(s["loss_symmetric"].mean()),
                           "centre_median_m": float(np.median(np.hypot(err[:, 0], err[:, 1]))),
                           "rx_median_m": float(np.median(err[:, 3])),
@@ -117,7 +125,7 @@ def main(argv):
              "Written by `python benchmarks/ablation_train.py`. Test split: eq. (1) on the first "
              f"{spec['n_breakdown']} test scans; median errors (psi modulo pi, rx/ry >= 1.2). Every row "
              f"starts from `{' '.join(spec.get('base', []))}` (the recipe before this ablation), then its "
-             "overrides; samples = steps x 128.", "",
+             "overrides; samples = steps x batch size.", "",
              "| row | overrides | samples | eq. (1) m | symmetric m | centre cm | rx cm | ry cm | psi deg |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for name, r in results.items():

@@ -25,3 +25,10 @@ rows:
   fp32: [train.precision=32-true]
   segment_relative_eq1: [model.frame=segment, train.normalization=relative, train.loss=eq1]
   segment_relative_lr3e-4: [model.frame=segment, train.normalization=relative, train.lr=3e-4]
+  # session 3: on top of segment_relative (the defaults since session 2)
+  sr_orientation3: [model.frame=segment, train.normalization=relative, train.aux.orientation=3.0]
+  sr_warmup0.05: [model.frame=segment, train.normalization=relative, train.schedule.warmup=0.05]
+  sr_batch256: [model.frame=segment, train.normalization=relative, train.batch_size=256, train.lr=1.4e-3]
+  sr_lr2e-3: [model.frame=segment, train.normalization=relative, train.lr=2e-3]
+  centred: [model.frame=centred, train.normalization=relative]
+  centred_eq1: [model.frame=centred, train.normalization=relative, train.loss=eq1]

@@ -203,3 +203,32 @@ def test_relative_input_is_the_depth_behind_the_nearest_return(tmp_path):
     card = export_onnx(net, -0.1, 0.9, tmp_path / "r.onnx", G, name="vgg", relative=True)
     assert card["normalization"]["relative"] is True
     assert parity(net, -0.1, 0.9, tmp_path / "r.onnx", x, relative=True) <= 1e-5
+
+
+def test_centred_frame_turns_with_the_scan_and_exports(tmp_path):
+    """frame=centred: the segment rolled to the middle beam. The same returns turned by k beams give
+    the same ellipse turned by k beam increments (exactly, whatever the net's weights: the net sees
+    the same input), where a plain segment-frame net gives another shape; ONNX agrees with float64."""
+    from ellipsemap.learn.models import with_normalizer
+
+    torch.manual_seed(4)
+    net = build_model("vgg", head="log_radii", init="kaiming", frame="centred")
+    assert sum(p.numel() for p in net.parameters()) == 1846505
+    r = np.full((3, G.n_beams), np.nan)
+    arc = 4.0 + 0.3 * (1 - np.sqrt(1 - np.linspace(-0.9, 0.9, 41) ** 2))
+    r[0, 200:241], r[1, 600:641], r[2, 1030:1071] = arc, arc, arc
+    with torch.no_grad():
+        out = with_normalizer(net, -0.1, 0.9, relative=True).double()(torch.as_tensor(r)).numpy()
+        seg = build_model("vgg", head="log_radii", init="kaiming", frame="segment")
+        seg.load_state_dict(net.state_dict())
+        plain = with_normalizer(seg, -0.1, 0.9, relative=True).double()(torch.as_tensor(r)).numpy()
+    for i, k in ((1, 400), (2, 830)):
+        turn = k * G.angle_increment
+        c, s = np.cos(turn), np.sin(turn)
+        np.testing.assert_allclose(out[i, :2], [c * out[0, 0] - s * out[0, 1], s * out[0, 0] + c * out[0, 1]],
+                                   atol=1e-4)
+        np.testing.assert_allclose(out[i, 2], out[0, 2] + turn, atol=1e-4)
+        np.testing.assert_allclose(out[i, 3:], out[0, 3:], atol=1e-9)
+    assert np.abs(plain[1, 3:] - plain[0, 3:]).max() > 1e-3   # not so without centring
+    export_onnx(net, -0.1, 0.9, tmp_path / "c.onnx", G, name="vgg", relative=True)
+    assert parity(net, -0.1, 0.9, tmp_path / "c.onnx", np.concatenate([r, scans()]), relative=True) <= 1e-5

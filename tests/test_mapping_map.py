@@ -309,15 +309,16 @@ def _confirmed_map(x_true, cfg, rng, scans=20):
 
 @pytest.mark.parametrize("clearance", [0.0, 1.0])
 def test_a_detection_centred_inside_an_element_starts_no_duplicate(clearance):
-    """A bad detection of a tracked object (centre 22 cm off in depth, outside the gate) starts no
-    element when it lies inside the element (solid objects do not overlap); with the clearance
-    off (0) it starts a duplicate, the id-stealing the sitl scenes showed (issue 6)."""
+    """A bad detection of a tracked object (centre 13 cm off in depth, outside the gate of a 1 cm
+    detector) starts no element when it lies inside the element (solid objects do not overlap:
+    here inside its 0.15 m minor radius); with the clearance off (0) it starts a duplicate, the
+    id-stealing the sitl scenes showed (issue 6)."""
     rng = np.random.default_rng(3)
-    cfg = MappingConfig(initiation_clearance=clearance)
+    cfg = MappingConfig(initiation_clearance=clearance, detection_sigma=(0.01, 0.01, 0.05, 0.02, 0.02))
     x_true = make_state([7.0, 0.5], [0, 0], 1.4, 0.0, [0.25, 0.15])
     m = _confirmed_map(x_true, cfg, rng)
     z = detect(x_true, ORIGIN, None, rng, np.zeros(5))
-    z[0, 0] -= 0.22                                        # 7 sd of tx, inside rx = 0.25: outside the gate
+    z[0, 0] -= 0.13                                        # 9 sd of tx: outside the gate
     r = m.step(20 * DT, z, robot_pose=ORIGIN)
     assert r.updated == []                                 # it did fail the gate
     if clearance == 0.0:
@@ -339,13 +340,42 @@ def test_a_partial_view_out_of_reach_does_not_drag_the_element(reach):
     m = _confirmed_map(x_true, cfg, rng)
     m._P[0, :2, :2] = np.eye(2) * 1.0                      # a long-coasting element: a wide gate
     other = detect(make_state([6.0, -1.5], [0, 0], 0.3, 0.0, [0.5, 0.2]), ORIGIN, None, rng, np.zeros(5))
-    for k in range(20, 40):
+    for k in range(20, 30):                                # 0.5 s: well inside max_age
         m.step(k * DT, other, robot_pose=ORIGIN, partial=[True])
     moved = np.linalg.norm(m.elements[0].t - [6.0, 0.0])
     if reach == 4.0:
-        assert moved < 0.05 and m.stats["partial_views_out_of_reach"] == 20
+        assert moved < 0.05 and m.stats["partial_views_out_of_reach"] == 10 and m.stats["partial_views"] == 0
     else:
-        assert moved > 0.3 and m.stats["partial_views_out_of_reach"] == 0
+        assert moved > 0.3 and m.stats["partial_views_out_of_reach"] == 0 and m.stats["partial_views"] == 10
+
+
+def test_reach_and_clearance_with_several_elements_and_detections():
+    """Three elements, four detections: a full view (matched), a near partial view (explains its
+    element), a far partial view (inside element 1's wide gate but 1.5 m away, out of its reach of
+    4 x 0.3 m: matches none, starts none) and a
+    bad full view centred inside the third element (outside its gate: starts no duplicate); the
+    third element coasts as a miss, and a detection clear of every element still starts one."""
+    rng = np.random.default_rng(11)
+    cfg = MappingConfig()
+    truths = [make_state(c, [0, 0], 0.3, 0.0, [0.3, 0.15]) for c in ([4.0, -2.0], [5.0, 0.0], [6.0, 3.0])]
+    m = SemanticMap(cfg)
+    for k in range(20):
+        m.step(k * DT, np.concatenate([detect(x, ORIGIN, None, rng, cfg.detection_sigma) for x in truths]),
+               robot_pose=ORIGIN)
+    ids = m.ids.tolist()
+    assert len(ids) == 3 and all(e.confirmed for e in m.elements)
+    z = np.concatenate([detect(x, ORIGIN, None, rng, np.zeros(5)) for x in truths])
+    z[1, :2] += [0.05, 0.05]                             # a partial view near element 1
+    m._P[1, :2, :2] = np.eye(2) * 0.25                   # element 1 has coasted: a wide gate
+    far = detect(make_state([5.6, -1.4], [0, 0], 0.3, 0.0, [0.3, 0.15]), ORIGIN, None, rng, np.zeros(5))
+    z[2, 0] -= 0.2                                       # element 2's object seen badly: 7 sd in depth
+    z = np.concatenate([z, far])
+    r = m.step(20 * DT, z, robot_pose=ORIGIN, partial=[False, True, False, True])
+    assert r.updated == [ids[0]] and r.occluded == [ids[1]] and r.missed == [ids[2]]
+    assert r.initiated == [] and len(m) == 3
+    assert m.stats["partial_views_out_of_reach"] == 1 and m.stats["initiations_suppressed"] == 1
+    new = detect(make_state([3.0, 2.5], [0, 0], 0.0, 0.0, [0.3, 0.15]), ORIGIN, None, rng, np.zeros(5))
+    assert len(m.step(21 * DT, new, robot_pose=ORIGIN).initiated) == 1
 
 
 def test_detection_noise_polar_and_per_range():

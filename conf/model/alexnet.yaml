@@ -18,5 +18,7 @@ psi_frame: world
 # nearest return and mean bearing of the scan's returns (no parameters; see learn/models.py).
 # segment, with train.normalization=relative, is what made the shape learnable on a CPU budget
 # (benchmarks/ablation_train.py: VGG eq. (1) 0.20 -> 0.11 m in 7 min). The paper-faithful
-# setup is head=paper init=glorot frame=sensor train.normalization=global.
+# setup is head=paper init=glorot frame=sensor train.normalization=global. centred: segment, with the
+# input rolled so the segment sits on the middle beam (weights shared by every bearing; measured:
+# no gain, VGG 0.1100 against 0.1099 m in 7 min).
 frame: segment

@@ -38,15 +38,19 @@ max_tentative_misses: 3   # delete a tentative element after this many consecuti
 occlusion_margin: 0.1     # a return nearer than the element's near side by this much blocks it (m)
 occlusion_fraction: 0.5   # occluded when at least this fraction of its beams is blocked
 duplicate_fraction: 0.5   # two elements closer than this times the larger major radius are one: the one with fewer hits goes
-initiation_clearance: 1.0 # a detection centred within this times an element's major radius of it starts
-                          # no element (solid objects do not overlap: it is that element, badly seen)
+initiation_clearance: 1.0 # a detection centred inside an element (its ellipse, radii times this; 0 = no
+                          # test) starts no element: solid objects do not overlap, it is that element
+                          # badly seen. sitl, VGG, multi / multi_moving: 0 (none): 83 / 136 elements
+                          # started, MOTA 0.925 / 0.884, 18 id changes on multi_moving; 1: 8 / 14,
+                          # 0.919 / 0.909, 6
 partial_inflation: [4.0, 4.0, 100.0, 100.0, 100.0]  # a partial view (cut off by a nearer object) is gated
                           # with the variances of R times these ([tx, ty, psi, rx, ry]); it keeps the
                           # element it matches alive, updates only its centre, and starts no element
 partial_position_sigma: 1.0  # sd of the centre of a partial view (m) in that centre-only update: it
                           # bounds the position covariance of a half-hidden object (0 = no update)
-partial_reach: 4.0        # a partial view explains an element only when its centre lies within this
-                          # times the element's major radius of the predicted centre: a coasting
-                          # element's wide gate must not take a cut-off view of another object. A
-                          # sliver's centre scatters widely (sitl, VGG: 2 loses true views, MOTA 0.91
-                          # on multi; 3-4: 0.93; none: 0.92, and 0.90 on multi_moving against 0.92)
+partial_reach: 4.0        # a partial view may match an element only when its centre lies within this
+                          # times the element's major radius of the predicted centre (tested before the
+                          # assignment; .inf = no test): a coasting element's wide gate must not take a
+                          # cut-off view of another object; a sliver's centre scatters widely. sitl,
+                          # VGG, MOTA multi / multi_moving: 3: 0.919 / 0.906, 4: 0.919 / 0.909,
+                          # 6: 0.921 / 0.910, no test: 0.903 / 0.899

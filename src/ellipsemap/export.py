@@ -113,6 +113,10 @@ def main(cfg):
         card["check"] = detection_metrics.summarize(pred, targets)
         card["detection_sigma"] = detection_metrics.detection_sigma(pred, targets)  # R of the map
         card["detection_sigma_polar"] = detection_metrics.detection_sigma_polar(pred, targets, list(e.noise_ranges))
+        noise = np.array(card["detection_sigma"] + sum(card["detection_sigma_polar"]["sigma"], []))
+        if not np.all(np.isfinite(noise) & (noise > 0)):
+            raise RuntimeError(f"{net}: the detection noise measured on {len(scans)} test scans is not finite "
+                               f"and positive ({card['detection_sigma']}); raise export.n_check")
         card["latency_ms"] = {"batch_1": _latency(run, x32[:1]), "batch_10": _latency(run, x32[:10])}
         if e.int8:
             qpath = out_dir / f"{net}.int8.onnx"

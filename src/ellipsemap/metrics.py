@@ -78,13 +78,17 @@ def detection_sigma_polar(pred, target, range_edges, min_count: int = 50,
     along = (err[:, :2] * los).sum(1)
     across = err[:, 1] * los[:, 0] - err[:, 0] * los[:, 1]
     polar = np.column_stack([along, across, err[:, 2:]])
+    elongated = target[:, 3] >= min_anisotropy * target[:, 4]
+    psi_all = detection_sigma(polar, None, errors=True, elongated=elongated)[PSI]
     rows = {"range": [], "sigma": [], "n": []}
     for lo, hi in zip(range_edges[:-1], range_edges[1:]):
         k = (d >= lo) & (d < hi)
         if k.sum() < min_count:
             continue
+        sd = detection_sigma(polar[k], None, errors=True, elongated=elongated[k])
+        if (k & elongated).sum() < min_count:       # too few elongated shapes: psi of all ranges
+            sd[PSI] = psi_all
         rows["range"].append(float(np.median(d[k])))
-        rows["sigma"].append(detection_sigma(polar[k], np.zeros_like(polar[k]), errors=True,
-                                             elongated=target[k, 3] >= min_anisotropy * target[k, 4]))
+        rows["sigma"].append(sd)
         rows["n"].append(int(k.sum()))
     return rows

@@ -79,11 +79,12 @@ def validate_train(cfg) -> dict:
         raise ConfigError(f"model.psi_frame={m.get('psi_frame')!r} must be one of: {', '.join(PSI_FRAMES)}")
     if m.get("frame", "sensor") not in FRAMES:
         raise ConfigError(f"model.frame={m.get('frame')!r} must be one of: {', '.join(FRAMES)}")
-    if cfg.train.get("normalization") == "relative" and m.get("frame", "sensor") != "segment":
-        raise ConfigError("train.normalization=relative drops the absolute range: use it with model.frame=segment, "
+    if cfg.train.get("normalization") == "relative" and m.get("frame", "sensor") == "sensor":
+        raise ConfigError("train.normalization=relative drops the absolute range: use it with model.frame=segment "
+                          "or centred, "
                           "whose anchor gives the position back")
-    if m.get("frame", "sensor") == "segment" and m.get("psi_frame", "world") != "world":
-        raise ConfigError("model.frame=segment already measures psi from the segment's bearing: "
+    if m.get("frame", "sensor") != "sensor" and m.get("psi_frame", "world") != "world":
+        raise ConfigError(f"model.frame={m.get('frame')} already measures psi from the segment's bearing: "
                           "use it with model.psi_frame=world")
     net = m["name"]
     t = OmegaConf.to_container(cfg.train, resolve=True)

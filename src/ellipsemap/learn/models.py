@@ -31,6 +31,11 @@ Output frame (``frame``, no parameters either way):
   net then regresses local quantities (tens of centimetres) instead of the absolute position
   and bearing of every beam, which the flattened features can only learn beam by beam. The
   anchor is a function of the raw ranges, computed inside the graph (:class:`ScanDetector`).
+- ``"centred"``: the segment frame, with the input turned (its beams rolled) so that the
+  anchor's beam, the beam nearest ``phi``, is the middle one, and ``phi`` that beam's bearing.
+  Every object then enters the net at the same place: the flattened features' weights are
+  shared by every bearing instead of learnt beam by beam. Exact for one segment (the
+  detector's input: misses around it, so the roll wraps misses only).
 
 Init: ``"default"`` (PyTorch's), ``"kaiming"`` (Kaiming-normal fan-in, ReLU gain, on every conv
 and linear weight; zero biases) or ``"glorot"`` (Glorot-uniform weights, zero biases: what
@@ -46,7 +51,7 @@ from torch import nn
 MODEL_NAMES = ("alexnet", "vgg")
 HEADS = ("paper", "log_radii")
 PSI_FRAMES = ("world", "bearing")
-FRAMES = ("sensor", "segment")
+FRAMES = ("sensor", "segment", "centred")
 MISS = 0.0  # the paper's: a miss (NaN) enters the net as a range of 0
 INITS = ("default", "kaiming", "glorot")
 
@@ -152,7 +157,7 @@ class EllipseNet(nn.Module):
     """Conv feature extractor -> flatten -> fully connected regressor -> radius head.
 
     ``forward(x, ranges)``: ``x`` the normalised scan; ``ranges`` the raw one (metres, NaN or
-    <= 0 for misses), needed only by the ``"segment"`` frame for its anchor.
+    <= 0 for misses), needed by the ``"segment"`` and ``"centred"`` frames for their anchor.
     """
 
     def __init__(self, name: str, features: nn.Sequential, regressor: nn.Sequential,
@@ -161,8 +166,8 @@ class EllipseNet(nn.Module):
         super().__init__()
         if frame not in FRAMES:
             raise ValueError(f"frame must be one of {FRAMES}, got {frame!r}")
-        if frame == "segment" and head.psi_frame != "world":
-            raise ValueError("frame='segment' already measures psi from the segment's bearing: "
+        if frame != "sensor" and head.psi_frame != "world":
+            raise ValueError(f"frame={frame!r} already measures psi from the segment's bearing: "
                              "use psi_frame='world' with it")
         self.name = name
         self.n_beams = n_beams
@@ -171,7 +176,7 @@ class EllipseNet(nn.Module):
         self.features = features
         self.regressor = regressor
         self.head = head
-        if frame == "segment":
+        if frame != "sensor":
             self.register_buffer("angles", torch.as_tensor(np.asarray(angles), dtype=torch.float32).clone())
         self.macs_per_scan = count_macs(nn.Sequential(features, nn.Flatten(1), regressor), n_beams)
 
@@ -184,16 +189,29 @@ class EllipseNet(nn.Module):
         phi = (w * self.angles).sum(-1, keepdim=True) / count.clamp(min=1.0)
         return rho.to(self.angles.dtype), phi
 
+    def centre(self, x, phi):
+        """``x`` (batch, 1, n) rolled so that the beam nearest ``phi`` is the middle one, and that
+        beam's bearing (batch, 1)."""
+        n = self.n_beams
+        step = self.angles[1] - self.angles[0]
+        k = torch.round((phi - self.angles[0]) / step).clamp(0, n - 1).to(torch.int64)
+        beams = torch.remainder(torch.arange(n, device=x.device) + (k - n // 2), n)
+        return torch.gather(x, -1, beams.unsqueeze(1).expand_as(x)), self.angles[0] + k.to(step.dtype) * step
+
     def forward(self, x, ranges=None):
         if x.dim() == 2:  # (batch, n_beams) -> (batch, 1, n_beams)
             x = x.unsqueeze(1)
-        z = self.regressor(self.features(x).flatten(1))
-        if self.frame == "segment":
+        anchor = None
+        if self.frame != "sensor":
             if ranges is None:
-                raise ValueError("the segment frame needs the raw ranges: run the net behind its "
+                raise ValueError(f"the {self.frame} frame needs the raw ranges: run the net behind its "
                                  "normaliser (with_normalizer), which passes them")
-            return self.head(z, self.anchor(ranges))
-        return self.head(z)
+            anchor = self.anchor(ranges)
+            if self.frame == "centred":
+                x, phi = self.centre(x, anchor[1])
+                anchor = (anchor[0], phi)
+        z = self.regressor(self.features(x).flatten(1))
+        return self.head(z, anchor) if anchor is not None else self.head(z)
 
 
 def _conv_stack(recipe, in_channels: int = 1) -> nn.Sequential:

@@ -14,7 +14,7 @@ Two kinds (``train.normalization``):
 
 - ``relative``: nothing to fit: the depth behind the scan's nearest return, ``lo = -offset``,
   ``hi = span - offset`` (``train.relative``), so the nearest return is ``offset / span`` and a
-  miss 0 (see :class:`ellipsemap.learn.models.Normalizer`). Only with ``model.frame=segment``,
+  miss 0 (see :class:`ellipsemap.learn.models.Normalizer`). Only with ``model.frame=segment`` (or ``centred``),
   whose anchor gives the position back.
 
 What a miss becomes (``train.miss``), before the min-max:

@@ -165,6 +165,7 @@ class Association:
     hypothesis: np.ndarray            # (m,) 0 as given, 1 turned by pi, 2-3 axes swapped
     unmatched_detections: np.ndarray  # (k,)
     unmatched_elements: np.ndarray    # (e,)
+    out_of_reach: int = 0             # partial-view pairs inside the gate dropped as out of reach
 
     @property
     def flipped(self) -> np.ndarray:
@@ -176,11 +177,16 @@ class Association:
         return list(zip(self.elements.tolist(), self.detections.tolist()))
 
 
-def associate(zhat, HPHt, z, R, gate_probability, axis_swap=False, cost="likelihood"):
+def associate(zhat, HPHt, z, R, gate_probability, axis_swap=False, cost="likelihood",
+              partial=None, reach=None):
     """Gate, score (with the pi flip) and assign; returns an :class:`Association`.
 
     ``zhat`` (n, 5) and ``HPHt`` (n, 5, 5) of the predicted elements, ``z`` (K, 5) and ``R``
-    (K, 5, 5) of the detections; see the module docstring.
+    (K, 5, 5) of the detections; see the module docstring. ``partial`` (K,) bool and ``reach``
+    (n,) m: a partial detection (a view cut off by a nearer object) is feasible for element i
+    only when its centre lies within ``reach[i]`` of the prediction, before the assignment (a
+    coasting element's wide gate must not take another object's cut-off view); the pairs so
+    dropped are counted in ``Association.out_of_reach``.
     """
     if cost not in COSTS:
         raise ValueError(f"cost must be one of {COSTS}, got {cost!r}")
@@ -195,6 +201,11 @@ def associate(zhat, HPHt, z, R, gate_probability, axis_swap=False, cost="likelih
     else:
         ii = jj = hyp = np.zeros(0, dtype=np.intp)
         d2 = np.zeros(0)
+    out_of_reach = 0
+    if partial is not None and reach is not None and ii.size:
+        far = np.asarray(partial, bool)[jj] & (np.hypot(*(z[jj, :2] - zhat[ii, :2]).T) > np.asarray(reach)[ii])
+        out_of_reach = int(far.sum())
+        ii, jj, d2, hyp = ii[~far], jj[~far], d2[~far], hyp[~far]
     lone = lone_pairs(ii, jj, n, K)
     busy = np.nonzero(~lone)[0]
     c = d2[busy]
@@ -210,6 +221,7 @@ def associate(zhat, HPHt, z, R, gate_probability, axis_swap=False, cost="likelih
     return Association(
         elements=rows, detections=cols, z=zs[h, cols], R=Rs[h, cols], d2=d2[sel], hypothesis=h,
         unmatched_detections=np.nonzero(free_z)[0], unmatched_elements=np.nonzero(free_x)[0],
+        out_of_reach=out_of_reach,
     )
 
 
@@ -221,5 +233,5 @@ class GlobalNearestNeighbour:
     axis_swap: bool = False
     cost: str = "likelihood"
 
-    def associate(self, zhat, HPHt, z, R) -> Association:
-        return associate(zhat, HPHt, z, R, self.gate_probability, self.axis_swap, self.cost)
+    def associate(self, zhat, HPHt, z, R, partial=None, reach=None) -> Association:
+        return associate(zhat, HPHt, z, R, self.gate_probability, self.axis_swap, self.cost, partial, reach)

@@ -21,7 +21,7 @@ class MappingConfig:
     sigma_alpha: float = 1.0
     sigma_r: float = 0.005
     # default detection noise R (eqs. 13-15)
-    detection_sigma: tuple[float, ...] = field(default=(0.03, 0.03, 0.05, 0.02, 0.02))
+    detection_sigma: tuple = field(default=(0.03, 0.03, 0.05, 0.02, 0.02))   # 5 sd, or a row per range
     detection_sigma_contour: float = 0.02
     detection_sigma_psi_max: float = 1.5708
     detection_frame: str = "sensor"
@@ -52,10 +52,12 @@ class MappingConfig:
         rows = np.atleast_2d(np.asarray(self.detection_sigma, dtype=np.float64))
         ranges = tuple(float(r) for r in self.detection_sigma_range)
         object.__setattr__(self, "detection_sigma_range", ranges)
-        if rows.shape[1:] != (5,) or len(rows) != max(len(ranges), 1) or not np.all(rows > 0):
-            raise ValueError("detection_sigma needs 5 positive sd [tx, ty, psi, rx, ry], or one such row per "
+        if rows.ndim != 2 or rows.shape[1] != 5 or len(rows) != max(len(ranges), 1):
+            raise ValueError("detection_sigma needs 5 sd [tx, ty, psi, rx, ry], or one such row per "
                              f"range of detection_sigma_range (got {len(rows)} row(s) of {rows.shape[1:]}, "
                              f"{len(ranges)} range(s))")
+        if not np.all(np.isfinite(rows) & (rows > 0)):
+            raise ValueError(f"detection_sigma must be finite and > 0, got {rows.tolist()}")
         if len(ranges) > 1 and np.any(np.diff(ranges) <= 0):
             raise ValueError("detection_sigma_range must increase")
         object.__setattr__(self, "detection_sigma", tuple(float(v) for v in rows[0]) if not ranges
@@ -69,7 +71,9 @@ class MappingConfig:
             raise ValueError(f"detection_frame={self.detection_frame!r}: sensor ([tx, ty] sd) or polar "
                              "([range, cross-range] sd about the detection's bearing)")
         if self.partial_reach <= 0:
-            raise ValueError("partial_reach must be > 0 (times the element's major radius)")
+            raise ValueError("partial_reach must be > 0 (times the element's major radius; .inf = no test)")
+        if self.initiation_clearance < 0:
+            raise ValueError("initiation_clearance must be >= 0 (times an element's radii; 0 = no test)")
         if not 0.0 < self.gate_probability < 1.0:
             raise ValueError("gate_probability must lie in (0, 1)")
         if not 1 <= self.confirm_hits <= self.confirm_window <= 64:

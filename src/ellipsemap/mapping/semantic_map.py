@@ -4,7 +4,7 @@
 predict every element to the scan's time (eqs. 8-12), associate the predictions with the
 detections (gate, pi flip, global assignment), update the matched elements (eqs. 13-15),
 coast the rest (a miss unless predictably occluded), confirm, delete, and initiate new elements
-from the detections left over (eqs. 16-20).
+from the detections left over (eqs. 16-20) that lie outside every element.
 
 All elements share one filter time. Their states live in ``(n, 9)`` / ``(n, 8, 8)`` arrays so
 that every step is a handful of batched numpy calls; :class:`Element` objects are snapshots
@@ -109,9 +109,10 @@ class SemanticMap:
         :meth:`ellipsemap.mapping.lifecycle.OcclusionTest.occluded`, which also counts the
         bearings outside the field of view); without it every unmatched element is a miss.
         ``partial`` (K,) bool marks detections of objects that may be cut off (a nearer object
-        beside them): gated with the variances of ``R`` times ``partial_inflation``, they keep
-        the element they match alive, update only its centre (with sd ``partial_position_sigma``),
-        and never start one. Detections with a non-finite entry are dropped (``stats['invalid_detections']``); a scan
+        beside them): gated with the variances of ``R`` times ``partial_inflation`` and only within
+        ``partial_reach`` major radii of an element, they keep the element they match alive,
+        update only its centre (with sd ``partial_position_sigma``), and never start one. A
+        detection centred inside an element starts none either (``initiation_clearance``). Detections with a non-finite entry are dropped (``stats['invalid_detections']``); a scan
         older than the map is skipped (``stats['stale_scans']``).
         """
         if robot_pose is None:
@@ -129,14 +130,17 @@ class SemanticMap:
         self._predict(stamp)                                                  # eqs. 8-12
         H = measurement_jacobian(pose, cal)                                   # eqs. 13-15
         zhat = hx(self._x, pose, cal)
-        assoc = self.associator.associate(zhat, H @ self._P @ H.T, z, R)
+        reach = self.config.partial_reach * zhat[:, 3:5].max(axis=1) if len(zhat) else np.zeros(0)
+        assoc = self.associator.associate(zhat, H @ self._P @ H.T, z, R, partial=partial, reach=reach)
+        self.stats["partial_views_out_of_reach"] += assoc.out_of_reach
         assoc = self._explain_partial(stamp, assoc, partial, H, zhat, result)
         self._update(stamp, assoc, H, zhat, result)
         self._coast(stamp, assoc.unmatched_elements, zhat, occluded_fn, result)
         self._confirmed |= self.confirmer.confirmed(self._history)
         self._delete(stamp, result)
         new = assoc.unmatched_detections
-        new = new[~partial[new] & self._clear_of_elements(z[new], zhat)]
+        new = new[~partial[new]]
+        new = new[self._clear_of_elements(z[new], hx(self._x, pose, cal))]   # the elements left
         self._initiate(stamp, z[new], R[new], pose, cal, result)              # eqs. 16-20
         return result
 
@@ -197,21 +201,6 @@ class SemanticMap:
         part = partial[assoc.detections]
         if not part.any():
             return assoc
-        # a view of part of the object overlaps it: its centre lies within partial_reach major
-        # radii of the prediction (the chi-square gate alone, on a coasting element's covariance,
-        # lets it take a cut-off view of another object and be dragged there)
-        reach = self.config.partial_reach * zhat[assoc.elements, 3:5].max(axis=1)
-        far = part & (np.hypot(*(assoc.z[:, :2] - zhat[assoc.elements, :2]).T) > reach)
-        if far.any():
-            self.stats["partial_views_out_of_reach"] += int(far.sum())
-            unmatched = np.sort(np.concatenate([assoc.unmatched_elements, assoc.elements[far]]))
-            assoc = dataclasses.replace(assoc, unmatched_elements=unmatched,
-                                        unmatched_detections=np.sort(np.concatenate(
-                                            [assoc.unmatched_detections, assoc.detections[far]])),
-                                        **_keep(assoc, ~far))
-            part = part[~far]
-            if not part.any():
-                return assoc
         e = assoc.elements[part]
         sigma = self.config.partial_position_sigma
         if sigma > 0:
@@ -252,16 +241,19 @@ class SemanticMap:
                 setattr(self, name, getattr(self, name)[~gone])
 
     def _clear_of_elements(self, z, zhat) -> np.ndarray:
-        """Which detections may start an element: those whose centre lies outside every element's
-        bounding circle (times ``initiation_clearance``). Two solid objects do not overlap, so a
-        detection centred inside an element is that element's object seen badly (outside its
-        gate), not a new one; a new element there would be a duplicate that steals the object's
-        id until the duplicate test removes it."""
+        """Which detections may start an element: those whose centre lies outside every element
+        (its ellipse, radii times ``initiation_clearance``; 0 = no test). Two solid objects do not
+        overlap, so a detection centred inside an element is that element's object seen badly
+        (outside its gate), not a new one; a new element there would be a duplicate that steals
+        the object's id until the duplicate test removes it."""
+        c = self.config.initiation_clearance
         ok = np.ones(len(z), dtype=bool)
-        if len(z) and len(zhat) and self.config.initiation_clearance > 0:
-            d = np.linalg.norm(z[:, None, :2] - zhat[None, :, :2], axis=-1)
-            inside = d < self.config.initiation_clearance * zhat[None, :, 3:5].max(axis=-1)
-            ok = ~inside.any(axis=1)
+        if len(z) and len(zhat) and c > 0:
+            d = z[:, None, :2] - zhat[None, :, :2]                          # (K, n, 2) sensor frame
+            u = np.stack([np.cos(zhat[:, 2]), np.sin(zhat[:, 2])], -1)      # each element's major axis
+            along = (d * u).sum(-1) / (c * zhat[:, 3])
+            across = (d[..., 1] * u[:, 0] - d[..., 0] * u[:, 1]) / (c * zhat[:, 4])
+            ok = ~(along ** 2 + across ** 2 < 1.0).any(axis=1)
             self.stats["initiations_suppressed"] += int((~ok).sum())
         return ok
 

@@ -104,6 +104,9 @@ def as_pose6(robot_pose):
     return p
 
 
+NOISE_KEYS = ("detection_sigma", "detection_sigma_range", "detection_frame")   # one measurement model
+
+
 def card_noise(card: dict, polar: bool = False) -> dict:
     """The mapping settings of the detection noise R (eqs. 13-15) measured for this model at export
     (its card), not a guess: one sd per output in the sensor frame (``detection_sigma``), or with
@@ -113,6 +116,9 @@ def card_noise(card: dict, polar: bool = False) -> dict:
     if table and table.get("sigma"):
         return {"detection_sigma": [[float(v) for v in row] for row in table["sigma"]],
                 "detection_sigma_range": [float(r) for r in table["range"]], "detection_frame": "polar"}
+    if polar:
+        log.warning("detector.noise=card_polar: the model card has no detection_sigma_polar table "
+                    "(exported before it, or too few test scans); using its sensor-frame detection_sigma")
     if card.get("detection_sigma"):
         return {"detection_sigma": [float(s) for s in card["detection_sigma"]], "detection_sigma_range": [],
                 "detection_frame": "sensor"}
@@ -166,7 +172,9 @@ class SituationAwareness:
         noise = d.get("noise", "card")
         if noise not in ("card", "card_polar", "mapping"):
             raise ValueError(f"detector.noise={noise!r} must be card, card_polar or mapping")
-        if noise in ("card", "card_polar") and not any("detection_" in k for k in overrides):
+        # R from the card unless the caller sets the noise model itself (sd, ranges or frame)
+        own = any(k.split("__")[-1] in NOISE_KEYS for k in overrides)
+        if noise in ("card", "card_polar") and not own:
             config["mapping"] = {**config.get("mapping", {}), **card_noise(detector.card, polar=noise == "card_polar")}
         return cls(detector, detector.geometry, config)
 
