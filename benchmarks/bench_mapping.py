@@ -78,7 +78,7 @@ def bench(n, repeats, seed=0):
 
     # the three stages alone, on a copy of the state (the same calls step makes)
     H = measurement_jacobian(pose)
-    z, R = m._detections(scans[-1], None)
+    z, R, _ = m._detections(scans[-1], None)
     t_next = m.time + DT
     predict_ms = median_ms(lambda: m._predicted_arrays(t_next), repeats)
     x, P = m._predicted_arrays(t_next)
