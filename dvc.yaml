@@ -67,8 +67,11 @@ stages:
     deps:
       - src/ellipsemap/export.py
       - src/ellipsemap/learn/export.py
+      - src/ellipsemap/learn/loss.py
       - src/ellipsemap/learn/models.py
       - src/ellipsemap/learn/module.py
+      - src/ellipsemap/learn/qat.py
+      - src/ellipsemap/data/store.py
       - src/ellipsemap/metrics.py
       - models/alexnet
       - models/vgg

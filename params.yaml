@@ -144,7 +144,16 @@ export:
   - 6
   - 8
   - 10.5
-  int8: true
+  int8: qat
+  qat:
+    minutes: 3.0
+    lr: 2.0e-05
+    batch_size: 128
+    freeze_after: 200
+    loss: symmetric
+    n_train: 400000
+    seed: 0
+    threads: null
   n_calibration: 512
 evaluate:
   classical:
@@ -173,6 +182,7 @@ sim:
 sitl:
   detectors:
   - vgg
+  - vgg.int8
   - alexnet
   - sensor_aware
   families:
@@ -199,8 +209,8 @@ sitl:
     fps: 10
 package:
   nets:
-  - vgg
   - vgg.int8
+  - vgg
   default_net: null
   runtime_config: null
   deploy: null

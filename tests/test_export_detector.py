@@ -232,3 +232,55 @@ def test_centred_frame_turns_with_the_scan_and_exports(tmp_path):
     assert np.abs(plain[1, 3:] - plain[0, 3:]).max() > 1e-3   # not so without centring
     export_onnx(net, -0.1, 0.9, tmp_path / "c.onnx", G, name="vgg", relative=True)
     assert parity(net, -0.1, 0.9, tmp_path / "c.onnx", np.concatenate([r, scans()]), relative=True) <= 1e-5
+
+
+def test_quantisation_aware_fine_tuning_exports_an_integer_graph(tmp_path):
+    """learn/qat.py: the conv stack and the regressor get fake quantisation (12 fused conv + ReLU),
+    a few steps of fine-tuning lower the loss, and the QDQ export is that model: run in float by
+    ONNX Runtime it equals the fake-quantised torch net; with ORT's optimisations every conv runs
+    on the integer kernels (QLinearConv)."""
+    import onnx
+    import onnxruntime as ort
+    import torch.ao.quantization as tq
+
+    from ellipsemap.learn import qat
+    from ellipsemap.learn.loss import characteristic_points_loss_symmetric
+    from ellipsemap.learn.models import with_normalizer
+
+    torch.manual_seed(5)
+    det = with_normalizer(build_model("vgg", head="log_radii", init="kaiming", frame="segment"), -0.1, 0.9,
+                          relative=True)
+    x = scans(64, seed=1)
+    y = np.column_stack([np.full(64, 4.0), np.zeros(64), np.zeros(64), np.full(64, 0.3), np.full(64, 0.2)])
+
+    class Split:                                          # what finetune draws batches from
+        def __len__(self):
+            return len(x)
+
+        def gather(self, idx, fill=np.nan):
+            return x[idx], y[idx]
+
+    qat.prepare(det)
+    assert sum(isinstance(m, tq.FakeQuantize) for m in det.modules()) >= 12
+    with torch.no_grad():
+        before = float(characteristic_points_loss_symmetric(det(torch.as_tensor(x, dtype=torch.float32)),
+                                                            torch.as_tensor(y, dtype=torch.float32)))
+    run = qat.finetune(det, Split(), characteristic_points_loss_symmetric, minutes=0.1, lr=1e-3, batch_size=32,
+                       freeze_after=5)
+    with torch.no_grad():
+        ref = det(torch.as_tensor(x, dtype=torch.float32)).numpy()
+    after = float(characteristic_points_loss_symmetric(torch.as_tensor(ref), torch.as_tensor(y, dtype=torch.float32)))
+    assert run["steps"] >= 5 and after < before
+    qat.export_qdq(det, tmp_path / "q.onnx", G.n_beams)
+    ops = [n.op_type for n in onnx.load(str(tmp_path / "q.onnx")).graph.node]
+    assert ops.count("Conv") == 12 and ops.count("QuantizeLinear") >= 12
+    plain = ort.SessionOptions()
+    plain.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL
+    got = ort.InferenceSession(str(tmp_path / "q.onnx"), plain, providers=["CPUExecutionProvider"]).run(
+        None, {"ranges": x.astype(np.float32)})[0]
+    np.testing.assert_allclose(got, ref, atol=1e-3)
+    opt = ort.SessionOptions()
+    opt.optimized_model_filepath = str(tmp_path / "q.opt.onnx")
+    ort.InferenceSession(str(tmp_path / "q.onnx"), opt, providers=["CPUExecutionProvider"])
+    fused = [n.op_type for n in onnx.load(str(tmp_path / "q.opt.onnx")).graph.node]
+    assert "Conv" not in fused and fused.count("QLinearConv") + fused.count("ConvInteger") >= 12

@@ -6,5 +6,16 @@ parity_tol: 1.0e-4   # max abs difference (m, rad), ONNX Runtime vs a float64 to
                      # laptop VGG, whose relative input resolves the millimetres (0.05 mm, harmless)
 n_check: 4000        # test scans for the parity check, the accuracy check, the detection noise and the latency
 noise_ranges: [0, 2, 4, 6, 8, 10.5]   # m: bins of the card's detection noise per range (detection_sigma_polar)
-int8: true           # also write exports/<net>.int8.onnx (static int8, QDQ) and measure its cost
+int8: qat            # also write exports/<net>.int8.onnx and measure its cost: qat (fine-tuned with fake
+                     # quantisation, learn/qat.py) | static (post-training, calibrated: costs the laptop VGG
+                     # 0.2 m of eq. (1), its deep convs lose the shape) | none
+qat:                 # quantisation-aware fine-tuning of each net (export.int8=qat), fp32 on the CPU
+  minutes: 3.0       # wall clock per net
+  lr: 2.0e-5         # Adam, constant: a nudge of the trained weights
+  batch_size: 128
+  freeze_after: 200  # steps after which the activation ranges are frozen (then only the weights move)
+  loss: symmetric    # eq1 | symmetric, as in training (conf/train)
+  n_train: 400000    # the first n training scans it draws batches from
+  seed: 0
+  threads: null      # torch threads (null: torch's default)
 n_calibration: 512   # validation scans that calibrate the int8 activations

@@ -2,10 +2,10 @@
 # of ellipsemap, the exported models with their cards, the runtime config, the deploy files
 # and MANIFEST.json (sha256 of every file). What it holds runs on numpy, scipy and
 # onnxruntime: no torch, Lightning or Hydra on the robot.
-nets: [vgg, vgg.int8]  # exported models to ship: ${paths.exports}/<net>.onnx + <net>.json
-default_net: null      # the model the service starts with; null: the first of `nets`: the fp32 VGG.
-                       # The int8 one is 1.7x faster end to end (bench) but its 8-bit activations lose the millimetres the
-                       # relative input carries: eq. (1) 0.10 -> 0.31 m (its card, `check`)
+nets: [vgg.int8, vgg]  # exported models to ship: ${paths.exports}/<net>.onnx + <net>.json
+default_net: null      # the model the service starts with; null: the first of `nets`: the int8 VGG, fine-tuned
+                       # with quantisation in the loop (export.int8=qat): about 2x the fp32 one end to end
+                       # (bench) at the same eq. (1) (both cards, `check`); the fp32 VGG ships beside it
 runtime_config: null   # the runtime YAML copied into config/runtime/; null: <conf>/runtime
 deploy: null           # install.sh, systemd unit, launch file, runbook; null: deploy/ of the checkout
 out: dist              # written atomically: built beside it, then renamed

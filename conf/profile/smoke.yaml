@@ -22,6 +22,7 @@ evaluate:              # every detector on a few scans
   timing_repeats: 5
 export:
   n_check: 64
+  qat: {minutes: 0.02, n_train: 2000, freeze_after: 2}
 sitl:                  # one sweep and one scene, a few seconds each
   detectors: [vgg, direct]
   families: [table6]

@@ -1,5 +1,5 @@
 # Simulation in the loop (DVC stage `sitl`): every scenario through SituationAwareness.
-detectors: [vgg, alexnet, sensor_aware]   # exported CNNs (exports/<net>.onnx) or classical fits (conf/detector)
+detectors: [vgg, vgg.int8, alexnet, sensor_aware]   # exported CNNs (exports/<net>.onnx) or classical fits (conf/detector)
 families: [table6, table7, table8, table9]  # the paper's sweeps (conf/sim/scenario/paper.yaml)
 scenes: [multi, multi_moving]            # multi-object scenes, scored with CLEAR-MOT and GOSPA
 duration: null       # s per scenario; null: the scenario's own (60 s, three laps of the paper's circle)

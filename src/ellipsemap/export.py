@@ -1,9 +1,10 @@
 """DVC stage `export`: both trained nets to ONNX (normalisation inside), with their cards.
 
 Parity is checked on real test scans: ONNX Runtime against a float64 torch run of the same
-model, max abs difference <= `export.parity_tol`. Optionally an int8 model (static
-quantisation, calibrated on validation scans) beside it, its accuracy cost and latency measured and
-written into the card.
+model, max abs difference <= `export.parity_tol`. Optionally an int8 model beside it
+(`export.int8`: qat, a few minutes of quantisation-aware fine-tuning, `learn/qat.py`; or static
+quantisation calibrated on validation scans), its accuracy cost and latency measured and written
+into the card.
 
     python -m ellipsemap.export profile=smoke export.nets=[vgg]
 """
@@ -59,6 +60,61 @@ def quantize_int8(src: Path, dst: Path, calibration: np.ndarray, batch: int = 64
     finally:
         pre.unlink(missing_ok=True)
         tmp.unlink(missing_ok=True)
+
+
+INT8 = ("qat", "static", "none")
+
+
+def int8_mode(value) -> str:
+    """``export.int8``: qat | static | none (true / false: static / none, the earlier booleans)."""
+    mode = {True: "static", False: "none"}.get(value, str(value).lower()) if isinstance(value, bool) else str(value).lower()
+    if mode not in INT8:
+        raise ConfigError(f"export.int8={value!r} must be one of: {', '.join(INT8)}")
+    return mode
+
+
+def quantize_aware(ckpt: Path, dst: Path, cfg, n_beams: int, check_scans: np.ndarray) -> dict:
+    """The checkpoint fine-tuned with fake quantisation (``export.qat``) and exported as QDQ to
+    ``dst`` (atomically); returns the run's summary with the max abs difference between ONNX
+    Runtime's integer graph and the fake-quantised torch model on ``check_scans``."""
+    import onnxruntime as ort
+    import torch
+
+    from ellipsemap.data import SparseSplit
+    from ellipsemap.learn import loss as losses
+    from ellipsemap.learn import qat
+    from ellipsemap.learn.module import load_detector
+
+    q = cfg.export.qat
+    if q.loss not in ("eq1", "symmetric"):
+        raise ConfigError(f"export.qat.loss={q.loss!r} must be eq1 or symmetric")
+    loss_fn = losses.characteristic_points_loss if q.loss == "eq1" else losses.characteristic_points_loss_symmetric
+    train = SparseSplit.open(cfg.paths.data, "train", limit=q.n_train)
+    torch.manual_seed(int(q.seed))
+    detector = qat.prepare(load_detector(ckpt))
+    run = qat.finetune(detector, train, loss_fn, float(q.minutes), float(q.lr), int(q.batch_size),
+                       int(q.freeze_after), seed=int(q.seed), threads=q.get("threads"))
+    tmp = dst.with_name(f".{dst.name}.tmp")
+    try:
+        qat.export_qdq(detector, tmp, n_beams, opset=int(cfg.export.opset))
+        with torch.no_grad():
+            ref = detector(torch.as_tensor(check_scans, dtype=torch.float32)).numpy()
+        feed = {"ranges": check_scans.astype(np.float32)}
+        plain = ort.SessionOptions()
+        plain.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL   # QDQ run in float
+        simulated = ort.InferenceSession(str(tmp), plain, providers=["CPUExecutionProvider"]).run(None, feed)[0]
+        integer = ort.InferenceSession(str(tmp), providers=["CPUExecutionProvider"]).run(None, feed)[0]
+        tmp.replace(dst)
+    finally:
+        tmp.unlink(missing_ok=True)
+    # the graph is the fake-quantised model (up to float rounding at the quantisation steps); ORT's
+    # integer kernels then round differently (int32 bias, requantisation): the card's `check` is
+    # the accuracy of what runs
+    run["qdq_vs_fake_quant_max_abs"] = float(np.abs(simulated - ref).max())
+    run["integer_vs_fake_quant_median_abs"] = np.median(np.abs(integer - ref), axis=0).tolist()
+    log.info("qat: %d steps in %.0f s; QDQ graph vs fake-quant torch %.2g", run["steps"], run["seconds"],
+             run["qdq_vs_fake_quant_max_abs"])
+    return run
 
 
 @stage
@@ -118,16 +174,23 @@ def main(cfg):
             raise RuntimeError(f"{net}: the detection noise measured on {len(scans)} test scans is not finite "
                                f"and positive ({card['detection_sigma']}); raise export.n_check")
         card["latency_ms"] = {"batch_1": _latency(run, x32[:1]), "batch_10": _latency(run, x32[:10])}
-        if e.int8:
+        mode = int8_mode(e.int8)
+        if mode != "none":
             qpath = out_dir / f"{net}.int8.onnx"
-            quantize_int8(path, qpath, calibration)
+            if mode == "static":
+                quantize_int8(path, qpath, calibration)
+                how = "int8 (static QDQ, calibrated on validation scans)"
+            else:
+                qat_run = quantize_aware(ckpt, qpath, cfg, test.geometry.n_beams, scans)
+                how = "int8 (QDQ after quantisation-aware fine-tuning on training scans)"
             qsess = ort.InferenceSession(str(qpath), providers=["CPUExecutionProvider"])
             qrun = lambda x, s=qsess: s.run(None, {"ranges": x})[0]  # noqa: E731
             qpred = qrun(x32)
             q = detection_metrics.summarize(qpred, targets)
-            card["int8"] = {"file": qpath.name, "check": q, "loss_cost": q["loss"] - card["check"]["loss"],
+            card["int8"] = {"file": qpath.name, "method": mode, "check": q, "loss_cost": q["loss"] - card["check"]["loss"],
+                            **({"qat": qat_run} if mode == "qat" else {}),
                             "latency_ms": {"batch_1": _latency(qrun, x32[:1]), "batch_10": _latency(qrun, x32[:10])}}
-            qcard = {**card, "precision": "int8 (static QDQ, calibrated on validation scans)",
+            qcard = {**card, "precision": how,
                      "sha256": hashlib.sha256(qpath.read_bytes()).hexdigest(), "check": q,
                      "detection_sigma": detection_metrics.detection_sigma(qpred, targets),
                      "detection_sigma_polar": detection_metrics.detection_sigma_polar(qpred, targets,
