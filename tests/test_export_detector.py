@@ -284,3 +284,12 @@ def test_quantisation_aware_fine_tuning_exports_an_integer_graph(tmp_path):
     ort.InferenceSession(str(tmp_path / "q.onnx"), opt, providers=["CPUExecutionProvider"])
     fused = [n.op_type for n in onnx.load(str(tmp_path / "q.opt.onnx")).graph.node]
     assert "Conv" not in fused and fused.count("QLinearConv") + fused.count("ConvInteger") >= 12
+
+
+def test_int8_mode_reads_the_names_and_the_earlier_booleans():
+    from ellipsemap.config import ConfigError
+    from ellipsemap.export import int8_mode
+
+    assert [int8_mode(v) for v in (True, False, "QAT", "static", "none")] == ["static", "none", "qat", "static", "none"]
+    with pytest.raises(ConfigError, match="export.int8"):
+        int8_mode("dynamic")

@@ -67,7 +67,7 @@ INT8 = ("qat", "static", "none")
 
 def int8_mode(value) -> str:
     """``export.int8``: qat | static | none (true / false: static / none, the earlier booleans)."""
-    mode = {True: "static", False: "none"}.get(value, str(value).lower()) if isinstance(value, bool) else str(value).lower()
+    mode = ("static" if value else "none") if isinstance(value, bool) else str(value).lower()
     if mode not in INT8:
         raise ConfigError(f"export.int8={value!r} must be one of: {', '.join(INT8)}")
     return mode

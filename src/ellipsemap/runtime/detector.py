@@ -37,14 +37,15 @@ class Detector:
     @classmethod
     def from_onnx(cls, path, card: dict | None = None, threads: int | None = None,
                   providers=None, optimization: str = "all", verify: bool = True,
-                  min_radius: float = 1e-3, max_batch: int = 256) -> "Detector":
+                  min_radius: float = 1e-3, max_batch: int = 256, log_severity: int = 3) -> "Detector":
         """Load ``path`` (``<net>.onnx``) with its model card ``<net>.json`` beside it.
 
         ``threads``: intra-op threads (None: ONNX Runtime's default); ``providers``: execution
         providers in order of preference (default: CPU); ``optimization``: graph optimisation
         level (``disable``, ``basic``, ``extended``, ``all``); ``verify``: check the file's sha256
         against the card; ``min_radius``: the floor of a detected radius (m); ``max_batch``:
-        segments per ONNX Runtime call (a larger batch is split: memory stays bounded).
+        segments per ONNX Runtime call (a larger batch is split: memory stays bounded);
+        ``log_severity``: ONNX Runtime's own log level (0 verbose ... 3 errors only).
         """
         import onnxruntime as ort
 
@@ -62,6 +63,7 @@ class Detector:
                 raise ValueError(f"{path} does not match the sha256 in its card ({card['sha256'][:12]}...): "
                                  "the model and its card come from different exports")
         opts = ort.SessionOptions()
+        opts.log_severity_level = int(log_severity)
         levels = {"disable": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
                   "basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC,
                   "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,

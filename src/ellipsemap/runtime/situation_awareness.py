@@ -168,7 +168,8 @@ class SituationAwareness:
         detector = Detector.from_onnx(onnx_path, threads=int(d.get("threads", 0)) or None,
                                       providers=d.get("providers"), optimization=d.get("optimization", "all"),
                                       min_radius=float(d.get("min_radius", 1e-3)),
-                                      max_batch=int(d.get("max_batch", 256)))
+                                      max_batch=int(d.get("max_batch", 256)),
+                                      log_severity=int(d.get("log_severity", 3)))
         noise = d.get("noise", "card")
         if noise not in ("card", "card_polar", "mapping"):
             raise ValueError(f"detector.noise={noise!r} must be card, card_polar or mapping")
