@@ -9,4 +9,4 @@ log_severity: 3         # ONNX Runtime's own log level: 0 verbose, 1 info, 2 war
 noise: card            # the detection noise R of the map: card (the sd of each output measured on test
                        # scans at export, `detection_sigma` in the model card) | card_polar (the card's
                        # table per range, along / across the line of sight: `detection_sigma_polar`;
-                       # measured in sitl: MOTA 0.01-0.02 below card) | mapping (mapping.yaml's)
+                       # measured in sitl, VGG: MOTA 0.003-0.015 below card) | mapping (mapping.yaml's)

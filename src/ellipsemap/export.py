@@ -75,8 +75,9 @@ def int8_mode(value) -> str:
 
 def quantize_aware(ckpt: Path, dst: Path, cfg, n_beams: int, check_scans: np.ndarray) -> dict:
     """The checkpoint fine-tuned with fake quantisation (``export.qat``) and exported as QDQ to
-    ``dst`` (atomically); returns the run's summary with the max abs difference between ONNX
-    Runtime's integer graph and the fake-quantised torch model on ``check_scans``."""
+    ``dst`` (atomically); returns the run's summary (:func:`ellipsemap.learn.qat.finetune`) with,
+    on ``check_scans``, the max abs difference of the QDQ graph run in float from the
+    fake-quantised torch model, and the median one of ONNX Runtime's integer kernels."""
     import onnxruntime as ort
     import torch
 

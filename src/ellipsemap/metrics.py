@@ -43,21 +43,23 @@ def summarize(pred, target) -> dict:
 MAD_TO_SD = 1.482602218505602  # sd of a Gaussian = 1.4826 x its median absolute deviation
 
 
-def detection_sigma(pred, target, min_anisotropy: float = 1.2, errors: bool = False,
-                    elongated=None) -> list[float]:
-    """Robust sd (1.4826 x median absolute deviation) of each error ``[tx, ty, psi, rx, ry]`` of
-    canonical predictions: the detection noise R of the map (eqs. 13-15) as measured, robust to
-    the few gross errors the association gate rejects anyway. Psi modulo pi, over targets with
-    ``rx >= min_anisotropy ry`` (a near circle's orientation has no error to measure).
-    ``errors=True``: ``pred`` holds the errors already, and ``elongated`` which rows count for psi."""
-    err = np.asarray(pred, dtype=np.float64) if errors else parameter_errors(pred, target)
-    if elongated is None:
-        elongated = np.asarray(target)[:, 3] >= min_anisotropy * np.asarray(target)[:, 4]
+def robust_sd(err, elongated) -> list[float]:
+    """1.4826 x the median absolute deviation of each column of ``err`` (N, 5); psi's over the rows
+    ``elongated`` only (NaN where no row counts)."""
     sd = []
     for k in range(5):
         e = err[elongated, k] if k == PSI else err[:, k]
         sd.append(float(MAD_TO_SD * np.median(np.abs(e - np.median(e)))) if len(e) else float("nan"))
     return sd
+
+
+def detection_sigma(pred, target, min_anisotropy: float = 1.2) -> list[float]:
+    """Robust sd (1.4826 x median absolute deviation) of each error ``[tx, ty, psi, rx, ry]`` of
+    canonical predictions: the detection noise R of the map (eqs. 13-15) as measured, robust to
+    the few gross errors the association gate rejects anyway. Psi modulo pi, over targets with
+    ``rx >= min_anisotropy ry`` (a near circle's orientation has no error to measure)."""
+    target = np.asarray(target)
+    return robust_sd(parameter_errors(pred, target), target[:, 3] >= min_anisotropy * target[:, 4])
 
 
 def detection_sigma_polar(pred, target, range_edges, min_count: int = 50,
@@ -79,13 +81,13 @@ def detection_sigma_polar(pred, target, range_edges, min_count: int = 50,
     across = err[:, 1] * los[:, 0] - err[:, 0] * los[:, 1]
     polar = np.column_stack([along, across, err[:, 2:]])
     elongated = target[:, 3] >= min_anisotropy * target[:, 4]
-    psi_all = detection_sigma(polar, None, errors=True, elongated=elongated)[PSI]
+    psi_all = robust_sd(polar, elongated)[PSI]
     rows = {"range": [], "sigma": [], "n": []}
     for lo, hi in zip(range_edges[:-1], range_edges[1:]):
         k = (d >= lo) & (d < hi)
         if k.sum() < min_count:
             continue
-        sd = detection_sigma(polar[k], None, errors=True, elongated=elongated[k])
+        sd = robust_sd(polar[k], elongated[k])
         if (k & elongated).sum() < min_count:       # too few elongated shapes: psi of all ranges
             sd[PSI] = psi_all
         rows["range"].append(float(np.median(d[k])))

@@ -112,7 +112,8 @@ class SemanticMap:
         beside them): gated with the variances of ``R`` times ``partial_inflation`` and only within
         ``partial_reach`` major radii of an element, they keep the element they match alive,
         update only its centre (with sd ``partial_position_sigma``), and never start one. A
-        detection centred inside an element starts none either (``initiation_clearance``). Detections with a non-finite entry are dropped (``stats['invalid_detections']``); a scan
+        detection centred inside an element starts none either (``initiation_clearance``).
+        Detections with a non-finite entry are dropped (``stats['invalid_detections']``); a scan
         older than the map is skipped (``stats['stale_scans']``).
         """
         if robot_pose is None:
@@ -140,7 +141,8 @@ class SemanticMap:
         self._delete(stamp, result)
         new = assoc.unmatched_detections
         new = new[~partial[new]]
-        new = new[self._clear_of_elements(z[new], hx(self._x, pose, cal))]   # the elements left
+        if new.size and len(self):                                            # the elements left
+            new = new[self._clear_of_elements(z[new], hx(self._x, pose, cal))]
         self._initiate(stamp, z[new], R[new], pose, cal, result)              # eqs. 16-20
         return result
 
