@@ -150,6 +150,8 @@ def _default(ts, nodetype: int, desc):
     return [_default(ts, subtype, subdesc) for _ in range(n)]
 
 
+# (id(typestore), typename) -> (typestore, defaults). Holding the store keeps its id from being
+# reused by another one (a ROS 1 and a ROS 2 Header differ: a freed store's id came back in CI)
 _DEFAULTS: dict = {}
 
 
@@ -158,9 +160,10 @@ def build_message(ts, typename: str, spec: dict | None = None):
     others at their defaults (zeros, empty strings and sequences; shared, never to be mutated)."""
     fields = ts.fielddefs[typename][1]
     key = (id(ts), typename)
-    defaults = _DEFAULTS.get(key)
-    if defaults is None:
-        defaults = _DEFAULTS[key] = {name: _default(ts, nt, desc) for name, (nt, desc) in fields}
+    entry = _DEFAULTS.get(key)
+    if entry is None:
+        entry = _DEFAULTS[key] = (ts, {name: _default(ts, nt, desc) for name, (nt, desc) in fields})
+    defaults = entry[1]
     if not spec:
         return ts.types[typename](**defaults)
     unknown = set(spec) - set(defaults)
