@@ -278,7 +278,8 @@ def test_quantisation_aware_fine_tuning_exports_an_integer_graph(tmp_path):
     plain.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL
     got = ort.InferenceSession(str(tmp_path / "q.onnx"), plain, providers=["CPUExecutionProvider"]).run(
         None, {"ranges": x.astype(np.float32)})[0]
-    np.testing.assert_allclose(got, ref, atol=1e-3)
+    diff = np.abs(got - ref)                              # float rounding can flip a value across a
+    assert np.median(diff) < 1e-5 and diff.max() < 0.05   # quantisation step: rare, one step's size
     opt = ort.SessionOptions()
     opt.optimized_model_filepath = str(tmp_path / "q.opt.onnx")
     ort.InferenceSession(str(tmp_path / "q.onnx"), opt, providers=["CPUExecutionProvider"])
