@@ -38,7 +38,7 @@ model:
   head: log_radii
   init: kaiming
   psi_frame: world
-  frame: segment
+  frame: scaled
 train:
   batch_size: 128
   lr: 0.001
@@ -48,7 +48,7 @@ train:
     warmup: 0.3
     div_start: 25.0
     div_final: 10000.0
-  loss: symmetric
+  loss: eq1
   aux:
     radii: 1.0
     orientation: 1.0
@@ -58,7 +58,7 @@ train:
   max_time:
     alexnet: 17.5
     vgg: 22.5
-  normalization: relative
+  normalization: scaled
   relative:
     offset: 0.1
     span: 1.0
@@ -150,7 +150,7 @@ export:
     lr: 2.0e-05
     batch_size: 128
     freeze_after: 200
-    loss: symmetric
+    loss: eq1
     n_train: 400000
     seed: 0
     threads: null

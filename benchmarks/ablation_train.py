@@ -30,9 +30,20 @@ SPEC = Path(__file__).with_suffix(".yaml")
 WORK = ROOT / "models" / "ablation"
 
 
+def row_net(spec, name) -> str:
+    """A row's net: its own ``net`` (a row written as ``{net: alexnet, overrides: [...]}``), else the spec's."""
+    row = spec["rows"][name]
+    return row.get("net", spec["net"]) if isinstance(row, dict) else spec["net"]
+
+
+def row_overrides(spec, name) -> list:
+    row = spec["rows"][name]
+    return list(row.get("overrides", [])) if isinstance(row, dict) else list(row)
+
+
 def run_row(name, overrides, spec):
     out = WORK / name
-    net = spec["net"]
+    net = row_net(spec, name)
     metrics = out / "metrics" / f"train_{net}.json"
     if metrics.exists():
         return None
@@ -47,7 +58,7 @@ def run_row(name, overrides, spec):
 
 def batch_size(spec, name) -> int:
     """The row's training batch: its ``train.batch_size`` override, else conf/train/default.yaml's."""
-    for o in [*spec.get("base", []), *spec["rows"][name]][::-1]:
+    for o in [*spec.get("base", []), *row_overrides(spec, name)][::-1]:
         if o.startswith("train.batch_size="):
             return int(o.split("=", 1)[1])
     return int(yaml.safe_load((ROOT / "conf" / "train" / "default.yaml").read_text())["batch_size"])
@@ -60,7 +71,8 @@ def breakdown(name, spec, scans, target):
     from ellipsemap.metrics import parameter_errors, per_scan
 
     out = WORK / name
-    ckpt = out / "models" / spec["net"] / "best.ckpt"
+    net_name = row_net(spec, name)
+    ckpt = out / "models" / net_name / "best.ckpt"
     net = load_detector(ckpt)
     with torch.no_grad():
         pred = np.concatenate([net(torch.as_tensor(scans[i:i + 1000])).numpy()
@@ -68,8 +80,8 @@ def breakdown(name, spec, scans, target):
     s = per_scan(pred, target)
     err = np.abs(parameter_errors(pred, target))
     elongated = target[:, 3] >= 1.2 * target[:, 4]
-    m = json.loads((out / "metrics" / f"train_{spec['net']}.json").read_text())
-    return {"overrides": spec["rows"][name], "test_loss": m["test"]["loss"],
+    m = json.loads((out / "metrics" / f"train_{net_name}.json").read_text())
+    return {"net": net_name, "overrides": row_overrides(spec, name), "test_loss": m["test"]["loss"],
             "test_loss_symmetric": m["test"]["loss_symmetric"],
             "steps": m["steps"], "samples": m["steps"] * batch_size(spec, name), "train_seconds": m["train_seconds"],
             "breakdown": {"loss": float(s["loss"].mean()), "loss_symmetric": float(s["loss_symmetric"].mean()),
@@ -91,7 +103,7 @@ def main(argv):
     while pending or running:
         while pending and len(running) < spec["parallel"]:
             name = pending.pop(0)
-            proc = run_row(name, spec["rows"][name], spec)
+            proc = run_row(name, row_overrides(spec, name), spec)
             if proc is not None:
                 running.append((name, proc))
                 print(f"[{time.time() - t0:6.0f} s] started {name}", flush=True)
@@ -112,7 +124,7 @@ def main(argv):
     results = json.loads(results_path.read_text()) if results_path.exists() else {}
     results = {k: v for k, v in results.items() if k in spec["rows"]}
     for name in spec["rows"]:
-        if (WORK / name / "metrics" / f"train_{spec['net']}.json").exists():
+        if (WORK / name / "metrics" / f"train_{row_net(spec, name)}.json").exists():
             results[name] = breakdown(name, spec, scans, target)
     results = {k: results[k] for k in spec["rows"] if k in results}
     meta = {"net": spec["net"], "minutes": spec["minutes"], "threads": spec["threads"],
@@ -120,17 +132,17 @@ def main(argv):
     from ellipsemap.data.store import atomic_write_json
 
     atomic_write_json(results_path, {"setup": meta, "rows": results})
-    lines = [f"# Training ablation ({spec['net']}, {spec['minutes']} min each, {spec['threads']} thread(s), "
+    lines = [f"# Training ablation ({spec['net']} unless a row says, {spec['minutes']} min each, {spec['threads']} thread(s), "
              f"{spec['parallel']} rows at once, laptop profile)", "",
              "Written by `python benchmarks/ablation_train.py`. Test split: eq. (1) on the first "
              f"{spec['n_breakdown']} test scans; median errors (psi modulo pi, rx/ry >= 1.2). Every row "
              f"starts from `{' '.join(spec.get('base', []))}` (the recipe before this ablation), then its "
              "overrides; samples = steps x batch size.", "",
-             "| row | overrides | samples | eq. (1) m | symmetric m | centre cm | rx cm | ry cm | psi deg |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+             "| row | net | overrides | samples | eq. (1) m | symmetric m | centre cm | rx cm | ry cm | psi deg |",
+             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for name, r in results.items():
         b = r["breakdown"]
-        lines.append(f"| {name} | {' '.join(r['overrides']) or '(the recipe)'} | {r['samples']:,} | "
+        lines.append(f"| {name} | {r['net']} | {' '.join(r['overrides']) or '(the recipe)'} | {r['samples']:,} | "
                      f"{b['loss']:.4f} | {b['loss_symmetric']:.4f} | {100 * b['centre_median_m']:.1f} | "
                      f"{100 * b['rx_median_m']:.1f} | {100 * b['ry_median_m']:.1f} | {b['psi_median_deg']:.1f} |")
     out = ROOT / "reports" / "ablation.md"

@@ -32,3 +32,8 @@ rows:
   sr_lr2e-3: [model.frame=segment, train.normalization=relative, train.lr=2e-3]
   centred: [model.frame=centred, train.normalization=relative]
   centred_eq1: [model.frame=centred, train.normalization=relative, train.loss=eq1]
+  # session 4: lengths in units of a tenth of the nearest range, in (the relative depth) and out
+  scaled: [model.frame=scaled, train.normalization=scaled]
+  scaled_eq1: [model.frame=scaled, train.normalization=scaled, train.loss=eq1]
+  alexnet_sr_eq1: {net: alexnet, overrides: [model.frame=segment, train.normalization=relative, train.loss=eq1]}
+  alexnet_scaled_eq1: {net: alexnet, overrides: [model.frame=scaled, train.normalization=scaled, train.loss=eq1]}

@@ -234,6 +234,36 @@ def test_centred_frame_turns_with_the_scan_and_exports(tmp_path):
     assert parity(net, -0.1, 0.9, tmp_path / "c.onnx", np.concatenate([r, scans()]), relative=True) <= 1e-5
 
 
+def test_scaled_frame_is_scale_equivariant_and_exports(tmp_path):
+    """frame=scaled: the same outline k times larger and k times farther (every range times k) is the
+    same input, so the ellipse comes out k times larger and farther with the same psi, exactly,
+    whatever the weights; not so in the segment frame; the input is (d / (0.1 rho) + offset) / span;
+    ONNX agrees with float64."""
+    from ellipsemap.learn.models import Normalizer, with_normalizer
+
+    torch.manual_seed(5)
+    net = build_model("vgg", head="log_radii", init="kaiming", frame="scaled")
+    assert sum(p.numel() for p in net.parameters()) == 1846505
+    r = np.full((1, G.n_beams), np.nan)
+    r[0, 500:541] = 4.0 + 0.3 * (1 - np.sqrt(1 - np.linspace(-0.9, 0.9, 41) ** 2))
+    x = Normalizer(-0.1, 0.9, relative=True, scaled=True)(torch.as_tensor(r)).numpy()
+    np.testing.assert_allclose(x[0, 500:541], (r[0, 500:541] - 4.0) / 0.4 + 0.1, atol=1e-6)
+    assert np.all(x[0, :500] == 0.0)
+    far = np.concatenate([r, 2.5 * r])
+    with torch.no_grad():
+        out = with_normalizer(net, -0.1, 0.9, relative=True, scaled=True).double()(torch.as_tensor(far)).numpy()
+        seg = build_model("vgg", head="log_radii", init="kaiming", frame="segment")
+        seg.load_state_dict(net.state_dict())
+        plain = with_normalizer(seg, -0.1, 0.9, relative=True).double()(torch.as_tensor(far)).numpy()
+    np.testing.assert_allclose(out[1, [0, 1, 3, 4]], 2.5 * out[0, [0, 1, 3, 4]], rtol=1e-9)
+    np.testing.assert_allclose(out[1, 2], out[0, 2], atol=1e-9)
+    assert np.abs(plain[1, 3:] - 2.5 * plain[0, 3:]).max() > 1e-3   # the segment frame is not
+    card = export_onnx(net, -0.1, 0.9, tmp_path / "s.onnx", G, name="vgg", relative=True, scaled=True)
+    assert card["normalization"]["scaled"] is True and card["architecture"]["frame"] == "scaled"
+    assert parity(net, -0.1, 0.9, tmp_path / "s.onnx", np.concatenate([far, scans()]),
+                  relative=True, scaled=True) <= 1e-5
+
+
 def test_quantisation_aware_fine_tuning_exports_an_integer_graph(tmp_path):
     """learn/qat.py: the conv stack and the regressor get fake quantisation (12 fused conv + ReLU),
     a few steps of fine-tuning lower the loss, and the QDQ export is that model: run in float by
@@ -274,6 +304,7 @@ def test_quantisation_aware_fine_tuning_exports_an_integer_graph(tmp_path):
     qat.export_qdq(det, tmp_path / "q.onnx", G.n_beams)
     ops = [n.op_type for n in onnx.load(str(tmp_path / "q.onnx")).graph.node]
     assert ops.count("Conv") == 12 and ops.count("QuantizeLinear") >= 12
+    assert len(onnx.load(str(tmp_path / "q.onnx")).graph.value_info) == 0   # no exporter shapes to warn about
     plain = ort.SessionOptions()
     plain.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL
     got = ort.InferenceSession(str(tmp_path / "q.onnx"), plain, providers=["CPUExecutionProvider"]).run(

@@ -312,9 +312,12 @@ def test_a_detection_centred_inside_an_element_starts_no_duplicate(clearance):
     """A bad detection of a tracked object (centre 13 cm off in depth, outside the gate of a 1 cm
     detector) starts no element when it lies inside the element (solid objects do not overlap:
     here inside its 0.15 m minor radius); with the clearance off (0) it starts a duplicate, the
-    id-stealing the sitl scenes showed (issue 6)."""
+    id-stealing the sitl scenes showed (issue 6). The manoeuvre re-gate is off: it would take such
+    a view as the object turning (it does not try views inside an element, so with the clearance on
+    it changes nothing here)."""
     rng = np.random.default_rng(3)
-    cfg = MappingConfig(initiation_clearance=clearance, detection_sigma=(0.01, 0.01, 0.05, 0.02, 0.02))
+    cfg = MappingConfig(initiation_clearance=clearance, detection_sigma=(0.01, 0.01, 0.05, 0.02, 0.02),
+                        manoeuvre_sigma_v=0.0)
     x_true = make_state([7.0, 0.5], [0, 0], 1.4, 0.0, [0.25, 0.15])
     m = _confirmed_map(x_true, cfg, rng)
     z = detect(x_true, ORIGIN, None, rng, np.zeros(5))
@@ -402,3 +405,33 @@ def test_detection_noise_polar_and_per_range():
         MappingConfig(detection_sigma=[[0.02] * 5], detection_sigma_range=[2.0, 8.0])
     with pytest.raises(ValueError, match="detection_frame"):
         MappingConfig(detection_frame="cartesian")
+
+
+@pytest.mark.parametrize("sigma_v", [1.0, 0.0])
+def test_an_object_turning_back_keeps_its_id(sigma_v):
+    """A walker at 0.8 m/s turns back within one scan (the simulator's shuttle). Its constant-
+    velocity prediction overshoots and the detections fall outside the gate, and outside the
+    element's ellipse, so without the manoeuvre re-gate a new element takes the object; with it
+    the element keeps the object and its velocity follows the turn."""
+    rng = np.random.default_rng(12)
+    sd = np.array([0.01, 0.01, 0.02, 0.01, 0.01])
+    R = np.diag(sd ** 2)
+    cfg = MappingConfig(manoeuvre_sigma_v=sigma_v)
+    m = SemanticMap(cfg)
+    pos, v = np.array([4.0, -1.0]), np.array([0.0, 0.8])
+    for k in range(80):                                    # 4 s: 2 s out, then straight back
+        if k == 40:
+            v = -v
+        pos = pos + v * DT
+        z = detect(make_state(pos, v, 0.0, 0.0, [0.25, 0.15]), ORIGIN, None, rng, sd)
+        m.step((k + 1) * DT, z, R=R, robot_pose=ORIGIN)
+        if k == 39:
+            first = m.ids.tolist()
+            assert len(first) == 1 and m.elements[0].v[1] > 0.7
+    near = [e for e in m.elements if e.confirmed and np.linalg.norm(e.t - pos) < 0.1]
+    assert len(near) == 1
+    if sigma_v > 0:
+        assert near[0].id == first[0] and m.stats["manoeuvres"] >= 1
+        assert near[0].v[1] < -0.6                           # the velocity turned with the object
+    else:
+        assert near[0].id != first[0] and m.stats["manoeuvres"] == 0

@@ -74,7 +74,7 @@ def test_smoke_run_writes_metrics_and_outputs(smoke_run):
 def test_normalization_from_the_train_split_only(dataset, tmp_path, kind):
     from ellipsemap.learn.fit import build_datamodule
 
-    cfg = make_cfg(dataset, tmp_path, f"train.normalization={kind}")
+    cfg = make_cfg(dataset, tmp_path, f"train.normalization={kind}", "model.frame=segment")
     dm = build_datamodule(cfg, validate_train(cfg))
     dm.setup("fit")
     norm = dm.normalization
@@ -173,7 +173,7 @@ def test_config_errors(dataset, tmp_path):
     for bad in ("train.loss=l2", "train.lr=0", "train.schedule.name=step", "train.batch_size=0",
                 "train.precision=fp8", "train.normalization=zscore", "model.head=sigmoid",
                 "train.miss=inf", "model.psi_frame=robot", "model.frame=polar",
-                "model.frame=sensor",
+                "model.frame=sensor", "model.frame=segment", "train.normalization=relative",
                 "train.max_epochs=-1"):
         with pytest.raises(ConfigError):
             validate_train(make_cfg(dataset, tmp_path, bad))

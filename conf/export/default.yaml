@@ -14,7 +14,7 @@ qat:                 # quantisation-aware fine-tuning of each net (export.int8=q
   lr: 2.0e-5         # Adam, constant: a nudge of the trained weights
   batch_size: 128
   freeze_after: 200  # steps after which the activation ranges are frozen (then only the weights move)
-  loss: symmetric    # eq1 | symmetric, as in training (conf/train)
+  loss: eq1          # eq1 | symmetric, as in training (conf/train's loss)
   n_train: 400000    # the first n training scans it draws batches from
   seed: 0
   threads: null      # torch threads (null: torch's default)

@@ -20,5 +20,9 @@ psi_frame: world
 # (benchmarks/ablation_train.py: VGG eq. (1) 0.20 -> 0.11 m in 7 min). The paper-faithful
 # setup is head=paper init=glorot frame=sensor train.normalization=global. centred: segment, with the
 # input rolled so the segment sits on the middle beam (weights shared by every bearing; measured:
-# no gain, VGG 0.1100 against 0.1099 m in 7 min).
-frame: segment
+# no gain, VGG 0.1100 against 0.1099 m in 7 min). scaled: segment, with every length (the input's
+# depth, the outputs' offsets and radii) in units of a tenth of the nearest range, with
+# train.normalization=scaled: a scan of an object k times larger and k times farther is the same
+# input, so the net need not infer the range to turn beams into metres (measured with eq. (1),
+# 7 min: VGG 0.0925 against 0.1083 m in the segment frame; AlexNet 0.1340 against 0.1225 m: slower to start).
+frame: scaled

@@ -54,3 +54,11 @@ partial_reach: 4.0        # a partial view may match an element only when its ce
                           # cut-off view of another object; a sliver's centre scatters widely. sitl,
                           # VGG, MOTA multi / multi_moving: 3: 0.919 / 0.906, 4: 0.919 / 0.909,
                           # 6: 0.921 / 0.910, no test: 0.903 / 0.899
+
+# --- manoeuvres ---------------------------------------------------------------------------
+manoeuvre_sigma_v: 1.0    # sd of an unmodelled change of velocity (m/s; 0 = off): a confirmed element
+                          # left unmatched, updated within the horizon, is gated again against the
+                          # detections left over with this change, made up to manoeuvre_horizon ago, added
+                          # to its covariance; matched, it is updated with that covariance (a walker
+                          # turning back keeps its id instead of losing its gate to a new element)
+manoeuvre_horizon: 0.2    # s: how long ago the change may have happened

@@ -1,7 +1,8 @@
 # Training of one net (python -m ellipsemap.train model=vgg ...; DVC stage train@<net>).
 # Profiles set the budget and the sizes; everything else is the recipe.
-# Defaults are the best setup found on the laptop budget (issue 3): symmetric eq. (1) loss plus
-# auxiliary radii and orientation losses, Adam with a one-cycle lr over the budget, bf16 on CPU.
+# Defaults are the best setup found on the laptop budget (issue 3): eq. (1) loss plus auxiliary
+# radii and orientation losses, Adam with a one-cycle lr over the budget, bf16 on CPU, the scaled
+# input (with conf/model's scaled frame).
 # The paper-faithful recipe is loss=eq1 aux.radii=0 aux.orientation=0 schedule.name=constant
 # lr=1e-4 normalization=global (with model.head=paper model.init=glorot model.frame=sensor).
 
@@ -14,7 +15,8 @@ schedule:
   warmup: 0.3            # fraction of the budget spent warming up
   div_start: 25.0        # lr starts at lr / div_start (onecycle, cosine)
   div_final: 1.0e4       # and ends at lr / div_final
-loss: symmetric          # eq1 (the paper's) | symmetric (eq. 1 up to psi + pi, the detector's ambiguity)
+loss: eq1                # eq1 (the paper's) | symmetric (eq. 1 up to psi + pi, the detector's ambiguity);
+                         # in the scaled frame eq1 learnt faster (VGG, 7 min: 0.0925 against 0.1402 m)
 aux:                     # weights of auxiliary losses added to `loss` (0 = off), both in metres:
   radii: 1.0             #   mean |r - r*| of rx, ry
   orientation: 1.0       #   (rx* - ry*) |sin(psi - psi*)|, the doubled-angle (cos 2psi, sin 2psi) error
@@ -26,10 +28,12 @@ max_steps: -1            # -1 = no limit
 max_time: null           # null = no limit
 
 # --- data ---
-normalization: relative  # global (one scalar min-max, ranges / ~10 m, the paper's) | per_beam; fitted on the
+normalization: scaled    # global (one scalar min-max, ranges / ~10 m, the paper's) | per_beam; fitted on the
                          # train scans | relative: the depth behind the scan's nearest return (needs
-                         # model.frame=segment): bf16's 8 significant bits: 2 cm steps at 4 m absolute
-relative: {offset: 0.1, span: 1.0}   # m: relative input = (r - nearest + offset) / span, a miss 0
+                         # model.frame=segment): bf16's 8 significant bits: 2 cm steps at 4 m absolute |
+                         # scaled: that depth over a tenth of the nearest range (needs model.frame=scaled)
+relative: {offset: 0.1, span: 1.0}   # relative input = (depth + offset) / span, a miss 0 (depth in m, or
+                                     # in tenths of the nearest range when scaled)
 miss: zero               # what a miss (NaN) is before the min-max: zero (the paper's) | far (range_max)
 n_train: null            # the first n scans of the train split are the training set (null = all)
 epoch_scans: null        # scans per epoch, walking on through the training set (null = all of it)

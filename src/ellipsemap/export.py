@@ -149,15 +149,15 @@ def main(cfg):
         lo, hi = normalizer.lo.numpy(), normalizer.hi.numpy()
         lo = float(lo) if lo.ndim == 0 else lo
         hi = float(hi) if hi.ndim == 0 else hi
-        miss, relative = float(normalizer.miss), bool(normalizer.relative)
+        miss, relative, scaled = float(normalizer.miss), bool(normalizer.relative), bool(normalizer.scaled)
         train_metrics = Path(cfg.paths.metrics) / f"train_{net}.json"
         path = out_dir / f"{net}.onnx"
         extra = {"dataset_checksum": card_data["checksum"], "checkpoint": ckpt.name,
                  "normalization_kind": module.hparams.normalization.get("kind"),
                  "metrics": json.loads(train_metrics.read_text()) if train_metrics.exists() else None}
         card = export_onnx(ellipse_net, lo, hi, path, test.geometry, name=net, opset=int(e.opset),
-                           extra=extra, miss=miss, relative=relative)
-        diff = parity(ellipse_net, lo, hi, path, scans, miss=miss, relative=relative)
+                           extra=extra, miss=miss, relative=relative, scaled=scaled)
+        diff = parity(ellipse_net, lo, hi, path, scans, miss=miss, relative=relative, scaled=scaled)
         if diff > float(e.parity_tol):
             path.unlink()
             raise RuntimeError(f"ONNX parity failed for {net}: max abs difference {diff:.3g} > {e.parity_tol}")

@@ -26,13 +26,13 @@ INPUT, OUTPUT = "ranges", "ellipse"
 
 def export_onnx(net: torch.nn.Module, lo, hi, path, geometry: LidarGeometry, *, name: str,
                 opset: int = 17, extra: dict | None = None, miss: float = 0.0,
-                relative: bool = False) -> dict:
+                relative: bool = False, scaled: bool = False) -> dict:
     """Write ``path`` (ONNX) and ``path.with_suffix('.json')`` (card) atomically; returns the card."""
     import onnx
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    model = with_normalizer(net, lo, hi, miss, relative).eval().float()
+    model = with_normalizer(net, lo, hi, miss, relative, scaled).eval().float()
     dummy = torch.zeros(2, geometry.n_beams)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
@@ -56,7 +56,7 @@ def export_onnx(net: torch.nn.Module, lo, hi, path, geometry: LidarGeometry, *, 
                          "params": count_parameters(net), "macs_per_scan": macs_per_scan(net)},
         "sensor": geometry.as_dict(),
         "normalization": {"lo": np.asarray(lo).tolist(), "hi": np.asarray(hi).tolist(), "miss": float(miss),
-                          "relative": bool(relative)},
+                          "relative": bool(relative), "scaled": bool(scaled)},
         "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
         "ellipsemap_version": __version__,
         "torch_version": torch.__version__,
@@ -67,11 +67,11 @@ def export_onnx(net: torch.nn.Module, lo, hi, path, geometry: LidarGeometry, *, 
 
 
 def parity(net: torch.nn.Module, lo, hi, onnx_path, scans: np.ndarray, miss: float = 0.0,
-           relative: bool = False) -> float:
+           relative: bool = False, scaled: bool = False) -> float:
     """Max abs difference between ONNX Runtime and a float64 torch run of the same model."""
     import onnxruntime as ort
 
-    model = with_normalizer(net, lo, hi, miss, relative).eval().double()
+    model = with_normalizer(net, lo, hi, miss, relative, scaled).eval().double()
     with torch.no_grad():
         ref = model(torch.as_tensor(np.asarray(scans, np.float32).astype(np.float64))).numpy()
     model.float()

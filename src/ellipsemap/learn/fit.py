@@ -79,10 +79,13 @@ def validate_train(cfg) -> dict:
         raise ConfigError(f"model.psi_frame={m.get('psi_frame')!r} must be one of: {', '.join(PSI_FRAMES)}")
     if m.get("frame", "sensor") not in FRAMES:
         raise ConfigError(f"model.frame={m.get('frame')!r} must be one of: {', '.join(FRAMES)}")
-    if cfg.train.get("normalization") == "relative" and m.get("frame", "sensor") == "sensor":
-        raise ConfigError("train.normalization=relative drops the absolute range: use it with model.frame=segment "
-                          "or centred, "
-                          "whose anchor gives the position back")
+    frame, kind = m.get("frame", "sensor"), cfg.train.get("normalization")
+    if kind == "relative" and frame not in ("segment", "centred"):
+        raise ConfigError(f"train.normalization=relative drops the absolute range: use it with model.frame=segment "
+                          f"or centred, whose anchor gives the position back (got model.frame={frame})")
+    if (kind == "scaled") != (frame == "scaled"):
+        raise ConfigError(f"model.frame=scaled and train.normalization=scaled go together (lengths in units of the "
+                          f"nearest range, in and out): got model.frame={frame}, train.normalization={kind}")
     if m.get("frame", "sensor") != "sensor" and m.get("psi_frame", "world") != "world":
         raise ConfigError(f"model.frame={m.get('frame')} already measures psi from the segment's bearing: "
                           "use it with model.psi_frame=world")

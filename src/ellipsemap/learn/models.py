@@ -36,6 +36,13 @@ Output frame (``frame``, no parameters either way):
   Every object then enters the net at the same place: the flattened features' weights are
   shared by every bearing instead of learnt beam by beam. Exact for one segment (the
   detector's input: misses around it, so the roll wraps misses only).
+- ``"scaled"``: the segment frame with every length in units of ``s = SCALED_UNIT rho``, a
+  tenth of the nearest range: the centre is ``(rho + s z0) u + s z1 n``, the radii ``s`` times
+  the head's, and the input is the depth behind the nearest return divided by ``s``
+  (``Normalizer(scaled=True)``). Up to
+  the sensor's noise and its beam spacing, a scan of an ellipse ``k`` times larger and ``k`` times
+  farther is the same input, so the net need not infer the range from the outline to turn its
+  angular width (beams) into metres, which the relative input alone leaves it to do.
 
 Init: ``"default"`` (PyTorch's), ``"kaiming"`` (Kaiming-normal fan-in, ReLU gain, on every conv
 and linear weight; zero biases) or ``"glorot"`` (Glorot-uniform weights, zero biases: what
@@ -51,7 +58,7 @@ from torch import nn
 MODEL_NAMES = ("alexnet", "vgg")
 HEADS = ("paper", "log_radii")
 PSI_FRAMES = ("world", "bearing")
-FRAMES = ("sensor", "segment", "centred")
+FRAMES = ("sensor", "segment", "centred", "scaled")
 MISS = 0.0  # the paper's: a miss (NaN) enters the net as a range of 0
 INITS = ("default", "kaiming", "glorot")
 
@@ -63,6 +70,10 @@ ALEXNET_HIDDEN = (125,)
 VGG_FILTERS = (25, 25, 50, 50, 100, 100, 150, 150, 200, 200, 250, 250)
 VGG_FEATURES = [(c, 3, 1 if i % 2 == 0 else 2, 1) for i, c in enumerate(VGG_FILTERS)]
 VGG_HIDDEN = (250, 250)
+
+# The "scaled" frame's unit of length, as a fraction of the nearest range: at 0.1, a radius of
+# 0.3 m seen at 3 m is 1 unit, the scale of the other frames' metres (an untrained net's exp(0)).
+SCALED_UNIT = 0.1
 
 # Upper bound of the log-radius before exp (e^10 m ~ 22 km): keeps an untrained net finite.
 LOG_RADIUS_MAX = 10.0
@@ -85,23 +96,27 @@ class Normalizer(nn.Module):
     "far", so an object is a dip in a flat background). A zero span divides by 1 instead.
 
     ``relative``: ``x'`` is the depth behind the scan's nearest return, ``r - rho``, and a miss
-    gives 0 (``x' = lo``). The net then sees the shape at the resolution bf16 has near 0 (at
+    gives 0 (``x' = lo``); ``scaled`` (with ``relative``): that depth in the ``"scaled"``
+    frame's unit, ``(r - rho) / (SCALED_UNIT rho)``. The net then sees the shape at the resolution bf16 has near 0 (at
     4 m, bf16's 8 significant bits leave steps of 2 cm in an absolute range, more than the
     sensor's noise), and the
     position comes back through the segment frame's anchor (:class:`EllipseNet`).
     """
 
-    def __init__(self, lo, hi, miss=MISS, relative: bool = False):
+    def __init__(self, lo, hi, miss=MISS, relative: bool = False, scaled: bool = False):
         super().__init__()
+        if scaled and not relative:
+            raise ValueError("scaled divides the relative depth by the nearest range: it needs relative=True")
         self.register_buffer("lo", torch.as_tensor(np.asarray(lo), dtype=torch.float32).clone())
         self.register_buffer("hi", torch.as_tensor(np.asarray(hi), dtype=torch.float32).clone())
         self.register_buffer("miss", torch.as_tensor(float(miss), dtype=torch.float32))
-        self.relative = bool(relative)
+        self.relative, self.scaled = bool(relative), bool(scaled)
 
     def forward(self, x):
         if self.relative:
             hit, rho = nearest_return(x)
-            x = torch.where(hit, x - rho, self.lo.to(x.dtype).expand_as(x))
+            depth = (x - rho) / (SCALED_UNIT * rho) if self.scaled else x - rho
+            x = torch.where(hit, depth, self.lo.to(x.dtype).expand_as(x))
         else:
             x = torch.where(torch.isfinite(x) & (x > 0), x, self.miss.to(x.dtype))
         span = self.hi - self.lo
@@ -109,7 +124,7 @@ class Normalizer(nn.Module):
         return (x - self.lo) / span
 
     def extra_repr(self):
-        return f"relative={self.relative}"
+        return f"relative={self.relative}, scaled={self.scaled}"
 
 
 def bearing(y, x):
@@ -132,8 +147,12 @@ class RadiusHead(nn.Module):
             raise ValueError(f"psi_frame must be one of {PSI_FRAMES}, got {psi_frame!r}")
         self.mode, self.psi_frame = mode, psi_frame
 
-    def forward(self, z, anchor=None):
+    def forward(self, z, anchor=None, scale=None):
+        """``anchor``: ``(rho, phi)`` of the segment frame; ``scale`` (batch, 1): the unit of the
+        offsets and radii (the ``"scaled"`` frame's ``rho``), metres when None."""
         t, psi, radii = z[..., :2], z[..., 2:3], z[..., 3:5]
+        if scale is not None:
+            t = t * scale
         if anchor is not None:                     # the segment frame: offsets from (rho, phi)
             rho, phi = anchor
             c, s = torch.cos(phi), torch.sin(phi)
@@ -147,6 +166,8 @@ class RadiusHead(nn.Module):
             radii = torch.relu(radii)
         else:
             radii = torch.exp(torch.clamp(radii, max=LOG_RADIUS_MAX))
+        if scale is not None:
+            radii = radii * scale
         return torch.cat([t, psi, radii], dim=-1)
 
     def extra_repr(self):
@@ -211,7 +232,9 @@ class EllipseNet(nn.Module):
                 x, phi = self.centre(x, anchor[1])
                 anchor = (anchor[0], phi)
         z = self.regressor(self.features(x).flatten(1))
-        return self.head(z, anchor) if anchor is not None else self.head(z)
+        if anchor is None:
+            return self.head(z)
+        return self.head(z, anchor, SCALED_UNIT * anchor[0] if self.frame == "scaled" else None)
 
 
 def _conv_stack(recipe, in_channels: int = 1) -> nn.Sequential:
@@ -295,9 +318,11 @@ class ScanDetector(nn.Sequential):
         return self[1](self[0](ranges), ranges)
 
 
-def with_normalizer(net: nn.Module, lo, hi, miss=MISS, relative: bool = False) -> nn.Sequential:
-    """``ScanDetector(Normalizer(lo, hi, miss, relative), net)``: raw ranges (NaN for misses) in, ellipse out."""
-    return ScanDetector(Normalizer(lo, hi, miss, relative), net)
+def with_normalizer(net: nn.Module, lo, hi, miss=MISS, relative: bool = False,
+                    scaled: bool = False) -> nn.Sequential:
+    """``ScanDetector(Normalizer(lo, hi, miss, relative, scaled), net)``: raw ranges (NaN for misses)
+    in, ellipse out."""
+    return ScanDetector(Normalizer(lo, hi, miss, relative, scaled), net)
 
 
 def count_parameters(model: nn.Module) -> int:

@@ -22,6 +22,7 @@ from torch import nn
 from ellipsemap.learn.datamodule import EVAL_SPLITS
 from ellipsemap.learn.loss import ellipse_metrics, objective
 from ellipsemap.learn.models import EllipseNet, count_parameters, with_normalizer
+from ellipsemap.learn.normalization import RELATIVE
 from ellipsemap.learn.schedule import budget_progress, lr_factor
 
 METRICS = ("loss", "loss_symmetric", "mse", "mae")
@@ -41,7 +42,8 @@ class EllipseModule(L.LightningModule):
         super().__init__()
         self.save_hyperparameters()
         self.net = with_normalizer(build_net(model), normalization["lo"], normalization["hi"],
-                                   normalization.get("miss_value", 0.0), normalization["kind"] == "relative")
+                                   normalization.get("miss_value", 0.0), normalization["kind"] in RELATIVE,
+                                   normalization["kind"] == "scaled")
         self.loss_name = train["loss"]
         self.aux_radii = float(train["aux"]["radii"])
         self.aux_orientation = float(train["aux"]["orientation"])

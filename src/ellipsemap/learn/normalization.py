@@ -16,6 +16,9 @@ Two kinds (``train.normalization``):
   ``hi = span - offset`` (``train.relative``), so the nearest return is ``offset / span`` and a
   miss 0 (see :class:`ellipsemap.learn.models.Normalizer`). Only with ``model.frame=segment`` (or ``centred``),
   whose anchor gives the position back.
+- ``scaled``: the same, with the depth in units of a tenth of the nearest range,
+  ``(r - rho) / (0.1 rho)`` (``models.SCALED_UNIT``); only with ``model.frame=scaled``, whose
+  outputs are in the same unit.
 
 What a miss becomes (``train.miss``), before the min-max:
 - ``zero`` (the paper's): a range of 0, so ``lo`` is 0 and a near object (0.1 m -> 0.01) is
@@ -36,7 +39,8 @@ import numpy as np
 
 from ellipsemap.data.store import MISS, SparseSplit, atomic_write_json
 
-KINDS = ("global", "per_beam", "relative")
+KINDS = ("global", "per_beam", "relative", "scaled")
+RELATIVE = ("relative", "scaled")  # kinds measured from the nearest return
 MISSES = ("zero", "far")
 FILENAME = "normalization.json"
 FORMULA = "x = (r' - lo) / (hi - lo) with r' the ranges (m), misses (NaN) set to miss_value; hi - lo = 0 -> 1"
@@ -47,13 +51,14 @@ def fit(split: SparseSplit, kind: str = "global", miss: str = "zero", relative=(
     ``relative``: ``(offset, span)`` of the ``relative`` kind (m)."""
     if kind not in KINDS:
         raise ValueError(f"normalization must be one of {KINDS}, got {kind!r}")
-    if kind == "relative":
+    if kind in RELATIVE:
         offset, span = (float(v) for v in relative)
         if not span > 0:
-            raise ValueError(f"the relative normalisation needs a span > 0, got {span!r}")
+            raise ValueError(f"the {kind} normalisation needs a span > 0, got {span!r}")
+        depth = "(r - rho) / (0.1 rho)" if kind == "scaled" else "r - rho"
         return {"kind": kind, "lo": -offset, "hi": span - offset, "miss": "zero", "miss_value": 0.0,
                 "n_beams": split.geometry.n_beams, "fitted_on": "train", "n_scans": len(split),
-                "formula": "x = (r - rho - lo) / (hi - lo) for a return, rho the scan's nearest; a miss 0"}
+                "formula": f"x = ({depth} - lo) / (hi - lo) for a return, rho the scan's nearest; a miss 0"}
     if miss not in MISSES:
         raise ValueError(f"miss must be one of {MISSES}, got {miss!r}")
     if len(split) == 0:

@@ -103,7 +103,11 @@ def finetune(detector: nn.Sequential, split, loss_fn, minutes: float, lr: float,
 def export_qdq(detector: nn.Sequential, path, n_beams: int, opset: int = 17) -> None:
     """The fake-quantised ``detector`` to ONNX with QuantizeLinear / DequantizeLinear (the
     TorchScript exporter: it maps ``fake_quantize_per_*_affine`` to QDQ pairs); input ``ranges``
-    (batch, n_beams) in metres, output ``ellipse`` (batch, 5)."""
+    (batch, n_beams) in metres, output ``ellipse`` (batch, 5). The exporter's intermediate shapes
+    (``value_info``) are dropped: some of its per-channel bias-scale shapes disagree with what
+    ONNX Runtime infers (its ``MergeShapeInfo`` warnings), and the runtime needs none of them."""
+    import onnx
+
     detector.eval()
     x = torch.full((2, n_beams), float("nan"))
     x[:, n_beams // 2 - 10:n_beams // 2 + 10] = 4.0
@@ -111,3 +115,6 @@ def export_qdq(detector: nn.Sequential, path, n_beams: int, opset: int = 17) -> 
         torch.onnx.export(detector, (x,), str(path), input_names=["ranges"], output_names=["ellipse"],
                           dynamic_axes={"ranges": {0: "batch"}, "ellipse": {0: "batch"}}, opset_version=opset,
                           dynamo=False)
+    model = onnx.load(str(path))
+    del model.graph.value_info[:]
+    onnx.save(model, str(path))

@@ -128,6 +128,17 @@ def process_noise(dt, sigma_a, sigma_alpha, sigma_r) -> np.ndarray:
     return Q
 
 
+def manoeuvre_noise(horizon, sigma_v) -> np.ndarray:
+    """Covariance (8, 8) of a sudden change of velocity ``dv ~ N(0, sigma_v^2 I)`` made ``horizon``
+    seconds ago, which the white-acceleration model (``sigma_a``) does not expect: the position
+    is ``horizon dv`` off, the velocity ``dv``."""
+    h, s2 = float(horizon), float(sigma_v) ** 2
+    Q = np.zeros((NDX, NDX))
+    for i, j in ((0, 2), (1, 3)):
+        Q[i, i], Q[i, j], Q[j, i], Q[j, j] = s2 * h * h, s2 * h, s2 * h, s2
+    return Q
+
+
 def predict(x, P, dt, sigma_a, sigma_alpha, sigma_r):
     """Prediction: ``x = f(x, dt)`` (eqs. 8-12), ``P = F P F^T + Q``."""
     F = transition_matrix(dt)

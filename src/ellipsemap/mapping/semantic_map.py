@@ -2,7 +2,8 @@
 
 ``SemanticMap.step`` is the tracker loop of Fig. 3's last component, verb by verb:
 predict every element to the scan's time (eqs. 8-12), associate the predictions with the
-detections (gate, pi flip, global assignment), update the matched elements (eqs. 13-15),
+detections (gate, pi flip, global assignment; then a second gate, allowing for a manoeuvre, for
+the recently seen elements left over), update the matched elements (eqs. 13-15),
 coast the rest (a miss unless predictably occluded), confirm, delete, and initiate new elements
 from the detections left over (eqs. 16-20) that lie outside every element.
 
@@ -32,6 +33,7 @@ from ellipsemap.mapping.element import (
     fx,
     hx,
     initiate,
+    manoeuvre_noise,
     measurement_jacobian,
     process_noise,
     transition_matrix,
@@ -112,7 +114,9 @@ class SemanticMap:
         beside them): gated with the variances of ``R`` times ``partial_inflation`` and only within
         ``partial_reach`` major radii of an element, they keep the element they match alive,
         update only its centre (with sd ``partial_position_sigma``), and never start one. A
-        detection centred inside an element starts none either (``initiation_clearance``).
+        detection centred inside an element starts none either (``initiation_clearance``). A
+        confirmed element seen within ``manoeuvre_horizon`` and left unmatched is gated again with
+        a sudden change of velocity allowed (``manoeuvre_sigma_v``; ``stats['manoeuvres']``).
         Detections with a non-finite entry are dropped (``stats['invalid_detections']``); a scan
         older than the map is skipped (``stats['stale_scans']``).
         """
@@ -134,6 +138,7 @@ class SemanticMap:
         reach = self.config.partial_reach * zhat[:, 3:5].max(axis=1) if len(zhat) else np.zeros(0)
         assoc = self.associator.associate(zhat, H @ self._P @ H.T, z, R, partial=partial, reach=reach)
         self.stats["partial_views_out_of_reach"] += assoc.out_of_reach
+        assoc = self._manoeuvres(stamp, assoc, z, R, partial, H, zhat)
         assoc = self._explain_partial(stamp, assoc, partial, H, zhat, result)
         self._update(stamp, assoc, H, zhat, result)
         self._coast(stamp, assoc.unmatched_elements, zhat, occluded_fn, result)
@@ -177,6 +182,42 @@ class SemanticMap:
         if dt > 0:
             P = P + process_noise(dt, cfg.sigma_a, cfg.sigma_alpha, cfg.sigma_r)
         return fx(self._x, dt), P
+
+    def _manoeuvres(self, stamp, assoc: Association, z, R, partial, H, zhat) -> Association:
+        """A second chance for the confirmed elements left unmatched that were updated within
+        ``manoeuvre_horizon``: gated again, with a sudden change of velocity (sd
+        ``manoeuvre_sigma_v``) added to their covariance, against the detections left over that
+        would start a new element (whole views outside every element's ellipse; one inside an
+        element starts nothing, and is better left out than allowed to kick the velocity). An
+        object that turns back within a scan (a walker at the end of its path) lands outside the
+        gate of a constant-velocity prediction, and would otherwise start a new element and lose
+        its id; matched here, the element is updated with the inflated covariance, so its velocity
+        follows at once."""
+        cfg = self.config
+        e, d = assoc.unmatched_elements, assoc.unmatched_detections
+        if cfg.manoeuvre_sigma_v <= 0 or e.size == 0 or d.size == 0:
+            return assoc
+        e = e[self._confirmed[e] & (stamp - self._last_update[e] <= cfg.manoeuvre_horizon)]
+        d = d[~partial[d]]
+        d = d[~self._inside_elements(z[d], zhat)]     # those would start nothing: no manoeuvre needed
+        if e.size == 0 or d.size == 0:
+            return assoc
+        P = self._P[e] + manoeuvre_noise(cfg.manoeuvre_horizon, cfg.manoeuvre_sigma_v)
+        m = self.associator.associate(zhat[e], H @ P @ H.T, z[d], R[d])
+        if m.elements.size == 0:
+            return assoc
+        self._P[e[m.elements]] = P[m.elements]
+        self.stats["manoeuvres"] += int(m.elements.size)
+        pairs = {name: np.concatenate([getattr(assoc, name), getattr(m, name)])
+                 for name in ("z", "R", "d2", "hypothesis")}
+        pairs["elements"] = np.concatenate([assoc.elements, e[m.elements]])
+        pairs["detections"] = np.concatenate([assoc.detections, d[m.detections]])
+        order = np.argsort(pairs["elements"], kind="stable")
+        pairs = {name: v[order] for name, v in pairs.items()}
+        return dataclasses.replace(
+            assoc, **pairs,
+            unmatched_elements=np.setdiff1d(assoc.unmatched_elements, pairs["elements"]),
+            unmatched_detections=np.setdiff1d(assoc.unmatched_detections, pairs["detections"]))
 
     def _update(self, stamp, assoc: Association, H, zhat, result):
         """The matched elements: EKF update with the detection as matched (eqs. 13-15)."""
@@ -248,16 +289,21 @@ class SemanticMap:
         overlap, so a detection centred inside an element is that element's object seen badly
         (outside its gate), not a new one; a new element there would be a duplicate that steals
         the object's id until the duplicate test removes it."""
-        c = self.config.initiation_clearance
-        ok = np.ones(len(z), dtype=bool)
-        if len(z) and len(zhat) and c > 0:
-            d = z[:, None, :2] - zhat[None, :, :2]                          # (K, n, 2) sensor frame
-            u = np.stack([np.cos(zhat[:, 2]), np.sin(zhat[:, 2])], -1)      # each element's major axis
-            along = (d * u).sum(-1) / (c * zhat[:, 3])
-            across = (d[..., 1] * u[:, 0] - d[..., 0] * u[:, 1]) / (c * zhat[:, 4])
-            ok = ~(along ** 2 + across ** 2 < 1.0).any(axis=1)
-            self.stats["initiations_suppressed"] += int((~ok).sum())
+        ok = ~self._inside_elements(z, zhat)
+        self.stats["initiations_suppressed"] += int((~ok).sum())
         return ok
+
+    def _inside_elements(self, z, zhat) -> np.ndarray:
+        """(K,) whether each detection's centre lies inside an element's ellipse, radii times
+        ``initiation_clearance`` (all False when 0)."""
+        c = self.config.initiation_clearance
+        if not (len(z) and len(zhat) and c > 0):
+            return np.zeros(len(z), dtype=bool)
+        d = z[:, None, :2] - zhat[None, :, :2]                              # (K, n, 2) sensor frame
+        u = np.stack([np.cos(zhat[:, 2]), np.sin(zhat[:, 2])], -1)          # each element's major axis
+        along = (d * u).sum(-1) / (c * zhat[:, 3])
+        across = (d[..., 1] * u[:, 0] - d[..., 0] * u[:, 1]) / (c * zhat[:, 4])
+        return (along ** 2 + across ** 2 < 1.0).any(axis=1)
 
     def _initiate(self, stamp, z, R, pose, cal, result):
         """New tentative elements from the unassociated detections (eqs. 16-20)."""
