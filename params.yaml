@@ -150,6 +150,7 @@ export:
     lr: 2.0e-05
     batch_size: 128
     freeze_after: 200
+    weight_bits: 7
     loss: eq1
     n_train: 400000
     seed: 0

@@ -301,6 +301,12 @@ def test_quantisation_aware_fine_tuning_exports_an_integer_graph(tmp_path):
         ref = det(torch.as_tensor(x, dtype=torch.float32)).numpy()
     after = float(characteristic_points_loss_symmetric(torch.as_tensor(ref), torch.as_tensor(y, dtype=torch.float32)))
     assert run["steps"] >= 5 and after < before
+    weights = qat._weight_quantisers(det)                 # after the fine-tune: int8's clamp back
+    assert len(weights) == 15 and all((w.activation_post_process.quant_min, w.activation_post_process.quant_max)
+                                      == (-128, 127) for w in weights)
+    top = [float((mod.weight / w.scale.reshape(-1, *[1] * (mod.weight.dim() - 1))).abs().max())
+           for mod in det.modules() if (w := getattr(mod, "weight_fake_quant", None)) is not None]
+    assert len(top) == 15 and max(top) <= 63.5 + 1e-3 and min(top) > 40.0   # 7 bits used, never clamped
     qat.export_qdq(det, tmp_path / "q.onnx", G.n_beams)
     ops = [n.op_type for n in onnx.load(str(tmp_path / "q.onnx")).graph.node]
     assert ops.count("Conv") == 12 and ops.count("QuantizeLinear") >= 12

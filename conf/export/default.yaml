@@ -14,6 +14,12 @@ qat:                 # quantisation-aware fine-tuning of each net (export.int8=q
   lr: 2.0e-5         # Adam, constant: a nudge of the trained weights
   batch_size: 128
   freeze_after: 200  # steps after which the activation ranges are frozen (then only the weights move)
+  weight_bits: 7     # 7 | 8: the weights scaled to [-64, 64] (exported as int8): ONNX Runtime's u8s8 kernels on
+                     # AVX2 sum uint8 x int8 pairs in int16, which saturates with full 8-bit weights. Scaled-
+                     # frame VGG, 3 min, 2000 test scans, eq. (1) of the integer kernels / of the same graph
+                     # run in float, before the convs were fine-tuned as well (learn/qat.py): 8 bits, weight
+                     # ranges frozen with the activations' 0.182 / 0.067 m; 7 bits 0.144 / 0.067; 7 bits,
+                     # weight ranges never frozen 0.068 / 0.067; and now, every layer: 0.069 / 0.069
   loss: eq1          # eq1 | symmetric, as in training (conf/train's loss)
   n_train: 400000    # the first n training scans it draws batches from
   seed: 0

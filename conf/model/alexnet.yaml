@@ -24,5 +24,5 @@ psi_frame: world
 # depth, the outputs' offsets and radii) in units of a tenth of the nearest range, with
 # train.normalization=scaled: a scan of an object k times larger and k times farther is the same
 # input, so the net need not infer the range to turn beams into metres (measured with eq. (1),
-# 7 min: VGG 0.0925 against 0.1083 m in the segment frame; AlexNet 0.1340 against 0.1225 m: slower to start).
+# 7 min: VGG 0.0925 against 0.1083 m in the segment frame; AlexNet 0.1355 against 0.1231 m: slower to start).
 frame: scaled

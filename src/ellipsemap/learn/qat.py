@@ -7,7 +7,8 @@ per-channel symmetric int8 weights, uint8 activations with moving-average ranges
 weights learn to live with it; then the ranges are frozen and the model is exported with
 QuantizeLinear / DequantizeLinear pairs, which ONNX Runtime runs with its integer kernels.
 
-Only the conv stack and the fully connected regressor are quantised; the normaliser, the anchor
+Only the conv stack (its 1D convs mapped to QAT modules by hand: torch's default mapping has
+none, :func:`qat_modules`) and the fully connected regressor are quantised; the normaliser, the anchor
 of the segment frame and the radius head stay float (they are a handful of element-wise ops).
 """
 
@@ -37,16 +38,87 @@ class Quantised(nn.Module):
 
 
 def qconfig():
-    """uint8 activations (moving-average min / max), per-channel symmetric int8 weights: the plain
-    FakeQuantize modules, which the ONNX exporter writes as QuantizeLinear / DequantizeLinear."""
+    """uint8 activations (moving-average min / max), per-channel symmetric int8 weights (running
+    min / max: a weight is never clamped, the range grows with it): the plain FakeQuantize
+    modules, which the ONNX exporter writes as QuantizeLinear / DequantizeLinear."""
     import torch.ao.quantization as tq
 
     return tq.QConfig(
         activation=tq.FakeQuantize.with_args(observer=tq.MovingAverageMinMaxObserver, quant_min=0,
                                              quant_max=255, dtype=torch.quint8, reduce_range=False),
-        weight=tq.FakeQuantize.with_args(observer=tq.MovingAveragePerChannelMinMaxObserver, quant_min=-128,
+        weight=tq.FakeQuantize.with_args(observer=tq.PerChannelMinMaxObserver, quant_min=-128,
                                          quant_max=127, dtype=torch.qint8, qscheme=torch.per_channel_symmetric,
                                          ch_axis=0))
+
+
+def narrow_weights(module: nn.Module, weight_bits: int) -> int:
+    """Let every weight observer of ``module`` scale its weights to ``weight_bits`` bits (7: the
+    largest weight of a channel at 63.5 steps); :func:`freeze` then restores int8's clamp of
+    [-128, 127], the only signed range ONNX allows, keeping the scales. ONNX Runtime's u8s8 kernels
+    on AVX2 without VNNI sum pairs of uint8 x int8 products in int16 (VPMADDUBSW), which saturates
+    when both use all 8 bits (255 x 127 x 2 > 32767); its quantisation guide says to reduce the
+    weights' range. Measured on the scaled-frame VGG (3 min of fine-tuning, 2000 test scans, only
+    the fully connected layers then fine-tuned with quantisation, see :func:`qat_modules`): the
+    integer kernels gave eq. (1) 0.182 m with 8-bit weights frozen with the activations, where the
+    same graph run in float gave 0.067 m; 0.144 m with 7 bits; 0.068 m with 7 bits and the weight
+    ranges never frozen (:func:`freeze_activations`). Returns how many observers it narrowed."""
+    if weight_bits not in (7, 8):
+        raise ValueError(f"weight_bits must be 7 or 8, got {weight_bits!r}")
+    n = 0
+    for m in _weight_quantisers(module):
+        m.activation_post_process.quant_min = -(2 ** (weight_bits - 1))
+        m.activation_post_process.quant_max = 2 ** (weight_bits - 1) - 1
+        n += 1
+    return n
+
+
+def _weight_quantisers(module: nn.Module):
+    import torch.ao.quantization as tq
+
+    return [m for m in module.modules() if isinstance(m, tq.FakeQuantize) and m.dtype == torch.qint8]
+
+
+def freeze_activations(module: nn.Module) -> None:
+    """Stop the activation observers of ``module``; the weight observers go on, so that a weight
+    that grows widens its channel's range instead of being clamped (Adam moves a small weight by
+    about lr per step whatever its size: frozen, a channel of small weights was pushed to the
+    clamp, and the saturation of the integer kernels, see :func:`narrow_weights`, came back)."""
+    import torch.ao.quantization as tq
+
+    weights = set(map(id, _weight_quantisers(module)))
+    for m in module.modules():
+        if isinstance(m, tq.FakeQuantize) and id(m) not in weights:
+            m.disable_observer()
+
+
+def freeze(module: nn.Module) -> None:
+    """Observe the weights as they are after the last step, then stop every observer of ``module``
+    (the scales and zero points stay as they are) and give the weight quantisers int8's clamp back
+    (see :func:`narrow_weights`): the weights are inside their ranges, so nothing they compute
+    changes."""
+    import torch.ao.quantization as tq
+
+    with torch.no_grad():
+        for m in module.modules():
+            if getattr(m, "weight_fake_quant", None) is not None and m.weight_fake_quant.observer_enabled[0]:
+                m.weight_fake_quant(m.weight)
+    module.apply(tq.disable_observer)
+    for m in _weight_quantisers(module):
+        m.activation_post_process.quant_min, m.activation_post_process.quant_max = -128, 127
+
+
+def qat_modules() -> dict:
+    """torch's default float -> QAT module mapping, plus the 1D convs it leaves out (``ConvReLU1d``,
+    ``Conv1d``): without them the convs keep float weights, which ONNX Runtime then quantises by
+    itself when it loads the graph, per tensor and unseen by the fine-tuning. With them (the
+    scaled-frame VGG, 3 min, 2000 test scans): eq. (1) 0.0688 m in torch, 0.0692 m for the graph run
+    in float, 0.0691 m in the integer kernels."""
+    import torch.ao.nn.intrinsic as nni
+    import torch.ao.nn.intrinsic.qat as nniqat
+    import torch.ao.nn.qat as nnqat
+    from torch.ao.quantization.quantization_mappings import get_default_qat_module_mappings
+
+    return {**get_default_qat_module_mappings(), nni.ConvReLU1d: nniqat.ConvReLU1d, nn.Conv1d: nnqat.Conv1d}
 
 
 def _fused(seq: nn.Sequential) -> nn.Sequential:
@@ -57,16 +129,18 @@ def _fused(seq: nn.Sequential) -> nn.Sequential:
     return tq.fuse_modules_qat(seq, pairs)
 
 
-def prepare(detector: nn.Sequential) -> nn.Sequential:
+def prepare(detector: nn.Sequential, weight_bits: int = 7) -> nn.Sequential:
     """``detector`` (a ``ScanDetector``: normaliser, EllipseNet) with fake quantisation on its conv
-    stack and regressor (conv + ReLU and linear + ReLU fused), in place, in training mode."""
+    stack and regressor (conv + ReLU and linear + ReLU fused), in place, in training mode;
+    ``weight_bits``: see :func:`narrow_weights`."""
     import torch.ao.quantization as tq
 
     net = detector[1]
     net.features, net.regressor = Quantised(_fused(net.features)), Quantised(_fused(net.regressor))
     net.features.qconfig = net.regressor.qconfig = qconfig()
     detector.float().train()
-    tq.prepare_qat(net, inplace=True)
+    tq.prepare_qat(net, mapping=qat_modules(), inplace=True)
+    narrow_weights(net, weight_bits)
     return detector
 
 
@@ -74,9 +148,7 @@ def finetune(detector: nn.Sequential, split, loss_fn, minutes: float, lr: float,
              freeze_after: int, seed: int = 0, threads: int | None = None) -> dict:
     """Fine-tune a :func:`prepare`-d detector on ``split`` (a ``SparseSplit``) for ``minutes`` of
     wall clock with Adam at ``lr``; the activation ranges are frozen after ``freeze_after`` steps
-    (then only the weights move). Returns ``{"steps", "seconds", "loss_last"}``."""
-    import torch.ao.quantization as tq
-
+    (the weights' ranges follow the weights to the end). Returns ``{"steps", "seconds", "loss_last"}``."""
     if threads:
         torch.set_num_threads(int(threads))
     rng = np.random.default_rng(seed)
@@ -92,10 +164,10 @@ def finetune(detector: nn.Sequential, split, loss_fn, minutes: float, lr: float,
         step += 1
         recent = (recent + [loss.item()])[-50:]
         if step == freeze_after:
-            detector.apply(tq.disable_observer)
+            freeze_activations(detector)
         if step % 100 == 0:
             log.info("qat step %d, %.0f s, loss %.4f m", step, time.perf_counter() - t0, np.mean(recent))
-    detector.apply(tq.disable_observer)
+    freeze(detector)
     detector.eval()
     return {"steps": step, "seconds": time.perf_counter() - t0, "loss_last": float(np.mean(recent)) if recent else None}
 
