@@ -94,8 +94,9 @@ def freeze_activations(module: nn.Module) -> None:
 def freeze(module: nn.Module) -> None:
     """Observe the weights as they are after the last step, then stop every observer of ``module``
     (the scales and zero points stay as they are) and give the weight quantisers int8's clamp back
-    (see :func:`narrow_weights`): the weights are inside their ranges, so nothing they compute
-    changes."""
+    (see :func:`narrow_weights`): the weights are inside their ranges, so what they compute
+    changes by at most one step, where a channel's largest weight (63.5 steps) was clamped to 63
+    in training and is exported as 64 (still clear of the int16 saturation). Idempotent."""
     import torch.ao.quantization as tq
 
     with torch.no_grad():
@@ -180,6 +181,7 @@ def export_qdq(detector: nn.Sequential, path, n_beams: int, opset: int = 17) -> 
     ONNX Runtime infers (its ``MergeShapeInfo`` warnings), and the runtime needs none of them."""
     import onnx
 
+    freeze(detector)                 # int8's clamp: ONNX allows no narrower signed range
     detector.eval()
     x = torch.full((2, n_beams), float("nan"))
     x[:, n_beams // 2 - 10:n_beams // 2 + 10] = 4.0
