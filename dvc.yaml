@@ -62,6 +62,17 @@ stages:
             cache: false
         - reports/figures/loss_curves_${item}.png:
             cache: false
+  fig5:
+    # the paper's Fig. 5 as one PNG, both nets (the `plots:` entry below draws it in `dvc plots show`)
+    cmd: python -m ellipsemap.fig5
+    deps:
+      - src/ellipsemap/fig5.py
+      - src/ellipsemap/learn/curves.py
+      - metrics/train_alexnet_curves.csv
+      - metrics/train_vgg_curves.csv
+    plots:
+      - reports/figures/loss_curves.png:
+          cache: false
   export:
     cmd: python -m ellipsemap.export -cd . -cn params
     deps:

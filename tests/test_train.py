@@ -227,3 +227,21 @@ def test_onecycle_shape():
     f = [lr_factor(p, "onecycle", 0.3, 25, 1e4) for p in (0.0, 0.3, 1.0)]
     assert f == pytest.approx([1 / 25, 1.0, 1e-4])
     assert lr_factor(0.5, "constant") == 1.0
+
+
+def test_fig5_draws_both_nets_and_refuses_a_missing_curve(tmp_path):
+    """python -m ellipsemap.fig5 (DVC stage fig5): one PNG of every net's curve; a missing or empty
+    curve is a clear error (exit 2), not a traceback."""
+    from ellipsemap.fig5 import main
+    from ellipsemap.learn.curves import write_csv
+
+    rows = [{"epoch": e, "step": 10 * e, "seconds": e, "train_loss": 0.3 / e, "val_loss": 0.35 / e} for e in (1, 2, 3)]
+    a, b = tmp_path / "train_alexnet_curves.csv", tmp_path / "train_vgg_curves.csv"
+    write_csv(a, rows)
+    write_csv(b, rows[:2])
+    out = tmp_path / "fig" / "loss_curves.png"
+    assert main([str(a), str(b), "--out", str(out)]) == 0
+    assert out.stat().st_size > 1000
+    assert main([str(a), str(tmp_path / "train_x_curves.csv"), "--out", str(out)]) == 2
+    write_csv(b, [])
+    assert main([str(a), str(b), "--out", str(out)]) == 2
