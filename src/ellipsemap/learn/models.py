@@ -97,10 +97,10 @@ class Normalizer(nn.Module):
 
     ``relative``: ``x'`` is the depth behind the scan's nearest return, ``r - rho``, and a miss
     gives 0 (``x' = lo``); ``scaled`` (with ``relative``): that depth in the ``"scaled"``
-    frame's unit, ``(r - rho) / (SCALED_UNIT rho)``. The net then sees the shape at the resolution bf16 has near 0 (at
-    4 m, bf16's 8 significant bits leave steps of 2 cm in an absolute range, more than the
-    sensor's noise), and the
-    position comes back through the segment frame's anchor (:class:`EllipseNet`).
+    frame's unit, ``(r - rho) / (SCALED_UNIT rho)``. The net then sees the shape at the
+    resolution bf16 has near 0 (at 4 m, bf16's 8 significant bits leave steps of 2 cm in an
+    absolute range, more than the sensor's noise), and the position comes back through the
+    segment frame's anchor (:class:`EllipseNet`).
     """
 
     def __init__(self, lo, hi, miss=MISS, relative: bool = False, scaled: bool = False):
@@ -149,7 +149,7 @@ class RadiusHead(nn.Module):
 
     def forward(self, z, anchor=None, scale=None):
         """``anchor``: ``(rho, phi)`` of the segment frame; ``scale`` (batch, 1): the unit of the
-        offsets and radii (the ``"scaled"`` frame's ``rho``), metres when None."""
+        offsets and radii (the ``"scaled"`` frame's ``SCALED_UNIT rho``), metres when None."""
         t, psi, radii = z[..., :2], z[..., 2:3], z[..., 3:5]
         if scale is not None:
             t = t * scale

@@ -3,9 +3,10 @@
 Static post-training quantisation of the laptop VGG costs 0.2 m of eq. (1): its deep convs carry
 the shape in small differences that 8 bits per tensor, calibrated once, round away. Here the
 trained net is fine-tuned for a few minutes with the rounding in the loop (fake quantisation:
-per-channel symmetric int8 weights, uint8 activations with moving-average ranges), so that its
-weights learn to live with it; then the ranges are frozen and the model is exported with
-QuantizeLinear / DequantizeLinear pairs, which ONNX Runtime runs with its integer kernels.
+per-channel symmetric weights scaled to 7 bits, uint8 activations with moving-average ranges),
+so that its weights learn to live with it; the activation ranges are frozen part-way, the
+weights' ranges follow the weights to the end, and the model is exported with QuantizeLinear /
+DequantizeLinear pairs, which ONNX Runtime runs with its integer kernels.
 
 Only the conv stack (its 1D convs mapped to QAT modules by hand: torch's default mapping has
 none, :func:`qat_modules`) and the fully connected regressor are quantised; the normaliser, the anchor
@@ -80,14 +81,14 @@ def _weight_quantisers(module: nn.Module):
 
 def freeze_activations(module: nn.Module) -> None:
     """Stop the activation observers of ``module``; the weight observers go on, so that a weight
-    that grows widens its channel's range instead of being clamped (Adam moves a small weight by
-    about lr per step whatever its size: frozen, a channel of small weights was pushed to the
-    clamp, and the saturation of the integer kernels, see :func:`narrow_weights`, came back)."""
+    that grows widens its channel's range instead of being clamped. Measured, not explained:
+    frozen with the activations, the 7-bit weights gave 0.144 m in the integer kernels against
+    0.068 m (see :func:`narrow_weights`); likely, since Adam moves a small weight by about lr per
+    step whatever its size, channels of small weights were pushed to the clamp and saturated."""
     import torch.ao.quantization as tq
 
-    weights = set(map(id, _weight_quantisers(module)))
     for m in module.modules():
-        if isinstance(m, tq.FakeQuantize) and id(m) not in weights:
+        if isinstance(m, tq.FakeQuantize) and m.dtype != torch.qint8:
             m.disable_observer()
 
 
