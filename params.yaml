@@ -35,7 +35,7 @@ model:
   n_beams: 1081
   angle_min_deg: -135.0
   angle_increment_deg: 0.25
-  head: log_radii
+  head: log_shape
   init: kaiming
   psi_frame: world
   frame: scaled
@@ -48,7 +48,7 @@ train:
     warmup: 0.3
     div_start: 25.0
     div_final: 10000.0
-  loss: eq1
+  loss: symmetric
   aux:
     radii: 1.0
     orientation: 1.0
@@ -151,7 +151,7 @@ export:
     batch_size: 128
     freeze_after: 200
     weight_bits: 7
-    loss: eq1
+    loss: symmetric
     n_train: 400000
     seed: 0
     threads: null

@@ -64,6 +64,24 @@ def batch_size(spec, name) -> int:
     return int(yaml.safe_load((ROOT / "conf" / "train" / "default.yaml").read_text())["batch_size"])
 
 
+def singular_probe(net, n_noise: int = 8, seed: int = 0):
+    """psi errors (deg, modulo pi) at the paper's singular orientation: an rx = 0.35, ry = 0.175 m
+    ellipse at psi = 90 deg in the sensor frame, centred 2, 3 or 4 m away at bearings -60 ... 60
+    deg, ``n_noise`` draws of 0.01 m range noise each."""
+    import torch
+
+    from ellipsemap.sensor import LidarGeometry
+
+    g, rng = LidarGeometry(), np.random.default_rng(seed)
+    ellipses = [[r * np.cos(b), r * np.sin(b), np.pi / 2, 0.35, 0.175]
+                for r in (2.0, 3.0, 4.0) for b in np.radians([-60, -30, 0, 30, 60])]
+    clean = np.repeat(g.cast_each(np.array(ellipses)), n_noise, axis=0)
+    scans = clean + rng.normal(0, 0.01, clean.shape)
+    with torch.no_grad():
+        psi = net(torch.as_tensor(scans, dtype=torch.float32)).numpy()[:, 2].astype(np.float64)
+    return np.degrees(np.abs((psi - np.pi / 2 + np.pi / 2) % np.pi - np.pi / 2))
+
+
 def breakdown(name, spec, scans, target):
     import torch
 
@@ -80,6 +98,7 @@ def breakdown(name, spec, scans, target):
     s = per_scan(pred, target)
     err = np.abs(parameter_errors(pred, target))
     elongated = target[:, 3] >= 1.2 * target[:, 4]
+    at90 = singular_probe(net)
     m = json.loads((out / "metrics" / f"train_{net_name}.json").read_text())
     return {"net": net_name, "overrides": row_overrides(spec, name), "test_loss": m["test"]["loss"],
             "test_loss_symmetric": m["test"]["loss_symmetric"],
@@ -89,6 +108,8 @@ def breakdown(name, spec, scans, target):
                           "rx_median_m": float(np.median(err[:, 3])),
                           "ry_median_m": float(np.median(err[:, 4])),
                           "psi_median_deg": float(np.degrees(np.median(err[elongated, 2]))),
+                          "psi_at_90_median_deg": float(np.median(at90)),
+                          "psi_at_90_over_20deg": float(np.mean(at90 > 20)),
                           "n": int(len(target))}}
 
 
@@ -138,13 +159,18 @@ def main(argv):
              f"{spec['n_breakdown']} test scans; median errors (psi modulo pi, rx/ry >= 1.2). Every row "
              f"starts from `{' '.join(spec.get('base', []))}` (the recipe before this ablation), then its "
              "overrides; samples = steps x batch size.", "",
-             "| row | net | overrides | samples | eq. (1) m | symmetric m | centre cm | rx cm | ry cm | psi deg |",
-             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+             "psi at 90: the median psi error (deg) at the paper's singular orientation, and the share of "
+             "errors over 20 deg (`singular_probe`: 120 scans of an rx = 0.35, ry = 0.175 m ellipse at psi = "
+             "90 deg, 2-4 m away, bearings -60 ... 60 deg).", "",
+             "| row | net | overrides | samples | eq. (1) m | symmetric m | centre cm | rx cm | ry cm | psi deg "
+             "| psi at 90 deg | > 20 deg |",
+             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for name, r in results.items():
         b = r["breakdown"]
         lines.append(f"| {name} | {r['net']} | {' '.join(r['overrides']) or '(the recipe)'} | {r['samples']:,} | "
                      f"{b['loss']:.4f} | {b['loss_symmetric']:.4f} | {100 * b['centre_median_m']:.1f} | "
-                     f"{100 * b['rx_median_m']:.1f} | {100 * b['ry_median_m']:.1f} | {b['psi_median_deg']:.1f} |")
+                     f"{100 * b['rx_median_m']:.1f} | {100 * b['ry_median_m']:.1f} | {b['psi_median_deg']:.1f} | "
+                     f"{b['psi_at_90_median_deg']:.1f} | {100 * b['psi_at_90_over_20deg']:.0f}% |")
     out = ROOT / "reports" / "ablation.md"
     out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

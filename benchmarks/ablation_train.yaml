@@ -37,3 +37,6 @@ rows:
   scaled_eq1: [model.frame=scaled, train.normalization=scaled, train.loss=eq1]
   alexnet_sr_eq1: {net: alexnet, overrides: [model.frame=segment, train.normalization=relative, train.loss=eq1]}
   alexnet_scaled_eq1: {net: alexnet, overrides: [model.frame=scaled, train.normalization=scaled, train.loss=eq1]}
+  # session 5: the log-shape head (no psi jump at +-90 deg, learn/models.py) with the symmetric loss it needs
+  scaled_shape: [model.frame=scaled, train.normalization=scaled, model.head=log_shape, train.loss=symmetric]
+  alexnet_scaled_shape: {net: alexnet, overrides: [model.frame=scaled, train.normalization=scaled, model.head=log_shape, train.loss=symmetric]}

@@ -234,7 +234,8 @@ def test_centred_frame_turns_with_the_scan_and_exports(tmp_path):
     assert parity(net, -0.1, 0.9, tmp_path / "c.onnx", np.concatenate([r, scans()]), relative=True) <= 1e-5
 
 
-def test_scaled_frame_is_scale_equivariant_and_exports(tmp_path):
+@pytest.mark.parametrize("head", ["log_radii", "log_shape"])
+def test_scaled_frame_is_scale_equivariant_and_exports(tmp_path, head):
     """frame=scaled: the same outline k times larger and k times farther (every range times k) is the
     same input, so the ellipse comes out k times larger and farther with the same psi, exactly,
     whatever the weights; not so in the segment frame; the input is (d / (0.1 rho) + offset) / span;
@@ -242,7 +243,7 @@ def test_scaled_frame_is_scale_equivariant_and_exports(tmp_path):
     from ellipsemap.learn.models import Normalizer, with_normalizer
 
     torch.manual_seed(5)
-    net = build_model("vgg", head="log_radii", init="kaiming", frame="scaled")
+    net = build_model("vgg", head=head, init="kaiming", frame="scaled")
     assert sum(p.numel() for p in net.parameters()) == 1846505
     r = np.full((1, G.n_beams), np.nan)
     r[0, 500:541] = 4.0 + 0.3 * (1 - np.sqrt(1 - np.linspace(-0.9, 0.9, 41) ** 2))
@@ -252,7 +253,7 @@ def test_scaled_frame_is_scale_equivariant_and_exports(tmp_path):
     far = np.concatenate([r, 2.5 * r])
     with torch.no_grad():
         out = with_normalizer(net, -0.1, 0.9, relative=True, scaled=True).double()(torch.as_tensor(far)).numpy()
-        seg = build_model("vgg", head="log_radii", init="kaiming", frame="segment")
+        seg = build_model("vgg", head=head, init="kaiming", frame="segment")
         seg.load_state_dict(net.state_dict())
         plain = with_normalizer(seg, -0.1, 0.9, relative=True).double()(torch.as_tensor(far)).numpy()
     np.testing.assert_allclose(out[1, [0, 1, 3, 4]], 2.5 * out[0, [0, 1, 3, 4]], rtol=1e-9)

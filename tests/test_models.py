@@ -2,14 +2,14 @@ import numpy as np
 import pytest
 import torch
 
-from ellipsemap.learn.models import (Normalizer, build_model, count_parameters, macs_per_scan,
-                                     with_normalizer)
+from ellipsemap.learn.models import (Normalizer, RadiusHead, build_model, count_parameters, macs_per_scan,
+                                     shape_to_ellipse, with_normalizer)
 
 PAPER_PARAMS = {"alexnet": 1_814_105, "vgg": 1_846_505}
 
 
 @pytest.mark.parametrize("name", ["alexnet", "vgg"])
-@pytest.mark.parametrize("head", ["paper", "log_radii"])
+@pytest.mark.parametrize("head", ["paper", "log_radii", "log_shape"])
 def test_paper_parameter_counts(name, head):
     assert count_parameters(build_model(name, 1081, head=head)) == PAPER_PARAMS[name]
 
@@ -34,7 +34,7 @@ def test_too_short_scan_is_refused():
 
 
 @pytest.mark.parametrize("name", ["alexnet", "vgg"])
-@pytest.mark.parametrize("head", ["paper", "log_radii"])
+@pytest.mark.parametrize("head", ["paper", "log_radii", "log_shape"])
 def test_radii_non_negative(name, head):
     torch.manual_seed(0)
     net = build_model(name, 256, head=head, init="kaiming")
@@ -42,7 +42,7 @@ def test_radii_non_negative(name, head):
         out = net(torch.randn(64, 1, 256) * 3)
     assert torch.isfinite(out).all()
     assert (out[:, 3:] >= 0).all()
-    if head == "log_radii":
+    if head != "paper":
         assert (out[:, 3:] > 0).all()
     else:  # the ReLU head really clips: some radii are exactly 0 for random inputs
         assert (out[:, 3:] == 0).any() and (out[:, :3] < 0).any()
@@ -100,3 +100,48 @@ def test_with_normalizer():
     with torch.no_grad():
         np.testing.assert_allclose(model(x).numpy(), net(torch.zeros_like(x)).numpy())
     assert set(dict(model.named_buffers())) == {"0.lo", "0.hi", "0.miss"}
+
+
+def _log_shape(psi, rx, ry):
+    """The log shape ``(u, a, b)`` of an ellipse, written out from the matrix logarithm."""
+    d = 0.5 * (np.log(rx) - np.log(ry))
+    return [0.5 * (np.log(rx) + np.log(ry)), d * np.cos(2 * psi), d * np.sin(2 * psi)]
+
+
+def test_log_shape_inverts_the_matrix_logarithm():
+    """shape_to_ellipse(log shape) gives the ellipse back, and exp of the log-shape matrix is the
+    ellipse's shape matrix R diag(rx^2, ry^2) R^T (scipy's expm as the independent reference)."""
+    from scipy.linalg import expm
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        psi, ry = rng.uniform(-np.pi / 2, np.pi / 2), rng.uniform(0.05, 0.5)
+        rx = ry * rng.uniform(1.01, 5)
+        u, a, b = _log_shape(psi, rx, ry)
+        got_psi, got_r = shape_to_ellipse(torch.tensor([u, a, b], dtype=torch.float64))
+        assert got_r.numpy() == pytest.approx([rx, ry], rel=1e-9)
+        assert got_psi.item() == pytest.approx(psi, abs=1e-9)
+        R = np.array([[np.cos(psi), -np.sin(psi)], [np.sin(psi), np.cos(psi)]])
+        assert expm(2 * np.array([[u + a, b], [b, u - a]])) == pytest.approx(R @ np.diag([rx**2, ry**2]) @ R.T, rel=1e-9)
+
+
+def test_log_shape_follows_an_orientation_through_90_degrees_continuously():
+    """The singularity a scalar psi output has: the canonical labels jump from +90 to -90 deg, so
+    a net fitting them must jump (or hedge) there. The log shape of the same sweep moves by small
+    steps only, and the head gives the same ellipse (psi modulo pi) on either side."""
+    psis = np.radians(np.linspace(80, 100, 41))
+    shapes = np.array([_log_shape(p, 0.35, 0.175) for p in psis])
+    canonical = (psis + np.pi / 2) % np.pi - np.pi / 2
+    assert np.abs(np.diff(canonical)).max() > 3.0                      # the label jumps by ~pi
+    assert np.abs(np.diff(shapes, axis=0)).max() < 0.03                 # the shape does not
+    got, radii = shape_to_ellipse(torch.tensor(shapes))
+    err = (got.squeeze(-1).numpy() - psis + np.pi / 2) % np.pi - np.pi / 2
+    assert np.abs(err).max() < 1e-9 and (radii[:, 0] > radii[:, 1]).all()
+
+
+def test_log_shape_head_gradient_is_finite_at_a_circle():
+    z = torch.zeros(1, 5, dtype=torch.float64, requires_grad=True)
+    out = RadiusHead("log_shape")(z)
+    assert out[0, 3:].tolist() == pytest.approx([1.0, 1.0], rel=1e-5)
+    out.sum().backward()
+    assert torch.isfinite(z.grad).all()

@@ -174,7 +174,7 @@ def test_config_errors(dataset, tmp_path):
                 "train.precision=fp8", "train.normalization=zscore", "model.head=sigmoid",
                 "train.miss=inf", "model.psi_frame=robot", "model.frame=polar",
                 "model.frame=sensor", "model.frame=segment", "train.normalization=relative",
-                "train.max_epochs=-1"):
+                "train.max_epochs=-1", "train.loss=eq1"):   # eq1: the default log_shape head needs symmetric
         with pytest.raises(ConfigError):
             validate_train(make_cfg(dataset, tmp_path, bad))
     cfg = make_cfg(dataset, tmp_path, "profile=laptop")

@@ -20,7 +20,7 @@ qat:                 # quantisation-aware fine-tuning of each net (export.int8=q
                      # run in float, before the convs were fine-tuned as well (learn/qat.py): 8 bits, weight
                      # ranges frozen with the activations' 0.182 / 0.067 m; 7 bits 0.144 / 0.067; 7 bits,
                      # weight ranges never frozen 0.068 / 0.067; and now, every layer: 0.069 / 0.069
-  loss: eq1          # eq1 | symmetric, as in training (conf/train's loss)
+  loss: ${train.loss}   # eq1 | symmetric: as in training (a log_shape head needs symmetric)
   n_train: 400000    # the first n training scans it draws batches from
   seed: 0
   threads: null      # torch threads (null: torch's default)

@@ -5,8 +5,13 @@ name: alexnet
 n_beams: ${sensor.n_beams}
 angle_min_deg: ${sensor.angle_min_deg}          # the beams' bearings (the segment frame's anchor)
 angle_increment_deg: ${sensor.angle_increment_deg}
-# paper: ReLU on rx, ry (the paper's head) | log_radii: rx, ry = exp(output), same parameters.
-head: log_radii
+# paper: ReLU on rx, ry (the paper's head) | log_radii: rx, ry = exp(output), same parameters |
+# log_shape: the last three outputs are the log of the ellipse's shape matrix, (mean log radius,
+# anisotropy at the doubled angle 2 psi), same parameters: no jump of psi at +-90 deg, so no
+# singularity there (needs train.loss=symmetric; learn/models.py). Measured, 7 min, 1 thread, scaled
+# frame (benchmarks/ablation_train.py): symmetric eq. (1) VGG 0.0807 against log_radii + eq1's 0.0837 m,
+# AlexNet 0.0716 against 0.1258 m; psi error at psi = 90 deg, median 6.9 / 4.3 against 42.7 / 44.9 deg.
+head: log_shape
 # default: PyTorch's | kaiming: Kaiming-normal weights, zero biases | glorot: Keras' default.
 # The paper-faithful setup is head=paper init=glorot. With PyTorch's default init the 12-layer
 # VGG net did not learn the shape; kaiming + log_radii was the first setup that did.

@@ -1,6 +1,6 @@
 # Training of one net (python -m ellipsemap.train model=vgg ...; DVC stage train@<net>).
 # Profiles set the budget and the sizes; everything else is the recipe.
-# Defaults are the best setup found on the laptop budget (issue 3): eq. (1) loss plus auxiliary
+# Defaults are the best setup found on the laptop budget (issues 3, 6): the symmetric eq. (1) loss plus auxiliary
 # radii and orientation losses, Adam with a one-cycle lr over the budget, bf16 on CPU, the scaled
 # input (with conf/model's scaled frame).
 # The paper-faithful recipe is loss=eq1 aux.radii=0 aux.orientation=0 schedule.name=constant
@@ -15,8 +15,10 @@ schedule:
   warmup: 0.3            # fraction of the budget spent warming up
   div_start: 25.0        # lr starts at lr / div_start (onecycle, cosine)
   div_final: 1.0e4       # and ends at lr / div_final
-loss: eq1                # eq1 (the paper's) | symmetric (eq. 1 up to psi + pi, the detector's ambiguity);
-                         # in the scaled frame eq1 learnt faster (VGG, 7 min: 0.0925 against 0.1402 m)
+loss: symmetric          # eq1 (the paper's) | symmetric (eq. 1 up to psi + pi, the detector's ambiguity).
+                         # With a scalar psi (model.head=log_radii) eq1 learnt faster (scaled frame, VGG, 7 min:
+                         # 0.0925 against 0.1402 m) but puts the psi jump at +-90 deg; model.head=log_shape needs
+                         # symmetric (its psi is the segment's, not the labels' canonical range)
 aux:                     # weights of auxiliary losses added to `loss` (0 = off), both in metres:
   radii: 1.0             #   mean |r - r*| of rx, ry
   orientation: 1.0       #   (rx* - ry*) |sin(psi - psi*)|, the doubled-angle (cos 2psi, sin 2psi) error

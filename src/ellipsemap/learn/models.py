@@ -15,6 +15,15 @@ exactly for the Hokuyo's 1081 beams; the flatten size follows ``n_beams`` for an
 Heads (the last FC is linear; only the radii are transformed):
 - ``"paper"``: ReLU on ``rx, ry`` (the paper, DESIGN.md).
 - ``"log_radii"``: ``exp`` on ``rx, ry``, i.e. the net regresses log radii (same parameter count).
+- ``"log_shape"``: the last three outputs ``(u, a, b)`` are the matrix logarithm of the ellipse's
+  shape, ``log(R diag(rx^2, ry^2) R^T) / 2 = u I + [[a, b], [b, -a]]``: ``u`` the mean log radius
+  and ``(a, b) = d (cos 2 psi, sin 2 psi)`` the anisotropy at the doubled angle, ``d = |(a, b)|``
+  half the log ratio. So ``rx = exp(u + d)``, ``ry = exp(u - d)`` (``rx >= ry`` always) and
+  ``psi = atan2(b, a) / 2``; same parameter count. A scalar psi output cannot follow an
+  orientation, a circle (psi = psi + pi), continuously: a net trained on canonical labels
+  jumps from +90 to -90 deg somewhere and hedges there, which is the paper's singularity
+  (psi MaAE 89.9 deg at psi = +-90). The shape is a continuous function of the ellipse,
+  singular only where psi is undefined (a circle, ``d = 0``). Train it with the symmetric loss.
 
 Orientation frame (``psi_frame``, no parameters either way):
 - ``"world"``: the third output is psi (the paper's).
@@ -56,7 +65,7 @@ import torch
 from torch import nn
 
 MODEL_NAMES = ("alexnet", "vgg")
-HEADS = ("paper", "log_radii")
+HEADS = ("paper", "log_radii", "log_shape")
 PSI_FRAMES = ("world", "bearing")
 FRAMES = ("sensor", "segment", "centred", "scaled")
 MISS = 0.0  # the paper's: a miss (NaN) enters the net as a range of 0
@@ -135,9 +144,21 @@ def bearing(y, x):
     return torch.where(x < 0, base + turn, base)
 
 
+def shape_to_ellipse(shape):
+    """``(psi, [rx, ry])`` of the ``"log_shape"`` head's ``(u, a, b)`` ``(..., 3)`` (module docstring):
+    ``psi = atan2(b, a) / 2`` in ``(-pi/2, pi/2]``, ``rx, ry = exp(u +- |(a, b)|)``."""
+    if shape.dtype not in (torch.float32, torch.float64):
+        shape = shape.float()                 # under bf16 autocast: an atan of 8-bit numbers is coarse
+    u, a, b = shape.unbind(-1)
+    d = torch.sqrt(a * a + b * b + 1e-12)     # the epsilon keeps the gradient finite at a circle
+    psi = 0.5 * bearing(b, a)
+    log_r = torch.stack([u + d, u - d], dim=-1)
+    return psi.unsqueeze(-1), torch.exp(torch.clamp(log_r, max=LOG_RADIUS_MAX))
+
+
 class RadiusHead(nn.Module):
-    """``[tx, ty, psi]`` linear, ``[rx, ry]`` through ReLU (``"paper"``) or exp (``"log_radii"``);
-    psi as is (``psi_frame="world"``) or relative to the centre's bearing (``"bearing"``)."""
+    """``[tx, ty, psi]`` linear, ``[rx, ry]`` through ReLU (``"paper"``) or exp (``"log_radii"``),
+    or ``psi, rx, ry`` from the log shape (``"log_shape"``, :func:`shape_to_ellipse`); psi as is (``psi_frame="world"``) or relative to the centre's bearing (``"bearing"``)."""
 
     def __init__(self, mode: str = "paper", psi_frame: str = "world"):
         super().__init__()
@@ -151,6 +172,8 @@ class RadiusHead(nn.Module):
         """``anchor``: ``(rho, phi)`` of the segment frame; ``scale`` (batch, 1): the unit of the
         offsets and radii (the ``"scaled"`` frame's ``SCALED_UNIT rho``), metres when None."""
         t, psi, radii = z[..., :2], z[..., 2:3], z[..., 3:5]
+        if self.mode == "log_shape":
+            psi, radii = shape_to_ellipse(z[..., 2:5])
         if scale is not None:
             t = t * scale
         if anchor is not None:                     # the segment frame: offsets from (rho, phi)
@@ -164,7 +187,7 @@ class RadiusHead(nn.Module):
             psi = psi + bearing(td[..., 1:2], td[..., 0:1])
         if self.mode == "paper":
             radii = torch.relu(radii)
-        else:
+        elif self.mode == "log_radii":
             radii = torch.exp(torch.clamp(radii, max=LOG_RADIUS_MAX))
         if scale is not None:
             radii = radii * scale

@@ -43,6 +43,9 @@ from ellipsemap.mapping.element import (
 from ellipsemap.mapping.frames import as_calibration, planar_pose
 from ellipsemap.mapping.lifecycle import Confirmer, Deleter, DuplicateTest
 
+# s: stamps are floats (20 Hz is 0.05 s, not exact in binary); "within a horizon" allows this much
+STAMP_TOLERANCE = 1e-6
+
 
 @dataclass
 class StepResult:
@@ -197,7 +200,7 @@ class SemanticMap:
         e, d = assoc.unmatched_elements, assoc.unmatched_detections
         if cfg.manoeuvre_sigma_v <= 0 or e.size == 0 or d.size == 0:
             return assoc
-        e = e[self._confirmed[e] & (stamp - self._last_update[e] <= cfg.manoeuvre_horizon)]
+        e = e[self._confirmed[e] & (stamp - self._last_update[e] <= cfg.manoeuvre_horizon + STAMP_TOLERANCE)]
         d = d[~partial[d]]
         d = d[~self._inside_elements(z[d], zhat)]     # those would start nothing: no manoeuvre needed
         if e.size == 0 or d.size == 0:
