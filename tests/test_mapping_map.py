@@ -407,16 +407,19 @@ def test_detection_noise_polar_and_per_range():
         MappingConfig(detection_frame="cartesian")
 
 
+@pytest.mark.parametrize("hidden", [0, 7])
 @pytest.mark.parametrize("sigma_v", [1.0, 0.0])
-def test_an_object_turning_back_keeps_its_id(sigma_v):
+def test_an_object_turning_back_keeps_its_id(sigma_v, hidden, max_gap=1.0):
     """A walker at 0.8 m/s turns back within one scan (the simulator's shuttle). Its constant-
     velocity prediction overshoots and the detections fall outside the gate, and outside the
     element's ellipse, so without the manoeuvre re-gate a new element takes the object; with it
-    the element keeps the object and its velocity follows the turn."""
+    the element keeps the object and its velocity follows the turn. The same when the walker
+    turns hidden (``hidden`` scans without a detection, 0.35 s: the sitl's far walker behind the
+    barrel), when the prediction overshoots by ~0.5 m."""
     rng = np.random.default_rng(12)
     sd = np.array([0.01, 0.01, 0.02, 0.01, 0.01])
     R = np.diag(sd ** 2)
-    cfg = MappingConfig(manoeuvre_sigma_v=sigma_v)
+    cfg = MappingConfig(manoeuvre_sigma_v=sigma_v, manoeuvre_max_gap=max_gap)
     m = SemanticMap(cfg)
     pos, v = np.array([4.0, -1.0]), np.array([0.0, 0.8])
     for k in range(80):                                    # 4 s: 2 s out, then straight back
@@ -424,7 +427,7 @@ def test_an_object_turning_back_keeps_its_id(sigma_v):
             v = -v
         pos = pos + v * DT
         z = detect(make_state(pos, v, 0.0, 0.0, [0.25, 0.15]), ORIGIN, None, rng, sd)
-        m.step((k + 1) * DT, z, R=R, robot_pose=ORIGIN)
+        m.step((k + 1) * DT, z[:0] if 40 <= k < 40 + hidden else z, R=R, robot_pose=ORIGIN)
         if k == 39:
             first = m.ids.tolist()
             assert len(first) == 1 and m.elements[0].v[1] > 0.7

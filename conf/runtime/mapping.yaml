@@ -57,8 +57,11 @@ partial_reach: 4.0        # a partial view may match an element only when its ce
 
 # --- manoeuvres ---------------------------------------------------------------------------
 manoeuvre_sigma_v: 1.0    # sd of an unmodelled change of velocity (m/s; 0 = off): a confirmed element
-                          # left unmatched, updated within the horizon, is gated again against the
-                          # detections left over with this change, made up to manoeuvre_horizon ago, added
-                          # to its covariance; matched, it is updated with that covariance (a walker
-                          # turning back keeps its id instead of losing its gate to a new element)
-manoeuvre_horizon: 0.2    # s: how long ago the change may have happened
+                          # left unmatched, updated within manoeuvre_max_gap, is gated again against the
+                          # detections left over with this change added to its covariance, made at its
+                          # last update or manoeuvre_horizon ago, whichever is longer; matched, it is
+                          # updated with that covariance (a walker turning back keeps its id instead of
+                          # losing its gate to a new element)
+manoeuvre_horizon: 0.2    # s: the least time since the change (a turn within the last scan)
+manoeuvre_max_gap: 1.0    # s: elements unseen longer are not re-gated (a walker that turned while hidden
+                          # for 0.3 s behind the barrel, multi_moving at 20.5 s, overshoots 0.6 m)

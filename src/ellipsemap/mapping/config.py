@@ -49,6 +49,7 @@ class MappingConfig:
     partial_reach: float = 4.0
     manoeuvre_sigma_v: float = 1.0
     manoeuvre_horizon: float = 0.2
+    manoeuvre_max_gap: float = 1.0
 
     def __post_init__(self):
         rows = np.atleast_2d(np.asarray(self.detection_sigma, dtype=np.float64))
@@ -76,6 +77,8 @@ class MappingConfig:
             raise ValueError("partial_reach must be > 0 (times the element's major radius; .inf = no test)")
         if self.manoeuvre_sigma_v < 0 or self.manoeuvre_horizon < 0:
             raise ValueError("manoeuvre_sigma_v and manoeuvre_horizon must be >= 0 (0 = no manoeuvre re-gate)")
+        if self.manoeuvre_max_gap < 0:
+            raise ValueError("manoeuvre_max_gap must be >= 0 (s since an element's last update; 0 = only this scan's)")
         if self.initiation_clearance < 0:
             raise ValueError("initiation_clearance must be >= 0 (times an element's radii; 0 = no test)")
         if not 0.0 < self.gate_probability < 1.0:

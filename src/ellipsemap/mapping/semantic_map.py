@@ -118,7 +118,7 @@ class SemanticMap:
         ``partial_reach`` major radii of an element, they keep the element they match alive,
         update only its centre (with sd ``partial_position_sigma``), and never start one. A
         detection centred inside an element starts none either (``initiation_clearance``). A
-        confirmed element seen within ``manoeuvre_horizon`` and left unmatched is gated again with
+        confirmed element seen within ``manoeuvre_max_gap`` and left unmatched is gated again with
         a sudden change of velocity allowed (``manoeuvre_sigma_v``; ``stats['manoeuvres']``).
         Detections with a non-finite entry are dropped (``stats['invalid_detections']``); a scan
         older than the map is skipped (``stats['stale_scans']``).
@@ -188,8 +188,9 @@ class SemanticMap:
 
     def _manoeuvres(self, stamp, assoc: Association, z, R, partial, H, zhat) -> Association:
         """A second chance for the confirmed elements left unmatched that were updated within
-        ``manoeuvre_horizon``: gated again, with a sudden change of velocity (sd
-        ``manoeuvre_sigma_v``) added to their covariance, against the detections left over that
+        ``manoeuvre_max_gap``: gated again, with a sudden change of velocity (sd
+        ``manoeuvre_sigma_v``, made at the last update or ``manoeuvre_horizon`` ago, whichever is
+        longer) added to their covariance, against the detections left over that
         would start a new element (whole views outside every element's ellipse; one inside an
         element starts nothing, and is better left out than allowed to kick the velocity). An
         object that turns back within a scan (a walker at the end of its path) lands outside the
@@ -200,12 +201,13 @@ class SemanticMap:
         e, d = assoc.unmatched_elements, assoc.unmatched_detections
         if cfg.manoeuvre_sigma_v <= 0 or e.size == 0 or d.size == 0:
             return assoc
-        e = e[self._confirmed[e] & (stamp - self._last_update[e] <= cfg.manoeuvre_horizon + STAMP_TOLERANCE)]
+        e = e[self._confirmed[e] & (stamp - self._last_update[e] <= cfg.manoeuvre_max_gap + STAMP_TOLERANCE)]
         d = d[~partial[d]]
         d = d[~self._inside_elements(z[d], zhat)]     # those would start nothing: no manoeuvre needed
         if e.size == 0 or d.size == 0:
             return assoc
-        P = self._P[e] + manoeuvre_noise(cfg.manoeuvre_horizon, cfg.manoeuvre_sigma_v)
+        since = np.maximum(stamp - self._last_update[e], cfg.manoeuvre_horizon)
+        P = self._P[e] + np.stack([manoeuvre_noise(h, cfg.manoeuvre_sigma_v) for h in since])
         m = self.associator.associate(zhat[e], H @ P @ H.T, z[d], R[d])
         if m.elements.size == 0:
             return assoc
