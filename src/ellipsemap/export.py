@@ -84,6 +84,7 @@ def quantize_aware(ckpt: Path, dst: Path, cfg, n_beams: int, check_scans: np.nda
     from ellipsemap.data import SparseSplit
     from ellipsemap.learn import loss as losses
     from ellipsemap.learn import qat
+    from ellipsemap.learn.export import ellipse_difference
     from ellipsemap.learn.module import load_detector
 
     q = cfg.export.qat
@@ -111,8 +112,8 @@ def quantize_aware(ckpt: Path, dst: Path, cfg, n_beams: int, check_scans: np.nda
     # the graph is the fake-quantised model (up to float rounding at the quantisation steps); ORT's
     # integer kernels then round differently (int32 bias, requantisation): the card's `check` is
     # the accuracy of what runs
-    run["qdq_vs_fake_quant_max_abs"] = float(np.abs(simulated - ref).max())
-    run["integer_vs_fake_quant_median_abs"] = np.median(np.abs(integer - ref), axis=0).tolist()
+    run["qdq_vs_fake_quant_max_abs"] = float(ellipse_difference(simulated, ref).max())
+    run["integer_vs_fake_quant_median_abs"] = np.median(ellipse_difference(integer, ref), axis=0).tolist()
     log.info("qat: %d steps in %.0f s; QDQ graph vs fake-quant torch %.2g", run["steps"], run["seconds"],
              run["qdq_vs_fake_quant_max_abs"])
     return run

@@ -18,6 +18,7 @@ import torch
 
 from ellipsemap import __version__
 from ellipsemap.data.store import atomic_write_json
+from ellipsemap.geometry import wrap_half
 from ellipsemap.learn.models import count_parameters, macs_per_scan, with_normalizer
 from ellipsemap.sensor import LidarGeometry
 
@@ -66,9 +67,19 @@ def export_onnx(net: torch.nn.Module, lo, hi, path, geometry: LidarGeometry, *, 
     return card
 
 
+def ellipse_difference(a, b) -> np.ndarray:
+    """``|a - b|`` of ellipses ``(..., 5)``, psi modulo pi (psi and psi + pi are one ellipse: the
+    log-shape head's psi sits on a branch cut at 90 deg from the segment's bearing, where a last
+    bit of float rounding may give either)."""
+    d = np.asarray(a, np.float64) - np.asarray(b, np.float64)
+    d[..., 2] = wrap_half(d[..., 2])
+    return np.abs(d)
+
+
 def parity(net: torch.nn.Module, lo, hi, onnx_path, scans: np.ndarray, miss: float = 0.0,
            relative: bool = False, scaled: bool = False) -> float:
-    """Max abs difference between ONNX Runtime and a float64 torch run of the same model."""
+    """Max abs difference (:func:`ellipse_difference`) between ONNX Runtime and a float64 torch
+    run of the same model."""
     import onnxruntime as ort
 
     model = with_normalizer(net, lo, hi, miss, relative, scaled).eval().double()
@@ -77,4 +88,4 @@ def parity(net: torch.nn.Module, lo, hi, onnx_path, scans: np.ndarray, miss: flo
     model.float()
     sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
     out = sess.run([OUTPUT], {INPUT: np.asarray(scans, np.float32)})[0]
-    return float(np.max(np.abs(out.astype(np.float64) - ref)))
+    return float(np.max(ellipse_difference(out, ref)))
