@@ -8,7 +8,8 @@ minutes: 7            # training budget per row (the schedule spans it)
 parallel: 2           # rows trained at once, each on `threads` cores
 threads: 1
 n_breakdown: 5000     # test scans of the per-parameter breakdown (median errors)
-base: [model.frame=sensor, train.normalization=global, train.loss=symmetric]   # the loss: the default until session 4
+base: [model.frame=sensor, train.normalization=global, train.loss=symmetric, model.head=log_radii]   # the loss: the default
+                      # until session 4; the head: until session 5 (log_shape rows override it)
 rows:
   paper: [model.init=default, model.head=paper, train.loss=eq1, train.aux.radii=0,
           train.aux.orientation=0, train.schedule.name=constant, train.lr=1e-4]

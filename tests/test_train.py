@@ -174,9 +174,12 @@ def test_config_errors(dataset, tmp_path):
                 "train.precision=fp8", "train.normalization=zscore", "model.head=sigmoid",
                 "train.miss=inf", "model.psi_frame=robot", "model.frame=polar",
                 "model.frame=sensor", "model.frame=segment", "train.normalization=relative",
-                "train.max_epochs=-1", "train.loss=eq1"):   # eq1: the default log_shape head needs symmetric
+                "train.max_epochs=-1"):
         with pytest.raises(ConfigError):
             validate_train(make_cfg(dataset, tmp_path, bad))
+    with pytest.raises(ConfigError, match="log_shape"):          # the default head needs the symmetric loss
+        validate_train(make_cfg(dataset, tmp_path, "train.loss=eq1"))
+    assert validate_train(make_cfg(dataset, tmp_path, "train.loss=eq1", "model.head=log_radii"))["loss"] == "eq1"
     cfg = make_cfg(dataset, tmp_path, "profile=laptop")
     assert validate_train(cfg)["max_time"] == OmegaConf.to_container(cfg.train.max_time)["vgg"]
     proc = subprocess.run([sys.executable, "-m", "ellipsemap.train", "profile=smoke",

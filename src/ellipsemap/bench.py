@@ -89,7 +89,7 @@ def untrained_model(directory, name: str = "vgg") -> Path:
 
     torch.manual_seed(0)
     geometry = LidarGeometry()
-    net = build_model(name, n_beams=geometry.n_beams, head="log_radii", init="kaiming")
+    net = build_model(name, n_beams=geometry.n_beams, head="log_shape", init="kaiming")
     path = Path(directory) / f"{name}.onnx"
     export_onnx(net, geometry.range_min, geometry.range_max, path, geometry, name=name,
                 extra={"untrained": True, "note": "ellipsemap bench: weights at initialisation, for timing only"})

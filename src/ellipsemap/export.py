@@ -93,7 +93,11 @@ def quantize_aware(ckpt: Path, dst: Path, cfg, n_beams: int, check_scans: np.nda
     loss_fn = losses.characteristic_points_loss if q.loss == "eq1" else losses.characteristic_points_loss_symmetric
     train = SparseSplit.open(cfg.paths.data, "train", limit=q.n_train)
     torch.manual_seed(int(q.seed))
-    detector = qat.prepare(load_detector(ckpt), int(q.get("weight_bits", 7)))
+    trained = load_detector(ckpt)
+    if q.loss == "eq1" and trained[1].head.mode == "log_shape":
+        raise ConfigError(f"export.qat.loss=eq1 with {ckpt}'s log-shape head brings back eq. (1)'s psi jump at "
+                          "+-90 deg: use export.qat.loss=symmetric (the default follows train.loss)")
+    detector = qat.prepare(trained, int(q.get("weight_bits", 7)))
     run = qat.finetune(detector, train, loss_fn, float(q.minutes), float(q.lr), int(q.batch_size),
                        int(q.freeze_after), seed=int(q.seed), threads=q.get("threads"))
     tmp = dst.with_name(f".{dst.name}.tmp")

@@ -90,8 +90,8 @@ def validate_train(cfg) -> dict:
         raise ConfigError(f"model.frame={m.get('frame')} already measures psi from the segment's bearing: "
                           "use it with model.psi_frame=world")
     if m.get("head") == "log_shape" and cfg.train.get("loss") == "eq1":
-        raise ConfigError(f"model.head=log_shape gives psi in (-90, 90] deg of the segment's bearing, not the "
-                          f"labels' canonical range: train it with train.loss=symmetric (got train.loss="
+        raise ConfigError(f"model.head=log_shape gives psi in a half turn of its own (about the segment's bearing "
+                          f"in the segment frames), not the labels' canonical range: train it with train.loss=symmetric (got train.loss="
                           f"{cfg.train.get('loss')}), or eq. (1)'s jump at +-90 deg comes back")
     net = m["name"]
     t = OmegaConf.to_container(cfg.train, resolve=True)

@@ -12,7 +12,7 @@ exactly for the Hokuyo's 1081 beams; the flatten size follows ``n_beams`` for an
   1081 -> 541 -> 271 -> 136 -> 68 -> 34 -> 17), flatten 250 * 17 = 4,250, FC 250 + ReLU,
   FC 250 + ReLU, FC 5.
 
-Heads (the last FC is linear; only the radii are transformed):
+Heads (the last FC is linear; the paper's and the log-radii heads transform only the radii):
 - ``"paper"``: ReLU on ``rx, ry`` (the paper, DESIGN.md).
 - ``"log_radii"``: ``exp`` on ``rx, ry``, i.e. the net regresses log radii (same parameter count).
 - ``"log_shape"``: the last three outputs ``(u, a, b)`` are the matrix logarithm of the ellipse's
@@ -26,7 +26,7 @@ Heads (the last FC is linear; only the radii are transformed):
   singular only where psi is undefined (a circle, ``d = 0``). Train it with the symmetric loss.
 
 Orientation frame (``psi_frame``, no parameters either way):
-- ``"world"``: the third output is psi (the paper's).
+- ``"world"``: psi as the head gives it (the paper's: the third output).
 - ``"bearing"``: the third output is the orientation relative to the bearing of the predicted
   centre, ``psi = z + atan2(ty, tx)``: what a scan shows of the shape (its outline seen along
   the ray) does not depend on where the object is, so the net need not learn the bearing of
@@ -36,7 +36,8 @@ Output frame (``frame``, no parameters either way):
 - ``"sensor"``: the outputs are the ellipse in the sensor frame (the paper's).
 - ``"segment"``: the outputs are offsets in the polar frame of the scan's own returns: from the
   anchor at the mean bearing ``phi`` of the returns and the nearest range ``rho``, the centre
-  is ``(rho + z0) u + z1 n`` (``u`` along ``phi``, ``n`` across) and ``psi = z2 + phi``. The
+  is ``(rho + z0) u + z1 n`` (``u`` along ``phi``, ``n`` across) and psi is the head's plus
+  ``phi`` (``z2 + phi``, or ``atan2(b, a) / 2 + phi`` with the log-shape head). The
   net then regresses local quantities (tens of centimetres) instead of the absolute position
   and bearing of every beam, which the flattened features can only learn beam by beam. The
   anchor is a function of the raw ranges, computed inside the graph (:class:`ScanDetector`).
@@ -148,9 +149,11 @@ def shape_to_ellipse(shape):
     """``(psi, [rx, ry])`` of the ``"log_shape"`` head's ``(u, a, b)`` ``(..., 3)`` (module docstring):
     ``psi = atan2(b, a) / 2`` in ``(-pi/2, pi/2]``, ``rx, ry = exp(u +- |(a, b)|)``."""
     if shape.dtype not in (torch.float32, torch.float64):
-        shape = shape.float()                 # under bf16 autocast: an atan of 8-bit numbers is coarse
+        shape = shape.float()                 # under bf16 autocast: atan, sqrt and exp in float32 (the
+                                              # inputs keep their bf16 rounding)
     u, a, b = shape.unbind(-1)
-    d = torch.sqrt(a * a + b * b + 1e-12)     # the epsilon keeps the gradient finite at a circle
+    d = torch.sqrt(a * a + b * b + 1e-12)     # the epsilon keeps d's gradient finite at a circle (psi's
+                                              # grows as 1 / d there: no clipping yet)
     psi = 0.5 * bearing(b, a)
     log_r = torch.stack([u + d, u - d], dim=-1)
     return psi.unsqueeze(-1), torch.exp(torch.clamp(log_r, max=LOG_RADIUS_MAX))

@@ -76,9 +76,10 @@ class MappingConfig:
         if self.partial_reach <= 0:
             raise ValueError("partial_reach must be > 0 (times the element's major radius; .inf = no test)")
         if self.manoeuvre_sigma_v < 0 or self.manoeuvre_horizon < 0:
-            raise ValueError("manoeuvre_sigma_v and manoeuvre_horizon must be >= 0 (0 = no manoeuvre re-gate)")
+            raise ValueError("manoeuvre_sigma_v and manoeuvre_horizon must be >= 0 (manoeuvre_sigma_v 0 = no "
+                             "manoeuvre re-gate; manoeuvre_horizon 0 = the change made at the last update)")
         if self.manoeuvre_max_gap < 0:
-            raise ValueError("manoeuvre_max_gap must be >= 0 (s since an element's last update; 0 = only this scan's)")
+            raise ValueError("manoeuvre_max_gap must be >= 0 (s since an element's last update; 0 = no re-gate)")
         if self.initiation_clearance < 0:
             raise ValueError("initiation_clearance must be >= 0 (times an element's radii; 0 = no test)")
         if not 0.0 < self.gate_probability < 1.0:
