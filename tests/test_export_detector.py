@@ -335,11 +335,14 @@ def test_int8_mode_reads_the_names_and_the_earlier_booleans():
 
 
 def test_ellipse_difference_is_modulo_pi_in_psi():
-    """Parity compares ellipses: psi just under +90 deg and just over -90 deg are 2e-6 rad apart."""
+    """Parity compares ellipses: psi just under +90 deg and just over -90 deg are 2e-6 rad apart,
+    which turns an rx - ry = 0.2 m shape by 4e-7 m; a circle's psi counts for nothing."""
     from ellipsemap.learn.export import ellipse_difference
 
     a = np.array([[1.0, 2.0, np.pi / 2 - 1e-6, 0.3, 0.1]])
     b = np.array([[1.0, 2.0, -np.pi / 2 + 1e-6, 0.3, 0.1]])
-    assert ellipse_difference(a, b).max() == pytest.approx(2e-6, rel=1e-6)
+    assert ellipse_difference(a, b).max() == pytest.approx(4e-7, rel=1e-6)
     b[0, 3] = 0.2
-    assert ellipse_difference(a, b)[0].tolist() == pytest.approx([0, 0, 2e-6, 0.1, 0], abs=1e-9)
+    assert ellipse_difference(a, b)[0].tolist() == pytest.approx([0, 0, 2e-7, 0.1, 0], abs=1e-12)
+    turned = np.array([[1.0, 2.0, 0.3, 0.2, 0.2]])
+    assert ellipse_difference(turned, np.array([[1.0, 2.0, 1.2, 0.2, 0.2]])).max() == 0.0

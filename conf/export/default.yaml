@@ -1,7 +1,7 @@
 # ONNX export (DVC stage `export`).
 nets: [alexnet, vgg]
 opset: 17
-parity_tol: 1.0e-4   # max abs difference (m, rad), ONNX Runtime vs a float64 torch run, on n_check test
+parity_tol: 1.0e-4   # max abs difference (m; psi as the turn (rx - ry) |sin dpsi| it gives the shape), ONNX Runtime vs a float64 torch run, on n_check test
                      # scans: an export bug shows as 1e-2 and more; float32 itself gave 4.5e-5 for the
                      # laptop VGG, whose relative input resolves the millimetres (0.05 mm, harmless)
 n_check: 4000        # test scans for the parity check, the accuracy check, the detection noise and the latency

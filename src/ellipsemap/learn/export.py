@@ -18,7 +18,6 @@ import torch
 
 from ellipsemap import __version__
 from ellipsemap.data.store import atomic_write_json
-from ellipsemap.geometry import wrap_half
 from ellipsemap.learn.models import count_parameters, macs_per_scan, with_normalizer
 from ellipsemap.sensor import LidarGeometry
 
@@ -68,18 +67,20 @@ def export_onnx(net: torch.nn.Module, lo, hi, path, geometry: LidarGeometry, *, 
 
 
 def ellipse_difference(a, b) -> np.ndarray:
-    """``|a - b|`` of ellipses ``(..., 5)``, psi modulo pi (psi and psi + pi are one ellipse: the
-    log-shape head's psi sits on a branch cut at 90 deg from the segment's bearing, where a last
-    bit of float rounding may give either)."""
-    d = np.asarray(a, np.float64) - np.asarray(b, np.float64)
-    d[..., 2] = wrap_half(d[..., 2])
-    return np.abs(d)
+    """``|a - b|`` of ellipses ``(..., 5)`` in metres, psi's entry as how far it turns the shape,
+    ``(rx - ry) |sin(psi_a - psi_b)|`` with ``b``'s radii: zero for psi + pi (one ellipse: the
+    log-shape head's psi sits on a branch cut, where a last bit of float rounding may give
+    either) and for a circle (psi undefined: at rx/ry = 1.001 float32 alone turns it by 1e-4)."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    d = np.abs(a - b)
+    d[..., 2] = np.abs(b[..., 3] - b[..., 4]) * np.abs(np.sin(a[..., 2] - b[..., 2]))
+    return d
 
 
 def parity(net: torch.nn.Module, lo, hi, onnx_path, scans: np.ndarray, miss: float = 0.0,
            relative: bool = False, scaled: bool = False) -> float:
-    """Max abs difference (:func:`ellipse_difference`) between ONNX Runtime and a float64 torch
-    run of the same model."""
+    """Max abs difference (m, :func:`ellipse_difference`) between ONNX Runtime and a float64
+    torch run of the same model."""
     import onnxruntime as ort
 
     model = with_normalizer(net, lo, hi, miss, relative, scaled).eval().double()
