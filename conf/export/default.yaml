@@ -2,8 +2,8 @@
 nets: [alexnet, vgg]
 opset: 17
 parity_tol: 1.0e-4   # max abs difference (m; psi as the turn (rx - ry) |sin dpsi| it gives the shape), ONNX Runtime vs a float64 torch run, on n_check test
-                     # scans: an export bug shows as 1e-2 and more; float32 itself gave 4.5e-5 for the
-                     # laptop VGG, whose relative input resolves the millimetres (0.05 mm, harmless)
+                     # scans: an export bug shows as 1e-2 and more; float32 itself gave 2.3e-6 / 2.4e-6 m
+                     # for the session-5 AlexNet / VGG
 n_check: 4000        # test scans for the parity check, the accuracy check, the detection noise and the latency
 noise_ranges: [0, 2, 4, 6, 8, 10.5]   # m: bins of the card's detection noise per range (detection_sigma_polar)
 int8: qat            # also write exports/<net>.int8.onnx and measure its cost: qat (fine-tuned with fake
