@@ -52,12 +52,32 @@ train:
   aux:
     radii: 1.0
     orientation: 1.0
-  precision: bf16-mixed
+  precision: auto
   max_epochs: -1
   max_steps: -1
   max_time:
     alexnet: 17.5
     vgg: 22.5
+  max_samples: null
+  tuned_samples:
+    alexnet: 460000
+    vgg: 1020000
+  budget_warning: 0.5
+  reference_loss:
+    alexnet:
+      samples:
+      - 141000
+      - 460000
+      loss:
+      - 0.093
+      - 0.0879
+    vgg:
+      samples:
+      - 304000
+      - 1026000
+      loss:
+      - 0.0863
+      - 0.0618
   normalization: scaled
   relative:
     offset: 0.1

@@ -10,4 +10,10 @@ train:                 # time-budgeted on 2 CPU cores; each stage adds ~1-2 min 
   n_val: 5000          # every epoch, inside the budget (~5 s)
   n_test: 20000
   n_eval_train: 10000
-  precision: bf16-mixed
+  precision: auto
+  tuned_samples:       # scans the budgets buy on a CPU with native bf16
+    alexnet: 460000
+    vgg: 1020000
+  reference_loss:      # test eq. (1) of this recipe at two budgets (the model cards hold the runs)
+    alexnet: {samples: [141000, 460000], loss: [0.0930, 0.0879]}
+    vgg: {samples: [304000, 1026000], loss: [0.0863, 0.0618]}

@@ -10,7 +10,7 @@ train:                 # the paper's recipe: Adam at 1e-4 for 200 epochs; a GPU,
   batch_size: 256
   max_epochs: 200
   max_time: null
-  precision: bf16-mixed
+  precision: auto
   accelerator: gpu
   devices: auto
   strategy: ddp

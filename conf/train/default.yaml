@@ -22,12 +22,19 @@ loss: symmetric          # eq1 (the paper's) | symmetric (eq. 1 up to psi + pi, 
 aux:                     # weights of auxiliary losses added to `loss` (0 = off), both in metres:
   radii: 1.0             #   mean |r - r*| of rx, ry
   orientation: 1.0       #   (rx* - ry*) |sin(psi - psi*)|, the doubled-angle (cos 2psi, sin 2psi) error
-precision: bf16-mixed    # Lightning's: 32-true | bf16-mixed (2.5-3x fp32 on CPU) | 16-mixed (GPU)
+precision: auto          # auto (bf16-mixed where bf16 is native: AMX / AVX512_BF16 CPUs, bf16 GPUs; else
+                         # fp32 on a CPU, 16-mixed on a GPU: learn/precision.py) | Lightning's 32-true |
+                         # bf16-mixed | 16-mixed
 
 # --- budget: whichever ends first; max_time in minutes, a number or per net {alexnet: m, vgg: m} ---
 max_epochs: 200
 max_steps: -1            # -1 = no limit
 max_time: null           # null = no limit
+max_samples: null        # scans seen in all ranks (null = no limit): the budget that means the same anywhere
+tuned_samples: null      # scans the profile's time budget was tuned to buy, a number or per net (null = no check)
+budget_warning: 0.5      # warn at once when a time budget is on course for less than this share of tuned_samples
+reference_loss: null     # {samples: [...], loss: [...]} test eq. (1) measured at those scans seen, a node or
+                         # per net: the warning's expected cost (log-linear between the points)
 
 # --- data ---
 normalization: scaled    # global (one scalar min-max, ranges / ~10 m, the paper's) | per_beam; fitted on the

@@ -29,14 +29,16 @@ from pathlib import Path
 from omegaconf import OmegaConf
 
 from ellipsemap.config import ConfigError
+from ellipsemap.learn.precision import choose_precision
 
 log = logging.getLogger("ellipsemap.train")
 
 LAST, BEST = "last.ckpt", "best.ckpt"
-PRECISIONS = ("32-true", "32", "bf16-mixed", "16-mixed", "bf16-true", "64-true")
+PRECISIONS = ("auto", "32-true", "32", "bf16-mixed", "16-mixed", "bf16-true", "64-true")
 # Keys of cfg.train that change how a run is executed or reported, not what it learns.
 RUNTIME_KEYS = ("num_workers", "progress_bar", "log_every_steps", "resume", "eval_batch_size",
-                "n_eval_train", "n_test", "checkpoint_every_steps", "threads")
+                "n_eval_train", "n_test", "checkpoint_every_steps", "threads", "tuned_samples",
+                "budget_warning", "reference_loss")
 
 
 # --- config -------------------------------------------------------------------------------------
@@ -100,8 +102,11 @@ def validate_train(cfg) -> dict:
         v = t.get(key)
         if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
             raise ConfigError(f"train.{key}={v!r} must be a positive integer")
+    t["tuned_samples"] = per_net(t.get("tuned_samples"), net, "train.tuned_samples")
+    ref = t.get("reference_loss")
+    t["reference_loss"] = ref if ref is None or "samples" in ref else per_net(ref, net, "train.reference_loss")
     for key in ("n_train", "epoch_scans", "n_val", "n_test", "n_eval_train",
-                "checkpoint_every_steps", "threads"):
+                "checkpoint_every_steps", "threads", "max_samples", "tuned_samples"):
         _positive_or_null(t, key)
     _positive_or_null(t, "max_time", integer=False)
     lr = t.get("lr")
@@ -127,10 +132,14 @@ def validate_train(cfg) -> dict:
         raise ConfigError(f"train.normalization={t.get('normalization')!r} must be one of: {', '.join(KINDS)}")
     if t.get("miss") not in MISSES:
         raise ConfigError(f"train.miss={t.get('miss')!r} must be one of: {', '.join(MISSES)}")
-    unlimited_steps = t.get("max_epochs") in (-1, None) and t.get("max_steps") in (-1, None)
+    if not 0.0 <= float(t.get("budget_warning", -1)) <= 1.0:
+        raise ConfigError(f"train.budget_warning={t.get('budget_warning')!r} must be in [0, 1] (the share of "
+                          "train.tuned_samples below which a time-budgeted run warns; 0 = never)")
+    unlimited_steps = (t.get("max_epochs") in (-1, None) and t.get("max_steps") in (-1, None)
+                       and not t.get("max_samples"))
     if unlimited_steps and t["max_time"] is None:
-        raise ConfigError("train.max_epochs, train.max_steps and train.max_time are all unlimited: "
-                          "set at least one (the lr schedule spans the budget)")
+        raise ConfigError("train.max_epochs, train.max_steps, train.max_samples and train.max_time are all "
+                          "unlimited: set at least one (the lr schedule spans the budget)")
     if t.get("epoch_scans") is not None and t["epoch_scans"] < t["batch_size"]:
         raise ConfigError(f"train.epoch_scans={t['epoch_scans']} must be >= train.batch_size={t['batch_size']}")
     pb = t.get("progress_bar")
@@ -208,6 +217,8 @@ def build_trainer(t: dict, out_dir: Path | None, callbacks=(), logger=True, **ov
     import lightning as L
     from lightning.pytorch.loggers import TensorBoardLogger
 
+    from ellipsemap.learn.budget import max_steps_for
+
     if t["progress_bar"]:  # TQDM: Rich's bar costs ~1/3 of a 2-core CPU step (bench_train.py)
         from lightning.pytorch.callbacks import TQDMProgressBar
 
@@ -222,7 +233,12 @@ def build_trainer(t: dict, out_dir: Path | None, callbacks=(), logger=True, **ov
                   enable_progress_bar=bool(t["progress_bar"]), use_distributed_sampler=False,
                   default_root_dir=str(out_dir) if out_dir else None)
     kwargs.update(overrides)
-    return L.Trainer(**kwargs)
+    trainer = L.Trainer(**kwargs)
+    cap = max_steps_for(t.get("max_samples"), t["batch_size"], trainer.world_size)
+    if cap is not None and "max_steps" not in overrides:   # the sample budget: same scans on any machine
+        limit = trainer.fit_loop.epoch_loop.max_steps
+        trainer.fit_loop.epoch_loop.max_steps = cap if limit in (-1, None) else min(limit, cap)
+    return trainer
 
 
 class _DropTips(logging.Filter):
@@ -254,6 +270,8 @@ def fit(cfg) -> dict:
     t = validate_train(cfg)
     model = OmegaConf.to_container(cfg.model, resolve=True)
     net = model["name"]
+    choice = choose_precision(t["precision"], t["accelerator"])
+    t["precision"] = choice.precision    # resolved before the fingerprint: the run is what it ran as
 
     import lightning as L
     import torch
@@ -261,6 +279,7 @@ def fit(cfg) -> dict:
 
     from ellipsemap.data.store import atomic_write_json, read_card
     from ellipsemap.learn import normalization
+    from ellipsemap.learn.budget import BudgetWatch
     from ellipsemap.learn.curves import EpochCurves, plot_loss_curves, read_csv, write_csv
     from ellipsemap.learn.module import EllipseModule
 
@@ -307,10 +326,12 @@ def fit(cfg) -> dict:
                            enable_version_counter=False,
                            every_n_train_steps=t["checkpoint_every_steps"])
     curves = EpochCurves(curves_path)
-    trainer = build_trainer(t, out_dir, callbacks=[best, last, curves])
-    log.info("training %s (%d parameters) on %d scans of %s; %s, batch %d, lr %g (%s), loss %s; "
+    watch = BudgetWatch(net, t["batch_size"], t["max_time"], t["tuned_samples"], float(t["budget_warning"]),
+                        t["reference_loss"])
+    trainer = build_trainer(t, out_dir, callbacks=[best, last, curves, watch])
+    log.info("training %s (%d parameters) on %d scans of %s; %s (%s), batch %d, lr %g (%s), loss %s; "
              "budget: %s", net, module.n_params, len(dm.splits["train"]), cfg.paths.data,
-             t["precision"], t["batch_size"], t["lr"], t["schedule"]["name"], t["loss"],
+             t["precision"], choice.reason, t["batch_size"], t["lr"], t["schedule"]["name"], t["loss"],
              _budget(t))
     trainer.fit(module, datamodule=dm, ckpt_path=ckpt_path)
 
@@ -327,6 +348,11 @@ def fit(cfg) -> dict:
         "net": net, "steps": int(trainer.global_step),
         "epochs": round(trainer.global_step / per_epoch, 3),
         "train_seconds": round(curves.seconds(), 1),
+        "samples_seen": int(trainer.global_step) * t["batch_size"] * int(trainer.world_size),
+        "samples_per_s": _rate(watch, trainer.global_step * t["batch_size"] * int(trainer.world_size),
+                               curves.seconds()),
+        "precision": choice.precision, "precision_reason": choice.reason,
+        "world_size": int(trainer.world_size), "budget_warning": watch.warned,
         "resumed_from_step": resumed_from, "fingerprint": fp,
     })
     if trainer.is_global_zero:
@@ -336,6 +362,12 @@ def fit(cfg) -> dict:
         plot_loss_curves({net: rows}, figure_path, title=f"{net}: eq. (1) loss per epoch (Fig. 5)")
         _summary(out, metrics_path, out_dir)
     return out
+
+
+def _rate(watch, samples: int, seconds: float) -> float | None:
+    """Scans per second in training steps: the watch's timing, else over the whole run (short runs)."""
+    rate = watch.samples_per_s or (samples / seconds if seconds > 0 else None)
+    return round(rate, 1) if rate else None
 
 
 def _final_metrics(results) -> dict:
@@ -355,6 +387,8 @@ def _budget(t):
         parts.append(f"{t['max_epochs']} epochs")
     if t["max_steps"] not in (-1, None):
         parts.append(f"{t['max_steps']} steps")
+    if t.get("max_samples"):
+        parts.append(f"{t['max_samples']:,} scans")
     return ", ".join(parts) + (f", epochs of {t['epoch_scans']} scans" if t["epoch_scans"] else "")
 
 
@@ -362,8 +396,10 @@ def _summary(out: dict, metrics_path: Path, out_dir: Path) -> None:
     from rich.console import Console
     from rich.table import Table
 
+    rate = f", {out['samples_per_s']:.0f} scans/s" if out.get("samples_per_s") else ""
     table = Table(title=f"{out['net']}: {out['params']:,} parameters, {out['epochs']:g} epochs, "
-                        f"{out['steps']} steps, {out['train_seconds']:.0f} s ({out['checkpoint']})")
+                        f"{out['steps']} steps, {out['samples_seen']:,} scans seen{rate}, "
+                        f"{out['train_seconds']:.0f} s, {out['precision']} ({out['checkpoint']})")
     for col in ("split", "scans", "eq. (1) loss (m)", "symmetric (m)", "MSE", "MAE"):
         table.add_column(col, justify="right")
     for split in ("train", "val", "test"):
@@ -372,5 +408,8 @@ def _summary(out: dict, metrics_path: Path, out_dir: Path) -> None:
                       f"{m['loss_symmetric']:.5f}", f"{m['mse']:.5f}", f"{m['mae']:.5f}")
     console = Console(stderr=True)
     console.print(table)
+    console.print(f"precision: {out['precision_reason']}")
+    if out.get("budget_warning"):
+        console.print(f"[yellow]warning:[/] {out['budget_warning']}", highlight=False, soft_wrap=True)
     console.print(f"metrics: {metrics_path}   model: {out_dir}/   "
                   f"resumed from step: {out['resumed_from_step']}")
