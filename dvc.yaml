@@ -34,6 +34,7 @@ stages:
         - src/ellipsemap/config.py
         - src/ellipsemap/sensor.py
         - src/ellipsemap/data/store.py
+        - src/ellipsemap/learn/budget.py
         - src/ellipsemap/learn/curves.py
         - src/ellipsemap/learn/datamodule.py
         - src/ellipsemap/learn/fit.py
@@ -41,6 +42,7 @@ stages:
         - src/ellipsemap/learn/models.py
         - src/ellipsemap/learn/module.py
         - src/ellipsemap/learn/normalization.py
+        - src/ellipsemap/learn/precision.py
         - src/ellipsemap/learn/schedule.py
         - data/synthetic
       params:

@@ -93,6 +93,7 @@ train:
   accelerator: auto
   devices: auto
   strategy: auto
+  num_nodes: 1
   threads: null
   monitor: val/loss
   checkpoint_every_steps: null
@@ -214,6 +215,7 @@ sitl:
   scenes:
   - multi
   - multi_moving
+  - half_hidden
   duration: null
   seed: 0
   gate: 1.0

@@ -351,7 +351,7 @@ def test_paper_scenarios_keep_the_object_in_view(name):
     assert (owner == 0).sum(1).min() >= 4
 
 
-@pytest.mark.parametrize("name", ["multi", "multi_moving", "room"])
+@pytest.mark.parametrize("name", ["multi", "multi_moving", "room", "half_hidden"])
 def test_multi_object_scenes(name):
     """Objects never overlap nor enclose the robot, all stay in range and view, and most are
     hidden behind another for a while."""
@@ -389,6 +389,24 @@ def test_multi_object_scenes(name):
     assert occluded.sum() >= len(w.objects) - 1                # all but the nearest walker get hidden
     if name != "room":
         assert ((full == 0) & (alone > 0)).any(axis=0).sum() >= 3   # some wholly, for a while
+
+
+def test_the_half_hidden_scene_hides_what_it_promises():
+    """Each static object behind an occluder shows a share of itself for the whole run: about a
+    tenth, a third and a half hidden; never wholly hidden, always at least 5 returns."""
+    sc = load_scenario("half_hidden")
+    w = sc.world
+    t = Simulation(sc).stamps()[::10]
+    _, owner = w.cast(t)
+    names = {o.name: o for o in w.objects}
+    for name, (lo, hi) in {"person_behind_barrel": (0.05, 0.15), "box_behind_pillar": (0.25, 0.4),
+                           "person_behind_crate": (0.4, 0.6)}.items():
+        o = names[name]
+        alone = (World((o,), robot=w.robot, geometry=w.geometry, mount=w.mount).cast(t)[1] == o.id).sum(-1)
+        seen = (owner == o.id).sum(-1)
+        hidden = 1 - seen / alone
+        assert lo <= hidden.min() and hidden.max() <= hi, (name, hidden.min(), hidden.max())
+        assert seen.min() >= 5
 
 
 def test_extreme_tilt_falls_back_to_the_dense_cast():

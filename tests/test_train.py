@@ -248,3 +248,15 @@ def test_fig5_draws_both_nets_and_refuses_a_missing_curve(tmp_path):
     assert main([str(a), str(tmp_path / "train_x_curves.csv"), "--out", str(out)]) == 2
     write_csv(b, [])
     assert main([str(a), str(b), "--out", str(out)]) == 2
+
+
+@pytest.mark.parametrize("n, batch, world", [(128, 256, 2), (1050, 100, 2), (7, 4, 3), (5, 100, 1)])
+def test_evaluation_shares_every_scan_once_and_leaves_no_rank_empty(n, batch, world):
+    """The DDP evaluation split: the smoke profile's 128 val scans in batches of 256 gave rank 1 no
+    batch, and Lightning stopped rank 1 with a zero-length DataLoader."""
+    ranks = [EpochBatchSampler(n, batch, shuffle=False, rank=r, world_size=world) for r in range(world)]
+    shares = [np.concatenate(list(s)) for s in ranks]
+    assert all(len(s) >= 1 for s in ranks)
+    assert all(len(list(s)) == len(s) for s in ranks)
+    np.testing.assert_array_equal(np.sort(np.concatenate(shares)), np.arange(n))
+    assert max(map(len, shares)) - min(map(len, shares)) <= 1

@@ -56,6 +56,7 @@ num_workers: 0           # DataLoader worker processes (0 = in the main process;
 accelerator: auto        # cpu | gpu | auto
 devices: auto            # a count, a list, or auto
 strategy: auto           # auto | ddp | ...
+num_nodes: 1             # machines (DDP across nodes: torchrun or SLURM starts the command on each)
 threads: null            # torch intra-op threads (null = torch's default, one per core)
 
 # --- checkpoints, logs ---

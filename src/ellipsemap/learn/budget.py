@@ -92,8 +92,5 @@ class BudgetWatch(L.Callback):
             f"the profile was tuned for{cost}. To train as tuned: train.max_samples={self.tuned_samples} "
             f"train.max_time=null (about {minutes:.0f} min here), or train.max_time.{self.net}={minutes:.0f}; "
             "check train.precision (auto picks fp32 where bf16 is not native)")
-        log.warning(self.warned)
         if trainer.is_global_zero:
-            from rich.console import Console
-
-            Console(stderr=True).print(f"[yellow]warning:[/] {self.warned}", highlight=False, soft_wrap=True)
+            log.warning(self.warned)

@@ -47,9 +47,12 @@ class EpochBatchSampler(Sampler):
 
     ``shuffle``: epoch ``e`` takes positions ``[e * epoch_scans, (e + 1) * epoch_scans)`` of the
     concatenation of seeded permutations of ``range(n)`` (one per pass), in batches of
-    ``batch_size`` (the last partial one dropped when ``drop_last``). Otherwise ``0 .. n - 1`` in
-    order. ``rank`` of ``world_size`` keeps batches ``rank, rank + world_size, ...`` (training
-    truncates to a multiple of ``world_size`` batches; evaluation leaves ranks uneven, no padding).
+    ``batch_size`` (the last partial one dropped when ``drop_last``), and ``rank`` of
+    ``world_size`` keeps batches ``rank, rank + world_size, ...`` (truncated to a multiple of
+    ``world_size`` batches: DDP ranks step together). Otherwise (evaluation) ``rank`` takes the
+    scans ``rank, rank + world_size, ...`` of ``0 .. n - 1`` in batches of ``batch_size``: every
+    rank gets a share within one scan of the others', and none is left without a batch while
+    ``n >= world_size``; one rank is the whole split.
     """
 
     def __init__(self, n: int, batch_size: int, *, shuffle: bool, epoch_scans: int | None = None,
@@ -65,17 +68,21 @@ class EpochBatchSampler(Sampler):
         self.epoch = int(epoch)
 
     def _n_batches_total(self) -> int:
-        size = self.epoch_scans if self.shuffle else self.n
+        size = self.epoch_scans
         if self.drop_last:  # training: every rank the same number of full batches (DDP steps together)
             return size // self.batch_size // self.world_size * self.world_size
         return math.ceil(size / self.batch_size)
 
+    def _share(self) -> np.ndarray:
+        """Evaluation: this rank's scans."""
+        return np.arange(self.rank, self.n, self.world_size)
+
     def __len__(self) -> int:
+        if not self.shuffle:
+            return math.ceil(len(self._share()) / self.batch_size)
         return len(range(self.rank, self._n_batches_total(), self.world_size))
 
     def _order(self) -> np.ndarray:
-        if not self.shuffle:
-            return np.arange(self.n)
         start = self.epoch * self.epoch_scans
         pos = np.arange(start, start + self.epoch_scans, dtype=np.int64)
         passes, within = pos // self.n, pos % self.n
@@ -87,6 +94,11 @@ class EpochBatchSampler(Sampler):
         return order
 
     def __iter__(self):
+        if not self.shuffle:
+            share = self._share()
+            for b in range(0, len(share), self.batch_size):
+                yield share[b:b + self.batch_size]
+            return
         order = self._order()
         n_total = self._n_batches_total()
         for b in range(self.rank, n_total, self.world_size):

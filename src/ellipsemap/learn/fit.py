@@ -103,6 +103,7 @@ def validate_train(cfg) -> dict:
         if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
             raise ConfigError(f"train.{key}={v!r} must be a positive integer")
     t["tuned_samples"] = per_net(t.get("tuned_samples"), net, "train.tuned_samples")
+    t["max_samples"] = per_net(t.get("max_samples"), net, "train.max_samples")
     ref = t.get("reference_loss")
     t["reference_loss"] = ref if ref is None or "samples" in ref else per_net(ref, net, "train.reference_loss")
     for key in ("n_train", "epoch_scans", "n_val", "n_test", "n_eval_train",
@@ -227,6 +228,7 @@ def build_trainer(t: dict, out_dir: Path | None, callbacks=(), logger=True, **ov
         logger = TensorBoardLogger(save_dir=str(out_dir), name="tb", version="",
                                    default_hp_metric=False)
     kwargs = dict(accelerator=t["accelerator"], devices=t["devices"], strategy=t["strategy"],
+                  num_nodes=int(t["num_nodes"]),
                   precision=t["precision"], max_epochs=t["max_epochs"], max_steps=t["max_steps"],
                   max_time=timedelta(minutes=t["max_time"]) if t["max_time"] else None,
                   logger=logger, callbacks=list(callbacks), log_every_n_steps=t["log_every_steps"],

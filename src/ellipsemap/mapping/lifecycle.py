@@ -26,6 +26,7 @@ import numpy as np
 
 from ellipsemap.geometry import wrap_angle
 from ellipsemap.mapping.element import E_T
+from ellipsemap.sensor import ray_ellipse_range
 
 
 def popcount(history) -> np.ndarray:
@@ -55,14 +56,18 @@ class Deleter:
     max_position_trace: float
     max_tentative_misses: int
 
-    def to_delete(self, stamp, last_explained, P, confirmed, misses) -> np.ndarray:
-        """Mask of the elements to delete at ``stamp`` (s); ``P`` (n, 8, 8)."""
+    def expired(self, stamp, last_explained, P) -> np.ndarray:
+        """Mask of the elements unseen for more than ``max_age`` at ``stamp`` (s) or whose
+        position covariance ``P`` (n, 8, 8) has grown past ``max_position_trace``."""
         P = np.asarray(P)
         stale = stamp - np.asarray(last_explained) > self.max_age
         trace = P[:, E_T, E_T].trace(axis1=1, axis2=2) if len(P) else np.zeros(0)
-        lost = trace > self.max_position_trace
+        return stale | ~(trace <= self.max_position_trace)     # a non-finite trace is lost too
+
+    def to_delete(self, stamp, last_explained, P, confirmed, misses) -> np.ndarray:
+        """Mask of the elements to delete at ``stamp`` (s); ``P`` (n, 8, 8)."""
         failed = ~np.asarray(confirmed, bool) & (np.asarray(misses) >= self.max_tentative_misses)
-        return stale | lost | failed
+        return self.expired(stamp, last_explained, P) | failed
 
 
 @dataclass(frozen=True)
@@ -131,3 +136,17 @@ class OcclusionTest:
         if self.range_max is not None:
             occluded |= outside & (d - rb > self.range_max)
         return occluded
+
+    def hidden_fraction(self, z) -> np.ndarray:
+        """(K,) the share of the beams that the ellipses ``z`` (K, 5) (sensor frame) would cover
+        whose return in this scan is nearer than the ellipse by ``margin``: how much of each
+        object a nearer one hides (1 where the ellipse covers no beam)."""
+        z = np.asarray(z, dtype=np.float64).reshape(-1, 5)
+        ranges = np.asarray(self.ranges, dtype=np.float64)
+        angles = self.angle_min + self.angle_increment * np.arange(ranges.size)
+        expected = ray_ellipse_range(angles[None, :], z[:, None, :])        # (K, n) NaN off the ellipse
+        covered = np.isfinite(expected)
+        with np.errstate(invalid="ignore"):
+            blocked = covered & (ranges[None, :] < expected - self.margin)
+        n = covered.sum(1)
+        return np.where(n > 0, blocked.sum(1) / np.maximum(n, 1), 1.0)

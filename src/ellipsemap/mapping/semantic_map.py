@@ -89,9 +89,11 @@ class SemanticMap:
         self._misses = np.zeros(0, dtype=np.int64)
         self._history = np.zeros(0, dtype=np.uint64)
         self._confirmed = np.zeros(0, dtype=bool)
+        self._seen_whole = np.zeros(0, dtype=bool)   # ever seen in a whole view (not only cut off)
+        self._candidates = np.zeros((0, 3))     # recurring partial views: world x, y and scans seen
 
     _BOOK = ("_x", "_P", "_id", "_created", "_last_update", "_last_explained", "_hits",
-             "_misses", "_history", "_confirmed")
+             "_misses", "_history", "_confirmed", "_seen_whole")
 
     def __len__(self) -> int:
         return len(self._id)
@@ -102,7 +104,7 @@ class SemanticMap:
 
     # --- the loop -----------------------------------------------------------------------------
     def step(self, stamp, detections, R=None, robot_pose=None, calib=None,
-             occluded_fn=None, partial=None) -> StepResult:
+             occluded_fn=None, partial=None, hidden_fn=None) -> StepResult:
         """Ingest the detections of one scan taken at ``stamp`` (s).
 
         ``detections`` (K, 5) ``[tx, ty, psi, rx, ry]`` in the sensor frame; ``R`` None (the
@@ -116,7 +118,13 @@ class SemanticMap:
         ``partial`` (K,) bool marks detections of objects that may be cut off (a nearer object
         beside them): gated with the variances of ``R`` times ``partial_inflation`` and only within
         ``partial_reach`` major radii of an element, they keep the element they match alive,
-        update only its centre (with sd ``partial_position_sigma``), and never start one. A
+        update only its centre (with sd ``partial_position_sigma``) unless ``hidden_fn(z_pred (m,
+        5)) -> (m,)``, the share of each matched element's predicted ellipse that this scan hides
+        (:meth:`~ellipsemap.mapping.lifecycle.OcclusionTest.hidden_fraction`), is below
+        ``partial_hidden_fraction``: then the element is updated whole with the inflated ``R``. A
+        partial view starts an element only when it recurs, clear of every element's reach, in
+        ``partial_initiation_scans`` consecutive scans (an object that stays half-hidden is still
+        mapped; a cut-off sliver of a mapped object starts nothing). A
         detection centred inside an element starts none either (``initiation_clearance``). A
         confirmed element seen within ``manoeuvre_max_gap`` and left unmatched is gated again with
         a sudden change of velocity allowed (``manoeuvre_sigma_v``; ``stats['manoeuvres']``).
@@ -136,22 +144,29 @@ class SemanticMap:
 
         result = StepResult()
         self._predict(stamp)                                                  # eqs. 8-12
+        self._expire(stamp, result)      # before association: an element unseen too long matches nothing
         H = measurement_jacobian(pose, cal)                                   # eqs. 13-15
         zhat = hx(self._x, pose, cal)
         reach = self.config.partial_reach * zhat[:, 3:5].max(axis=1) if len(zhat) else np.zeros(0)
         assoc = self.associator.associate(zhat, H @ self._P @ H.T, z, R, partial=partial, reach=reach)
         self.stats["partial_views_out_of_reach"] += assoc.out_of_reach
         assoc = self._manoeuvres(stamp, assoc, z, R, partial, H, zhat)
-        assoc = self._explain_partial(stamp, assoc, partial, H, zhat, result)
-        self._update(stamp, assoc, H, zhat, result)
+        assoc = self._explain_partial(stamp, assoc, partial, H, zhat, result, hidden_fn)
+        self._update(stamp, assoc, H, zhat, result, partial)
         self._coast(stamp, assoc.unmatched_elements, zhat, occluded_fn, result)
         self._confirmed |= self.confirmer.confirmed(self._history)
         self._delete(stamp, result)
         new = assoc.unmatched_detections
-        new = new[~partial[new]]
-        if new.size and len(self):                                            # the elements left
-            new = new[self._clear_of_elements(z[new], hx(self._x, pose, cal))]
-        self._initiate(stamp, z[new], R[new], pose, cal, result)              # eqs. 16-20
+        if len(self):                                                         # the elements left
+            zleft = hx(self._x, pose, cal)
+            new = new[self._clear_of_elements(z[new], zleft)] if new.size else new
+        else:
+            zleft = np.zeros((0, NZ))
+        views = partial[new]
+        may = ~views
+        may[views] = self._recurring(new[views], z, zleft, pose, cal)
+        new = new[may]
+        self._initiate(stamp, z[new], R[new], pose, cal, result, ~partial[new])  # eqs. 16-20
         return result
 
     def _detections(self, detections, R, partial=None):
@@ -224,7 +239,7 @@ class SemanticMap:
             unmatched_elements=np.setdiff1d(assoc.unmatched_elements, pairs["elements"]),
             unmatched_detections=np.setdiff1d(assoc.unmatched_detections, pairs["detections"]))
 
-    def _update(self, stamp, assoc: Association, H, zhat, result):
+    def _update(self, stamp, assoc: Association, H, zhat, result, partial):
         """The matched elements: EKF update with the detection as matched (eqs. 13-15)."""
         e = assoc.elements
         if e.size == 0:
@@ -233,6 +248,7 @@ class SemanticMap:
                                               self.config.min_radius)
         self._hits[e] += 1
         self._misses[e] = 0
+        self._seen_whole[e] |= ~partial[assoc.detections]
         self._history[e] = ((self._history[e] << np.uint64(1)) | np.uint64(1)) & self.confirmer.window
         self._last_update[e] = self._last_explained[e] = stamp
         result.updated = self._id[e].tolist()
@@ -241,12 +257,22 @@ class SemanticMap:
         self.stats["matched"] += int(e.size)
         self.stats["matched_flipped"] += int(assoc.flipped.sum())
 
-    def _explain_partial(self, stamp, assoc: Association, partial, H, zhat, result) -> Association:
+    def _explain_partial(self, stamp, assoc: Association, partial, H, zhat, result, hidden_fn=None) -> Association:
         """A partial view (cut off by a nearer object) that matched an element explains why the
         element is not seen whole: it is kept alive like an occluded one and only its centre is
         updated (a cut-off shape would pull its orientation and radii, and through them its turn
-        rate; its centre, loosely, still bounds where the object is)."""
+        rate; its centre, loosely, still bounds where the object is). Where ``hidden_fn`` says
+        the scan hides less than ``partial_hidden_fraction`` of the element's predicted ellipse,
+        the view is nearly whole: it stays in ``assoc`` for the full update, with its inflated R."""
         part = partial[assoc.detections]
+        if part.any():
+            k = np.flatnonzero(part)
+            whole = ~self._seen_whole[assoc.elements[k]]     # nothing better is known of its shape
+            if hidden_fn is not None:
+                hidden = np.asarray(hidden_fn(zhat[assoc.elements[k]]), float)
+                whole |= hidden < self.config.partial_hidden_fraction
+            part[k[whole]] = False
+            self.stats["partial_views_updated_whole"] += int(whole.sum())
         if not part.any():
             return assoc
         e = assoc.elements[part]
@@ -274,6 +300,31 @@ class SemanticMap:
         self.stats["occluded"] += int(hidden.size)
         self.stats["missed"] += int(missed.size)
 
+    def _expire(self, stamp, result):
+        """Delete the elements unseen longer than ``max_age`` or whose predicted position is
+        lost (``max_position_trace``), before they are associated: after a long gap the grown gate
+        of an old element would otherwise hand its id to whatever object is nearest."""
+        if not len(self):
+            return
+        gone = self.deleter.expired(stamp, self._last_explained, self._P)
+        if gone.any():
+            self.stats["expired"] += int(gone.sum())
+            self._remove(gone, result)
+
+    def _remove(self, gone, result):
+        result.deleted += self._id[gone].tolist()
+        self.stats["deleted"] += int(gone.sum())
+        for name in self._BOOK:
+            setattr(self, name, getattr(self, name)[~gone])
+
+    def reset(self) -> None:
+        """Forget every element and the map's time (the clock jumped); ids continue from the last."""
+        for name in self._BOOK:
+            setattr(self, name, getattr(self, name)[:0])
+        self._candidates = np.zeros((0, 3))
+        self.time = None
+        self.stats["resets"] += 1
+
     def _delete(self, stamp, result):
         if not len(self):
             return
@@ -283,10 +334,39 @@ class SemanticMap:
         self.stats["merged"] += int((twin & ~gone).sum())
         gone |= twin
         if gone.any():
-            result.deleted = self._id[gone].tolist()
-            self.stats["deleted"] += int(gone.sum())
-            for name in self._BOOK:
-                setattr(self, name, getattr(self, name)[~gone])
+            self._remove(gone, result)
+
+    def _recurring(self, views, z, zleft, pose, cal) -> np.ndarray:
+        """(len(views),) which unmatched partial views ``views`` (indices into ``z``) may start an
+        element: those that recur, clear of every element's reach (``partial_reach`` major radii),
+        within ``partial_initiation_radius`` of the same place in the world in
+        ``partial_initiation_scans`` consecutive scans. Candidates not seen again are dropped."""
+        cfg = self.config
+        if cfg.partial_initiation_scans <= 0:
+            self._candidates = np.zeros((0, 3))
+            return np.zeros(len(views), bool)
+        clear = np.ones(len(views), bool)
+        if len(views) and len(zleft):
+            d = np.hypot(*(z[views, None, :2] - zleft[None, :, :2]).transpose(2, 0, 1))
+            clear = (d > cfg.partial_reach * zleft[None, :, 3:5].max(axis=2)).all(axis=1)
+        if not clear.any():
+            self._candidates = np.zeros((0, 3))
+            return np.zeros(len(views), bool)
+        world = initiate(z[views], np.broadcast_to(np.eye(NZ), (len(views), NZ, NZ)), pose, cal, 0.0, 0.0,
+                         cfg.min_radius)[0][:, X_T]
+        old = self._candidates
+        counts = np.ones(len(views))
+        for i in np.flatnonzero(clear):
+            if len(old):
+                d = np.hypot(*(old[:, :2] - world[i]).T)
+                j = int(d.argmin())
+                if d[j] <= cfg.partial_initiation_radius:
+                    counts[i] = old[j, 2] + 1
+        start = clear & (counts >= cfg.partial_initiation_scans)
+        keep = clear & ~start
+        self._candidates = np.column_stack([world[keep], counts[keep]]) if keep.any() else np.zeros((0, 3))
+        self.stats["partial_initiations"] += int(start.sum())
+        return start
 
     def _clear_of_elements(self, z, zhat) -> np.ndarray:
         """Which detections may start an element: those whose centre lies outside every element
@@ -310,8 +390,9 @@ class SemanticMap:
         across = (d[..., 1] * u[:, 0] - d[..., 0] * u[:, 1]) / (c * zhat[:, 4])
         return (along ** 2 + across ** 2 < 1.0).any(axis=1)
 
-    def _initiate(self, stamp, z, R, pose, cal, result):
-        """New tentative elements from the unassociated detections (eqs. 16-20)."""
+    def _initiate(self, stamp, z, R, pose, cal, result, whole=None):
+        """New tentative elements from the unassociated detections (eqs. 16-20); ``whole`` (K,)
+        whether each is a whole view (else a recurring partial one)."""
         k = len(z)
         if k == 0:
             return
@@ -322,7 +403,8 @@ class SemanticMap:
         new = dict(_x=x, _P=P, _id=ids, _created=np.full(k, stamp), _last_update=np.full(k, stamp),
                    _last_explained=np.full(k, stamp), _hits=np.ones(k, dtype=np.int64),
                    _misses=np.zeros(k, dtype=np.int64), _history=np.ones(k, dtype=np.uint64),
-                   _confirmed=self.confirmer.confirmed(np.ones(k, dtype=np.uint64)))
+                   _confirmed=self.confirmer.confirmed(np.ones(k, dtype=np.uint64)),
+                   _seen_whole=np.ones(k, bool) if whole is None else np.asarray(whole, bool))
         for name in self._BOOK:
             setattr(self, name, np.concatenate([getattr(self, name), new[name]]))
         result.initiated = ids.tolist()

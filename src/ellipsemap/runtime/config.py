@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Mapping
 
 SECTIONS = ("perception", "mapping", "detector", "input")
 
@@ -46,3 +49,44 @@ def apply_overrides(config: dict, overrides: dict, known: dict) -> dict:
             raise ValueError(f"override {key!r}: {section!r} has no setting {name!r}")
         out.setdefault(section, {})[name] = value
     return out
+
+
+@dataclass(frozen=True)
+class InputConfig:
+    """What the runtime accepts (``conf/runtime/input.yaml``; a test checks that the defaults agree)."""
+
+    geometry_mismatch: str = "resample"
+    calibration: Mapping[str, float] = field(default_factory=dict)
+    pose_max_age: float = 0.2
+    max_abs_stamp: float = 1.0e10
+    max_abs_position: float = 1.0e6
+    max_valid_range: float = 1000.0
+    clock_max_forward_jump: float = 60.0
+    clock_max_backward_jump: float = 1.0
+    clock_backward: str = "reset"
+    clock_confirm_scans: int = 5
+    resampler_cache: int = 8
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            if f.type in ("float", "int"):
+                value = getattr(self, f.name)
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise ValueError(f"input.{f.name}={value!r} must be a number")
+                object.__setattr__(self, f.name, float(value) if f.type == "float" else int(value))
+        if self.geometry_mismatch not in ("resample", "refuse"):
+            raise ValueError(f"input.geometry_mismatch={self.geometry_mismatch!r} must be resample or refuse")
+        for name in ("pose_max_age", "max_abs_stamp", "max_abs_position", "max_valid_range"):
+            if not float(getattr(self, name)) > 0:
+                raise ValueError(f"input.{name}={getattr(self, name)!r} must be > 0")
+        if int(self.resampler_cache) < 1:
+            raise ValueError(f"input.resampler_cache={self.resampler_cache!r} must be >= 1 (geometries kept)")
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any] | None = None) -> "InputConfig":
+        values = {k: v for k, v in dict(d or {}).items()}
+        unknown = set(values) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise KeyError(f"unknown input config keys: {sorted(unknown)}")
+        values["calibration"] = dict(values.get("calibration") or {})
+        return cls(**values)

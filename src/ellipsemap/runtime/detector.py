@@ -25,6 +25,36 @@ def card_path_for(onnx_path) -> Path:
     return Path(onnx_path).with_suffix(".json")
 
 
+def verify_card(path: Path, card: dict) -> None:
+    """The card must name the model's bytes (sha256) and its sensor; else a ``ValueError``."""
+    expected = card.get("sha256")
+    if not isinstance(expected, str) or len(expected) != 64:
+        raise ValueError(f"the model card of {path} has no sha256 of the model ({expected!r}): it cannot vouch for "
+                         "the file; export the model again (`dvc repro export`), which writes it")
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    if digest != expected.lower():
+        raise ValueError(f"{path} does not match the sha256 in its card ({expected[:12]}...): "
+                         "the model and its card come from different exports")
+    if not isinstance(card.get("sensor"), dict):
+        raise ValueError(f"the model card of {path} has no `sensor` geometry: export the model again")
+    try:
+        LidarGeometry(**card["sensor"])
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"the model card of {path} has an unusable `sensor` geometry: {err}") from None
+
+
+def check_graph(session, card: dict, path: Path) -> None:
+    """The graph takes ``(N, n_beams)`` scans of the card's sensor and gives ``(N, 5)`` ellipses."""
+    n_beams = LidarGeometry(**card["sensor"]).n_beams
+    shape = list(session.get_inputs()[0].shape)
+    out = list(session.get_outputs()[0].shape)
+    if len(shape) != 2 or (isinstance(shape[1], int) and shape[1] != n_beams):
+        raise GeometryMismatch(f"{path} takes inputs of shape {shape}, but its card says {n_beams} beams "
+                               f"(sensor {card['sensor']}): the card is not this model's")
+    if len(out) != 2 or (isinstance(out[1], int) and out[1] != 5):
+        raise GeometryMismatch(f"{path} gives outputs of shape {out}, not (N, 5) ellipses")
+
+
 class Detector:
     def __init__(self, session, card: dict, path: Path, min_radius: float = 1e-3, max_batch: int = 256):
         self.session, self.card, self.path = session, card, path
@@ -57,11 +87,8 @@ class Detector:
             if not cp.exists():
                 raise FileNotFoundError(f"the model card {cp} is missing beside {path}")
             card = json.loads(cp.read_text())
-        if verify and card.get("sha256"):
-            digest = hashlib.sha256(path.read_bytes()).hexdigest()
-            if digest != card["sha256"]:
-                raise ValueError(f"{path} does not match the sha256 in its card ({card['sha256'][:12]}...): "
-                                 "the model and its card come from different exports")
+        if verify:
+            verify_card(path, card)
         opts = ort.SessionOptions()
         opts.log_severity_level = int(log_severity)
         levels = {"disable": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
@@ -80,6 +107,7 @@ class Detector:
         if missing:
             raise ValueError(f"execution provider(s) {missing} not available here; available: {available}")
         session = ort.InferenceSession(os.fspath(path), sess_options=opts, providers=wanted)
+        check_graph(session, card, path)
         return cls(session, card, path, min_radius, max_batch)
 
     def check_geometry(self, geometry: LidarGeometry) -> None:

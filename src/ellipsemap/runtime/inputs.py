@@ -43,7 +43,14 @@ def _real_array(values, what: str, reason: str) -> np.ndarray:
     """``values`` as a float64 array, refusing non-real kinds and values beyond float64."""
     try:
         raw = np.asarray(values)
+        if not isinstance(values, np.ndarray) and raw.dtype.kind in NUMERIC_KINDS and raw.size:
+            # a sequence: numpy turns True into 1 beside numbers; a bool is no reading
+            items = np.asarray(values, dtype=object).reshape(-1)
+            if any(isinstance(v, (bool, np.bool_)) for v in items):
+                raise InputError(reason, f"{what} hold a bool, not a number")
     except (OverflowError, TypeError, ValueError) as err:
+        if isinstance(err, InputError):
+            raise
         raise InputError(reason, f"{what} cannot be read as numbers ({err})") from None
     if raw.dtype.kind == "O":   # Python ints past float64, mixed objects: convert one by one
         try:

@@ -11,7 +11,8 @@ import bisect
 import dataclasses
 import logging
 import math
-from collections import Counter
+import threading
+from collections import Counter, OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,14 +22,16 @@ from ellipsemap.mapping import MappingConfig, SemanticMap
 from ellipsemap.mapping.frames import Calibration
 from ellipsemap.mapping.lifecycle import OcclusionTest
 from ellipsemap.perception import FrontEnd, FrontEndConfig
-from ellipsemap.runtime.config import apply_overrides, load_runtime_config
+from ellipsemap.runtime.clock import DUPLICATE, GLITCH, RESET, STALE, ClockPolicy
+from ellipsemap.runtime.config import InputConfig, apply_overrides, load_runtime_config
+from ellipsemap.runtime.inputs import InputError, as_pose6, as_ranges, as_stamp, valid_beams
 from ellipsemap.runtime.resample import Resampler
 from ellipsemap.sensor import LidarGeometry
 
 log = logging.getLogger("ellipsemap.runtime")
 
 DETECTOR_KEYS = {"threads", "providers", "optimization", "min_radius", "max_batch", "noise"}
-INPUT_KEYS = {"geometry_mismatch", "calibration", "pose_max_age"}
+INPUT_KEYS = {f.name for f in dataclasses.fields(InputConfig)}
 
 
 @dataclass(frozen=True)
@@ -61,17 +64,23 @@ class MapElement:
 class PoseBuffer:
     """Recent robot poses, interpolated to a scan's stamp (linear, yaw on the circle)."""
 
-    def __init__(self, max_age: float, size: int = 200):
-        self.max_age, self.size = max_age, size
+    def __init__(self, max_age: float, size: int = 200, max_backward_jump: float = math.inf):
+        self.max_age, self.size, self.max_backward_jump = max_age, size, max_backward_jump
         self.stamps: list[float] = []
         self.poses: list[np.ndarray] = []
 
     def add(self, stamp: float, pose: np.ndarray) -> None:
+        if self.stamps and stamp < self.stamps[-1] - self.max_backward_jump:
+            self.clear()   # the pose clock went back (a looped bag): the old time line is not this one
         i = bisect.bisect(self.stamps, stamp)
         self.stamps.insert(i, stamp)
         self.poses.insert(i, pose)
         if len(self.stamps) > self.size:
             del self.stamps[0], self.poses[0]
+
+    def clear(self) -> None:
+        self.stamps.clear()
+        self.poses.clear()
 
     def at(self, stamp: float):
         """The pose at ``stamp``: interpolated between neighbours less than ``2 max_age`` apart,
@@ -89,19 +98,6 @@ class PoseBuffer:
             return p
         j = min((k for k in (i - 1, i) if 0 <= k < n), key=lambda k: abs(self.stamps[k] - stamp))
         return self.poses[j].copy() if abs(self.stamps[j] - stamp) <= self.max_age else None
-
-
-def as_pose6(robot_pose):
-    """``(x, y, z, roll, pitch, yaw)`` from 6 or 3 ``(x, y, yaw)`` finite numbers, else None."""
-    try:
-        p = np.asarray(robot_pose, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        return None
-    if p.size == 3:
-        p = np.array([p[0], p[1], 0.0, 0.0, 0.0, p[2]])
-    if p.size != 6 or not np.all(np.isfinite(p)):
-        return None
-    return p
 
 
 NOISE_KEYS = ("detection_sigma", "detection_sigma_range", "detection_frame")   # one measurement model
@@ -126,24 +122,29 @@ def card_noise(card: dict, polar: bool = False) -> dict:
 
 
 class SituationAwareness:
+    """The runtime. Thread-safe: ``process``, ``add_pose``, ``detect``, ``map`` and ``stats`` take
+    one lock, so callbacks of a multi-threaded executor may call them concurrently (they run one
+    at a time)."""
+
     def __init__(self, detector, geometry: LidarGeometry, config: dict):
         self.detector, self.geometry = detector, geometry
         self.config = config
-        inp = config.get("input", {})
-        cal = inp.get("calibration") or {}
+        self.input = inp = InputConfig.from_dict(config.get("input"))
+        cal = inp.calibration
         self.calib_rotation = rot3(*(math.radians(float(cal.get(k, 0.0))) for k in ("roll_deg", "pitch_deg", "yaw_deg")))
         self.calib_translation = np.array([float(cal.get(k, 0.0)) for k in ("x", "y", "z")])
         self.front_end = FrontEnd(geometry, FrontEndConfig.from_dict(config.get("perception")),
                                   self.calib_rotation, self.calib_translation)
         self.map_config = MappingConfig.from_dict(config.get("mapping"))
         self.semantic_map = SemanticMap(self.map_config)
-        self.mismatch = inp.get("geometry_mismatch", "resample")
-        if self.mismatch not in ("resample", "refuse"):
-            raise ValueError(f"input.geometry_mismatch={self.mismatch!r} must be resample or refuse")
-        self.poses = PoseBuffer(float(inp.get("pose_max_age", 0.2)))
-        self._resamplers: dict = {}
+        self.mismatch = inp.geometry_mismatch
+        self.clock = ClockPolicy(inp.clock_max_forward_jump, inp.clock_max_backward_jump, inp.clock_backward,
+                                 inp.clock_confirm_scans)
+        self.poses = PoseBuffer(inp.pose_max_age, max_backward_jump=inp.clock_max_backward_jump)
+        self._resamplers: OrderedDict = OrderedDict()     # LidarGeometry -> Resampler, least recent first
         self._stats: Counter = Counter()
         self._logged: Counter = Counter()
+        self._lock = threading.RLock()
         self.last_stamp: float | None = None
 
     # --- construction --------------------------------------------------------------------------
@@ -208,77 +209,111 @@ class SituationAwareness:
 
     def add_pose(self, stamp, robot_pose) -> bool:
         """Buffer a pose for scans that come without one (asynchronous localisation)."""
-        pose = as_pose6(robot_pose)
-        try:
-            stamp = float(stamp)
-        except (TypeError, ValueError):
-            stamp = math.nan
-        if pose is None or not math.isfinite(stamp):
-            self._stats["poses_rejected"] += 1
-            return False
-        self.poses.add(stamp, pose)
-        return True
+        with self._lock:
+            try:
+                stamp = as_stamp(stamp, self.input.max_abs_stamp)
+                pose = as_pose6(robot_pose, self.input.max_abs_position)
+            except InputError:
+                self._stats["poses_rejected"] += 1
+                return False
+            self.poses.add(stamp, pose)
+            return True
 
-    def _scan(self, ranges, geometry):
-        try:
-            r = np.asarray(ranges, dtype=np.float64)
-        except (TypeError, ValueError) as err:
-            return None, f"the ranges are not numbers ({err})"
-        if r.ndim != 1:
-            return None, f"a scan must be 1-D, got shape {r.shape}"
+    def _resampler(self, geometry: LidarGeometry) -> Resampler:
+        """The resampling from ``geometry`` onto the model's beams, kept for the last
+        ``input.resampler_cache`` geometries; one within ``same_as``'s tolerance of a kept one
+        (a driver's angle_min jittering in its last bits) shares it."""
+        for known in self._resamplers:
+            if known.same_as(geometry):
+                self._resamplers.move_to_end(known)
+                return self._resamplers[known]
+        resampler = self._resamplers[geometry] = Resampler(geometry, self.geometry)
+        while len(self._resamplers) > self.input.resampler_cache:
+            self._resamplers.popitem(last=False)
+        return resampler
+
+    def _scan(self, ranges, geometry) -> np.ndarray:
+        """The scan on the model's beams, or :class:`InputError` (``bad_scan``, ``no_valid_beams``)."""
+        r = as_ranges(ranges)
         if geometry is not None and not geometry.same_as(self.geometry):
             if self.mismatch == "refuse":
-                return None, (f"the scan comes from {geometry.describe()}, the model expects "
-                              f"{self.geometry.describe()} (input.geometry_mismatch=refuse)")
-            key = tuple(geometry.as_dict().values())
-            if key not in self._resamplers:
-                self._resamplers[key] = Resampler(geometry, self.geometry)
+                raise InputError("bad_scan", f"the scan comes from {geometry.describe()}, the model expects "
+                                             f"{self.geometry.describe()} (input.geometry_mismatch=refuse)")
             if r.size != geometry.n_beams:
-                return None, f"{r.size} ranges for {geometry.describe()}"
-            r = self._resamplers[key](r)
+                raise InputError("bad_scan", f"{r.size} ranges for {geometry.describe()}")
+            valid = valid_beams(r, self.input.max_valid_range)
+            r = self._resampler(geometry)(r)
         elif r.size != self.geometry.n_beams:
-            return None, f"{r.size} ranges, the model expects {self.geometry.describe()}"
+            raise InputError("bad_scan", f"{r.size} ranges, the model expects {self.geometry.describe()}")
+        else:
+            valid = valid_beams(r, self.input.max_valid_range)
+        if not valid.any():
+            # misses (NaN, +inf) say "nothing there"; zeros, negatives, absurd values say nothing
+            raise InputError("no_valid_beams", "no beam holds a return or a miss (all zero, negative, -inf or "
+                                               f"above input.max_valid_range={self.input.max_valid_range:g} m): "
+                                               "the sensor is failing; the map is left as it was")
         with np.errstate(invalid="ignore"):
             self._stats["beams_nan"] += int(np.isnan(r).sum())
             self._stats["beams_inf"] += int(np.isinf(r).sum())
             self._stats["beams_nonpositive"] += int((r <= 0).sum())
-        return r, ""
+        return r
 
     def process(self, stamp, ranges, robot_pose=None, geometry: LidarGeometry | None = None) -> bool:
-        """Ingest one scan; True when it updated the map. Never raises on bad input."""
-        try:
+        """Ingest one scan; True when it updated the map. Never raises on bad input: a scan that
+        cannot be used is counted in ``stats()`` as ``skipped_<reason>`` and leaves the map as it
+        was (``bad_stamp``, ``stale_stamp``, ``duplicate_stamp``, ``clock_glitch``, ``bad_pose``,
+        ``bad_scan``, ``no_valid_beams``, ``internal_error``). A scan of misses alone is a view
+        of nothing and is processed; a scan with no valid beam is a sensor fault and is skipped.
+        """
+        with self._lock:
             try:
-                stamp = float(stamp)
-            except (TypeError, ValueError):
-                return self._skip("bad_stamp", repr(stamp))
-            if not math.isfinite(stamp):
-                return self._skip("bad_stamp", repr(stamp))
-            if self.last_stamp is not None and stamp < self.last_stamp:
-                return self._skip("stale_stamp", f"{stamp} < last {self.last_stamp}")
-            if self.last_stamp is not None and stamp == self.last_stamp:
-                return self._skip("duplicate_stamp", str(stamp))
-            pose = as_pose6(robot_pose) if robot_pose is not None else self.poses.at(stamp)
-            if pose is None:
-                return self._skip("bad_pose", f"{robot_pose!r}")
-            r, why = self._scan(ranges, geometry)
-            if r is None:
-                return self._skip("bad_scan", why)
-            front = self.front_end(r, pose)
-            for k, v in front.segmentation.refused.items():
-                self._stats[f"segments_refused_{k}"] += v
-            detections, ok = self._detect(front.segments)
-            partial = np.array([seg.occluded for seg in front.segmentation.segments], bool)[ok]
-            occlusion = OcclusionTest.from_geometry(front.level, self.geometry, self.map_config.occlusion_margin,
-                                                    self.map_config.occlusion_fraction)
-            self.semantic_map.step(stamp, detections, robot_pose=pose,
-                                   calib=Calibration.from_pose(*front.sensor_in_h),
-                                   occluded_fn=occlusion.occluded, partial=partial)
-            self.last_stamp = stamp
-            self._stats["scans_processed"] += 1
-            return True
-        except Exception as err:   # the runtime must not stop: count, log, go on
-            log.exception("scan at %r not processed", stamp)
-            return self._skip("internal_error", f"{type(err).__name__}: {err}")
+                return self._process(stamp, ranges, robot_pose, geometry)
+            except InputError as err:
+                return self._skip(err.reason, str(err))
+            except Exception as err:   # the runtime must not stop: count, log, go on
+                log.exception("scan at %r not processed", stamp)
+                return self._skip("internal_error", f"{type(err).__name__}: {err}")
+
+    def _process(self, stamp, ranges, robot_pose, geometry) -> bool:
+        stamp = as_stamp(stamp, self.input.max_abs_stamp)
+        verdict = self.clock.judge(stamp, self.last_stamp)
+        if verdict == DUPLICATE:
+            return self._skip("duplicate_stamp", str(stamp))
+        if verdict == STALE:
+            return self._skip("stale_stamp", f"{stamp} < last {self.last_stamp}")
+        if verdict == GLITCH:
+            return self._skip("clock_glitch", f"{stamp} is more than input.clock_max_forward_jump="
+                                              f"{self.input.clock_max_forward_jump:g} s after the last scan "
+                                              f"({self.last_stamp})")
+        pose = (as_pose6(robot_pose, self.input.max_abs_position) if robot_pose is not None
+                else self.poses.at(stamp))
+        if pose is None:
+            return self._skip("bad_pose", f"no pose given and none buffered within {self.input.pose_max_age:g} s "
+                                          f"of {stamp}")
+        r = self._scan(ranges, geometry)
+        if verdict == RESET:
+            self._reset_clock(stamp)
+        front = self.front_end(r, pose)
+        for k, v in front.segmentation.refused.items():
+            self._stats[f"segments_refused_{k}"] += v
+        detections, ok = self._detect(front.segments)
+        occlusion = OcclusionTest.from_geometry(front.level, self.geometry, self.map_config.occlusion_margin,
+                                                self.map_config.occlusion_fraction)
+        partial = np.array([seg.occluded for seg in front.segmentation.segments], bool)[ok]
+        self.semantic_map.step(stamp, detections, robot_pose=pose,
+                               calib=Calibration.from_pose(*front.sensor_in_h),
+                               occluded_fn=occlusion.occluded, partial=partial,
+                               hidden_fn=occlusion.hidden_fraction)
+        self.last_stamp = stamp
+        self._stats["scans_processed"] += 1
+        return True
+
+    def _reset_clock(self, stamp: float) -> None:
+        """Time jumped (back, or forward and confirmed): the map restarts at ``stamp``; ids go on."""
+        log.warning("the scan clock jumped from %s to %s s: the map restarts (input.clock_*)", self.last_stamp, stamp)
+        self._stats["clock_resets"] += 1
+        self.semantic_map.reset()
+        self.last_stamp = None
 
     def _detect(self, segments: np.ndarray) -> np.ndarray:
         if len(segments) == 0:
@@ -290,22 +325,25 @@ class SituationAwareness:
         return z[ok], ok
 
     def detect(self, ranges, geometry: LidarGeometry | None = None, robot_pose=(0, 0, 0)) -> np.ndarray:
-        """``(K, 5)`` ellipses seen in one scan (sensor frame, after the front end); the map is untouched."""
-        r, why = self._scan(ranges, geometry)
-        if r is None:
-            raise ValueError(why)
-        pose = as_pose6(robot_pose)
-        if pose is None:
-            raise ValueError(f"robot_pose {robot_pose!r} must be 3 or 6 finite numbers")
-        return self._detect(self.front_end(r, pose).segments)[0]
+        """``(K, 5)`` ellipses seen in one scan (sensor frame, after the front end); the map is untouched.
+        Bad input raises ``ValueError`` (:class:`InputError`) naming the problem."""
+        with self._lock:
+            r = self._scan(ranges, geometry)
+            pose = as_pose6(robot_pose, self.input.max_abs_position)
+            return self._detect(self.front_end(r, pose).segments)[0]
 
     # --- output --------------------------------------------------------------------------------
     def map(self, stamp=None, confirmed_only: bool = False) -> list[MapElement]:
-        """The map predicted to ``stamp`` (s; None: the last scan's time)."""
+        """The map predicted to ``stamp`` (s; None: the last scan's time). A stamp that is not a
+        finite number within ``input.max_abs_stamp`` raises ``ValueError``."""
+        with self._lock:
+            return self._map(None if stamp is None else as_stamp(stamp, self.input.max_abs_stamp), confirmed_only)
+
+    def _map(self, stamp, confirmed_only):
         if stamp is None:
             elements = self.semantic_map.elements
         else:
-            elements = self.semantic_map.predicted(float(stamp))
+            elements = self.semantic_map.predicted(stamp)
         out = [MapElement(id=e.id, t=e.t.copy(), v=e.v.copy(), psi=e.psi, w=e.w, r=e.r.copy(),
                           confirmed=e.confirmed, cov_t=e.cov_t.copy(), cov_v=e.cov_v.copy(),
                           var_psi=e.var_psi, var_w=e.var_w, cov_r=e.cov_r.copy(), last_update=e.last_update)
@@ -314,6 +352,10 @@ class SituationAwareness:
 
     def stats(self) -> dict:
         """Counts of what was processed, skipped and why, refused, matched, created, deleted."""
+        with self._lock:
+            return self._counts()
+
+    def _counts(self) -> dict:
         out = dict(self._stats)
         out.update({f"map_{k}": v for k, v in self.semantic_map.stats.items()})
         out["elements"] = len(self.semantic_map)

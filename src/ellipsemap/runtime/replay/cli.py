@@ -80,7 +80,8 @@ def _build_sa(args, rec, console):
 
 
 def replay_main(argv=None) -> int:
-    """Run ``ellipsemap replay``; 0 on success, 2 for a recording or an option that cannot be used."""
+    """Run ``ellipsemap replay``; 0 on success, 2 for a recording or an option that cannot be used, or
+    a recording none of whose scans could be used (the summary says why)."""
     from rich.console import Console
 
     from ellipsemap.runtime.replay.loop import open_recording, print_summary, replay
@@ -135,6 +136,11 @@ def replay_main(argv=None) -> int:
         print(json.dumps(summary.as_dict(), indent=2, default=str))
     else:
         print_summary(summary, console)
+    if summary.scans_processed == 0:
+        skipped = ", ".join(f"{k} {v}" for k, v in sorted(summary.scans_skipped.items())) or "the recording has no scan"
+        first = "; ".join(f"first {k}: {v}" for k, v in summary.skip_examples.items())
+        return fail(f"{args.file}: no scan of the {summary.scans_read} read could be used ({skipped})"
+                    + (f"; {first}" if first else "") + ": nothing was mapped (run with -v for each reason)")
     return 0
 
 
