@@ -69,7 +69,9 @@ def test_the_train_stage_runs_under_ddp_and_writes_one_of_each(smoke_dataset, tm
     out = json.loads((metrics / "train_vgg.json").read_text())
     assert out["world_size"] == 2 and out["samples_seen"] == out["steps"] * 32 * 2
     assert sorted(p.name for p in (models / "vgg").glob("*.ckpt")) == ["best.ckpt", "last.ckpt"]
-    assert len(list((models / "vgg" / "tb").glob("events.out.tfevents.*"))) == 1
+    events = list((models / "vgg" / "tb").glob("events.out.tfevents.*"))
+    assert events and len({p.name.split(".")[4] for p in events}) == 1    # written by one process (rank 0)
+    assert [p.name for p in (models / "vgg").rglob("hparams.yaml")] == ["hparams.yaml"]
     assert list(metrics.glob("*.json")) == [metrics / "train_vgg.json"]
 
 
