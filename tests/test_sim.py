@@ -386,6 +386,9 @@ def test_multi_object_scenes(name):
                       for o in w.objects], axis=1)
     assert alone.min() >= 5                                   # each object alone is always seen
     occluded = (full < alone).any(axis=0)
+    if name == "half_hidden":                                  # occluders in front, the rest behind them
+        assert occluded.sum() == 4
+        return
     assert occluded.sum() >= len(w.objects) - 1                # all but the nearest walker get hidden
     if name != "room":
         assert ((full == 0) & (alone > 0)).any(axis=0).sum() >= 3   # some wholly, for a while

@@ -54,8 +54,9 @@ partial_reach: 4.0        # a partial view may match an element only when its ce
                           # cut-off view of another object; a sliver's centre scatters widely. sitl,
                           # VGG, MOTA multi / multi_moving: 3: 0.919 / 0.906, 4: 0.919 / 0.909,
                           # 6: 0.921 / 0.910, no test: 0.903 / 0.899
-partial_hidden_fraction: 0.1   # a partial view updates its element whole (with the inflated R) when the scan
-                          # hides less than this share of the beams the element's ellipse would cover
+partial_hidden_fraction: 0.0   # a partial view updates its element whole (with the inflated R) when the scan
+                          # hides less than this share of the beams the element's ellipse would cover (0 =
+                          # only an element never seen whole: a partial view is all that is known of it)
 partial_initiation_scans: 5   # a partial view clear of every element's reach that recurs in this many
                           # consecutive scans starts an element (an object that stays half-hidden is mapped;
                           # 0 = a partial view never starts one)

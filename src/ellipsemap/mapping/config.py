@@ -47,7 +47,7 @@ class MappingConfig:
     partial_inflation: tuple[float, ...] = field(default=(4.0, 4.0, 100.0, 100.0, 100.0))
     partial_position_sigma: float = 1.0
     partial_reach: float = 4.0
-    partial_hidden_fraction: float = 0.1
+    partial_hidden_fraction: float = 0.0
     partial_initiation_scans: int = 5
     partial_initiation_radius: float = 0.3
     manoeuvre_sigma_v: float = 1.0
@@ -80,7 +80,8 @@ class MappingConfig:
             raise ValueError("partial_initiation_scans must be >= 0 (0 = a partial view never starts an element) "
                              "and partial_initiation_radius > 0 (m)")
         if not 0.0 <= self.partial_hidden_fraction <= 1.0:
-            raise ValueError("partial_hidden_fraction must lie in [0, 1] (0 = every cut-off view is partial)")
+            raise ValueError("partial_hidden_fraction must lie in [0, 1] (0 = a partial view updates whole only an "
+                             "element never seen whole)")
         if self.partial_reach <= 0:
             raise ValueError("partial_reach must be > 0 (times the element's major radius; .inf = no test)")
         if self.manoeuvre_sigma_v < 0 or self.manoeuvre_horizon < 0:
