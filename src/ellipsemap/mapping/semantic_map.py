@@ -268,7 +268,7 @@ class SemanticMap:
         if part.any():
             k = np.flatnonzero(part)
             whole = ~self._seen_whole[assoc.elements[k]]     # nothing better is known of its shape
-            if hidden_fn is not None:
+            if hidden_fn is not None and self.config.partial_hidden_fraction > 0:   # 0: no ray casting
                 hidden = np.asarray(hidden_fn(zhat[assoc.elements[k]]), float)
                 whole |= hidden < self.config.partial_hidden_fraction
             part[k[whole]] = False

@@ -137,7 +137,6 @@ class SituationAwareness:
                                   self.calib_rotation, self.calib_translation)
         self.map_config = MappingConfig.from_dict(config.get("mapping"))
         self.semantic_map = SemanticMap(self.map_config)
-        self.mismatch = inp.geometry_mismatch
         self.clock = ClockPolicy(inp.clock_max_forward_jump, inp.clock_max_backward_jump, inp.clock_backward,
                                  inp.clock_confirm_scans)
         self.poses = PoseBuffer(inp.pose_max_age, max_backward_jump=inp.clock_max_backward_jump)
@@ -235,18 +234,17 @@ class SituationAwareness:
     def _scan(self, ranges, geometry) -> np.ndarray:
         """The scan on the model's beams, or :class:`InputError` (``bad_scan``, ``no_valid_beams``)."""
         r = as_ranges(ranges)
-        if geometry is not None and not geometry.same_as(self.geometry):
-            if self.mismatch == "refuse":
-                raise InputError("bad_scan", f"the scan comes from {geometry.describe()}, the model expects "
-                                             f"{self.geometry.describe()} (input.geometry_mismatch=refuse)")
-            if r.size != geometry.n_beams:
-                raise InputError("bad_scan", f"{r.size} ranges for {geometry.describe()}")
-            valid = valid_beams(r, self.input.max_valid_range)
+        foreign = geometry is not None and not geometry.same_as(self.geometry)
+        if foreign and self.input.geometry_mismatch == "refuse":
+            raise InputError("bad_scan", f"the scan comes from {geometry.describe()}, the model expects "
+                                         f"{self.geometry.describe()} (input.geometry_mismatch=refuse)")
+        source = geometry if foreign else self.geometry
+        if r.size != source.n_beams:
+            raise InputError("bad_scan", f"{r.size} ranges for {source.describe()}"
+                                         + ("" if foreign else ", the model's sensor"))
+        valid = valid_beams(r, self.input.max_valid_range)     # judged on the scan as it came
+        if foreign:
             r = self._resampler(geometry)(r)
-        elif r.size != self.geometry.n_beams:
-            raise InputError("bad_scan", f"{r.size} ranges, the model expects {self.geometry.describe()}")
-        else:
-            valid = valid_beams(r, self.input.max_valid_range)
         if not valid.any():
             # misses (NaN, +inf) say "nothing there"; zeros, negatives, absurd values say nothing
             raise InputError("no_valid_beams", "no beam holds a return or a miss (all zero, negative, -inf or "
