@@ -39,8 +39,11 @@ model:
   init: kaiming
   psi_frame: world
   frame: scaled
+  norm: none
 train:
-  batch_size: 128
+  batch_size:
+    alexnet: 128
+    vgg: 64
   lr: 0.001
   weight_decay: 0.0
   schedule:
@@ -95,6 +98,7 @@ train:
   strategy: auto
   num_nodes: 1
   threads: null
+  compile: false
   monitor: val/loss
   checkpoint_every_steps: null
   resume: true

@@ -102,7 +102,7 @@ def breakdown(name, spec, scans, target):
     m = json.loads((out / "metrics" / f"train_{net_name}.json").read_text())
     return {"net": net_name, "overrides": row_overrides(spec, name), "test_loss": m["test"]["loss"],
             "test_loss_symmetric": m["test"]["loss_symmetric"],
-            "steps": m["steps"], "samples": m["steps"] * batch_size(spec, name), "train_seconds": m["train_seconds"],
+            "steps": m["steps"], "samples": m.get("samples_seen", m["steps"] * batch_size(spec, name)), "train_seconds": m["train_seconds"],
             "breakdown": {"loss": float(s["loss"].mean()), "loss_symmetric": float(s["loss_symmetric"].mean()),
                           "centre_median_m": float(np.median(np.hypot(err[:, 0], err[:, 1]))),
                           "rx_median_m": float(np.median(err[:, 3])),

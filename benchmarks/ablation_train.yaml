@@ -41,3 +41,18 @@ rows:
   # session 5: the log-shape head (no psi jump at +-90 deg, learn/models.py) with the symmetric loss it needs
   scaled_shape: [model.frame=scaled, train.normalization=scaled, model.head=log_shape, train.loss=symmetric]
   alexnet_scaled_shape: {net: alexnet, overrides: [model.frame=scaled, train.normalization=scaled, model.head=log_shape, train.loss=symmetric]}
+  # fp32 (a CPU without native bf16), on top of the default recipe (scaled frame, log-shape head,
+  # symmetric loss): what buys accuracy per minute where bf16 is not native
+  fp32_recipe: [model.frame=scaled, train.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true]
+  fp32_batch64: [model.frame=scaled, train.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64]
+  fp32_batch64_lr2e-3: [model.frame=scaled, train.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, train.lr=2e-3]
+  fp32_warmup0.1: [model.frame=scaled, train.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.schedule.warmup=0.1]
+  alexnet_fp32_recipe: {net: alexnet, overrides: [model.frame=scaled, train.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true]}
+  alexnet_fp32_batch64: {net: alexnet, overrides: [model.frame=scaled, train.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64]}
+  fp32_batch32: [model.frame=scaled, train.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=32]
+  fp32_batch64_bn: [model.frame=scaled, train.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, model.norm=batch]
+  fp32_batch64_bn_lr3e-3: [model.frame=scaled, train.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, model.norm=batch, train.lr=3e-3]
+  alexnet_fp32_batch64_bn: {net: alexnet, overrides: [model.frame=scaled, train.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, model.norm=batch]}
+  fp32_batch64_warmup0.1: [model.frame=scaled, train.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, train.schedule.warmup=0.1]
+  fp32_batch64_bn_warmup0.1: [model.frame=scaled, train.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, model.norm=batch, train.schedule.warmup=0.1]
+  alexnet_fp32_batch64_warmup0.1: {net: alexnet, overrides: [model.frame=scaled, train.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, train.schedule.warmup=0.1]}

@@ -6,7 +6,8 @@ torch loop on the same batches, same net, batch size, precision and objective, i
 
 The Lightning side is the training run minus validation and checkpoints: the real config
 (profile, batch size, precision, lr schedule over the time budget, logging to TensorBoard, the
-progress bar), batches gathered from the sparse dataset as training does. The bare loop runs on
+progress bar, torch.compile where the profile sets train.compile), batches gathered from the
+sparse dataset as training does. The bare loop (compiled too where train.compile is set) runs on
 the same batches gathered beforehand (so the data path counts against Lightning). Rounds
 alternate bare / Lightning; each gives samples/s of its median step and of its mean step, and
 the best round of each is kept (the machine is shared: the median and the best resist other
@@ -33,6 +34,7 @@ from ellipsemap.config import conf_dir
 from ellipsemap.learn.fit import build_datamodule, build_trainer, quiet_lightning, validate_train
 from ellipsemap.learn.loss import objective
 from ellipsemap.learn.module import EllipseModule
+from ellipsemap.learn.precision import choose_precision
 
 
 class StepTimer(L.Callback):
@@ -64,6 +66,8 @@ def _sync():
 def lightning_run(cfg, t, dm, warmup, steps, tmp):
     L.seed_everything(int(cfg.seed), verbose=False)
     module = EllipseModule(model=dict(cfg.model), train=t, normalization=dm.normalization)
+    if t["compile"]:
+        module.compile_training()
     timer = StepTimer(warmup)
     trainer = build_trainer(t, Path(tmp), callbacks=[timer], max_steps=warmup + steps,
                             max_epochs=-1, limit_val_batches=0, num_sanity_val_steps=0,
@@ -81,12 +85,13 @@ def bare_run(cfg, t, dm, batches, warmup, steps):
     ctx = torch.autocast(device, dtype=amp) if amp else contextlib.nullcontext()
     batches = [(x.to(device), y.to(device)) for x, y in batches]
     net.train()
+    forward = torch.compile(net, dynamic=False) if t["compile"] else net
     durations, last = [], None
     for i in range(warmup + steps):
         x, y = batches[i % len(batches)]
         opt.zero_grad(set_to_none=True)
         with ctx:
-            pred = net(x)
+            pred = forward(x)
         loss, _ = objective(pred, y, t["loss"], t["aux"]["radii"], t["aux"]["orientation"])
         loss.backward()
         opt.step()
@@ -128,6 +133,7 @@ def main(argv=None):
                 cfg = compose("config", overrides=[f"profile={args.profile}", f"model={name}",
                                                    f"paths.data={data}", *args.overrides])
             t = validate_train(cfg)
+            t["precision"] = choose_precision(t["precision"], t["accelerator"]).precision
             t["n_val"] = t["n_test"] = t["n_eval_train"] = 1024  # not measured; loads less
             dm = build_datamodule(cfg, t)
             dm.setup("fit")
@@ -141,12 +147,12 @@ def main(argv=None):
             print(f"{name}: samples/s (median step, mean step) bare "
                   f"{[f'{m:.0f}, {a:.0f}' for m, a in bare]}, lightning "
                   f"{[f'{m:.0f}, {a:.0f}' for m, a in light]}", flush=True)
-        print(f"\n{'net':8s} {'precision':11s} {'batch':>5s} {'':6s} {'bare/s':>8s} "
+        print(f"\n{'net':8s} {'precision':11s} {'compile':7s} {'batch':>5s} {'':6s} {'bare/s':>8s} "
               f"{'lightning/s':>11s} {'ratio':>6s}")
         for name, t, bare, light in results:
             for i, kind in enumerate(("median", "mean")):
                 b, lt = max(r[i] for r in bare), max(r[i] for r in light)
-                print(f"{name:8s} {t['precision']:11s} {t['batch_size']:5d} {kind:6s} {b:8.1f} "
+                print(f"{name:8s} {t['precision']:11s} {str(t['compile']):7s} {t['batch_size']:5d} {kind:6s} {b:8.1f} "
                       f"{lt:11.1f} {lt / b:6.1%}{'' if lt / b >= 0.9 else '  (< 90 %)'}")
 
 

@@ -31,3 +31,7 @@ psi_frame: world
 # input, so the net need not infer the range to turn beams into metres (measured with eq. (1),
 # 7 min: VGG 0.0925 against 0.1083 m in the segment frame; AlexNet 0.1355 against 0.1231 m: slower to start).
 frame: scaled
+# none: the paper's layers | batch: batch normalisation after every conv while training, folded
+# into the convs when the net is loaded for export or evaluation (learn/models.py fold_batchnorm):
+# the shipped net is the paper's either way
+norm: none

@@ -7,7 +7,7 @@
 # lr=1e-4 normalization=global (with model.head=paper model.init=glorot model.frame=sensor).
 
 # --- optimisation ---
-batch_size: 128
+batch_size: 128          # per rank; a number or per net {alexnet: n, vgg: n}
 lr: 1.0e-3               # Adam; the peak lr of a schedule
 weight_decay: 0.0
 schedule:
@@ -58,6 +58,8 @@ devices: auto            # a count, a list, or auto
 strategy: auto           # auto | ddp | ...
 num_nodes: 1             # machines (DDP across nodes: torchrun or SLURM starts the command on each)
 threads: null            # torch intra-op threads (null = torch's default, one per core)
+compile: false           # torch.compile the net for training steps (a bool or per net); eager where the
+                         # compiler cannot run (learn/module.py); benchmarks/bench_fp32.py measures it
 
 # --- checkpoints, logs ---
 monitor: val/loss        # best.ckpt minimises this (eq. 1 on val)

@@ -132,7 +132,7 @@ def main(cfg):
     from ellipsemap.data import SparseSplit, read_card
     from ellipsemap.data.store import atomic_write_json
     from ellipsemap.learn.export import export_onnx, parity
-    from ellipsemap.learn.module import EllipseModule
+    from ellipsemap.learn.module import load_trained
 
     e = cfg.export
     card_data = read_card(cfg.paths.data)
@@ -149,8 +149,8 @@ def main(cfg):
         if not ckpt.exists():
             raise ConfigError(f"export.nets lists {net!r}, but {ckpt.parent} has no checkpoint: "
                               f"run `dvc repro train@{net}` first")
-        module = EllipseModule.load_from_checkpoint(ckpt, map_location="cpu")
-        normalizer, ellipse_net = module.net[0], module.ellipse_net.eval()
+        module = load_trained(ckpt)
+        normalizer, ellipse_net = module.net[0], module.ellipse_net
         lo, hi = normalizer.lo.numpy(), normalizer.hi.numpy()
         lo = float(lo) if lo.ndim == 0 else lo
         hi = float(hi) if hi.ndim == 0 else hi

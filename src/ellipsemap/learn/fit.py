@@ -38,7 +38,7 @@ PRECISIONS = ("auto", "32-true", "32", "bf16-mixed", "16-mixed", "bf16-true", "6
 # Keys of cfg.train that change how a run is executed or reported, not what it learns.
 RUNTIME_KEYS = ("num_workers", "progress_bar", "log_every_steps", "resume", "eval_batch_size",
                 "n_eval_train", "n_test", "checkpoint_every_steps", "threads", "tuned_samples",
-                "budget_warning", "reference_loss")
+                "budget_warning", "reference_loss", "compile")
 
 
 # --- config -------------------------------------------------------------------------------------
@@ -64,7 +64,7 @@ def _positive_or_null(t, key, *, integer=True):
 def validate_train(cfg) -> dict:
     """The resolved ``cfg.train`` of this net as a plain dict, or a :class:`ConfigError`."""
     from ellipsemap.learn.loss import OBJECTIVES
-    from ellipsemap.learn.models import FRAMES, HEADS, INITS, MODEL_NAMES, PSI_FRAMES
+    from ellipsemap.learn.models import FRAMES, HEADS, INITS, MODEL_NAMES, NORMS, PSI_FRAMES
     from ellipsemap.learn.normalization import KINDS, MISSES
     from ellipsemap.learn.schedule import SCHEDULES
 
@@ -77,6 +77,8 @@ def validate_train(cfg) -> dict:
         raise ConfigError(f"model.head={m.get('head')!r} must be one of: {', '.join(HEADS)}")
     if m.get("init") not in INITS:
         raise ConfigError(f"model.init={m.get('init')!r} must be one of: {', '.join(INITS)}")
+    if m.get("norm", "none") not in NORMS:
+        raise ConfigError(f"model.norm={m.get('norm')!r} must be one of: {', '.join(NORMS)}")
     if m.get("psi_frame", "world") not in PSI_FRAMES:
         raise ConfigError(f"model.psi_frame={m.get('psi_frame')!r} must be one of: {', '.join(PSI_FRAMES)}")
     if m.get("frame", "sensor") not in FRAMES:
@@ -98,11 +100,16 @@ def validate_train(cfg) -> dict:
     net = m["name"]
     t = OmegaConf.to_container(cfg.train, resolve=True)
     t["max_time"] = per_net(t.get("max_time"), net, "train.max_time")
+    t["batch_size"] = per_net(t.get("batch_size"), net, "train.batch_size")
     for key in ("batch_size", "eval_batch_size"):
         v = t.get(key)
         if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
             raise ConfigError(f"train.{key}={v!r} must be a positive integer")
     t["tuned_samples"] = per_net(t.get("tuned_samples"), net, "train.tuned_samples")
+    t["compile"] = per_net(t.get("compile", False), net, "train.compile")
+    if not isinstance(t["compile"], bool):
+        raise ConfigError(f"train.compile={t['compile']!r} must be true or false (or one per net: "
+                          "{alexnet: false, vgg: true})")
     t["max_samples"] = per_net(t.get("max_samples"), net, "train.max_samples")
     ref = t.get("reference_loss")
     t["reference_loss"] = ref if ref is None or "samples" in ref else per_net(ref, net, "train.reference_loss")
@@ -316,6 +323,8 @@ def fit(cfg) -> dict:
     if zero:
         normalization.save(norm, out_dir)
     module = EllipseModule(model=model, train=t, normalization=norm, fingerprint=fp)
+    if t["compile"]:
+        module.compile_training()
     if ckpt_path:
         log.info("resuming %s from %s (step %d)", net, ckpt_path, resumed_from)
     elif zero:
@@ -354,6 +363,7 @@ def fit(cfg) -> dict:
         "samples_per_s": _rate(watch, trainer.global_step * t["batch_size"] * int(trainer.world_size),
                                curves.seconds()),
         "precision": choice.precision, "precision_reason": choice.reason,
+        "compiled": module.compiled,
         "world_size": int(trainer.world_size), "budget_warning": watch.warned,
         "resumed_from_step": resumed_from, "fingerprint": fp,
     })

@@ -71,6 +71,7 @@ PSI_FRAMES = ("world", "bearing")
 FRAMES = ("sensor", "segment", "centred", "scaled")
 MISS = 0.0  # the paper's: a miss (NaN) enters the net as a range of 0
 INITS = ("default", "kaiming", "glorot")
+NORMS = ("none", "batch")
 
 # Paper recipes: (out_channels, kernel, stride, padding) per conv; "pool" = MaxPool1d(2).
 ALEXNET_FEATURES = [(50, 7, 1, 0), (50, 7, 1, 0), "pool",
@@ -263,16 +264,53 @@ class EllipseNet(nn.Module):
         return self.head(z, anchor, SCALED_UNIT * anchor[0] if self.frame == "scaled" else None)
 
 
-def _conv_stack(recipe, in_channels: int = 1) -> nn.Sequential:
+def _conv_stack(recipe, in_channels: int = 1, norm: str = "none") -> nn.Sequential:
     layers, c = [], in_channels
     for item in recipe:
         if item == "pool":
             layers.append(nn.MaxPool1d(2))
         else:
             out, k, stride, pad = item
-            layers += [nn.Conv1d(c, out, k, stride=stride, padding=pad), nn.ReLU()]
+            layers.append(nn.Conv1d(c, out, k, stride=stride, padding=pad))
+            if norm == "batch":
+                layers.append(nn.BatchNorm1d(out))
+            layers.append(nn.ReLU())
             c = out
     return nn.Sequential(*layers)
+
+
+def fold_batchnorm(model: nn.Module) -> nn.Module:
+    """Every ``Conv1d`` followed by a ``BatchNorm1d`` becomes one ``Conv1d`` (in place; returns
+    ``model``): ``w' = w g / s``, ``b' = (b - mu) g / s + beta`` with ``s = sqrt(var + eps)``, the
+    normalisation in eval mode. A net built with ``norm="batch"`` is then the paper's net, layer
+    for layer and parameter for parameter, and computes what it computed in eval mode."""
+    for parent in list(model.modules()):
+        if not isinstance(parent, nn.Sequential):
+            continue
+        kept, items = [], list(parent)
+        i = 0
+        while i < len(items):
+            m = items[i]
+            nxt = items[i + 1] if i + 1 < len(items) else None
+            if isinstance(m, nn.Conv1d) and isinstance(nxt, nn.BatchNorm1d):
+                with torch.no_grad():
+                    scale = nxt.weight / torch.sqrt(nxt.running_var + nxt.eps)
+                    bias = m.bias if m.bias is not None else torch.zeros_like(nxt.running_mean)
+                    m.weight.mul_(scale.reshape(-1, 1, 1))
+                    if m.bias is None:
+                        m.bias = nn.Parameter(torch.zeros_like(nxt.running_mean))
+                    m.bias.copy_((bias - nxt.running_mean) * scale + nxt.bias)
+                kept.append(m)
+                i += 2
+            else:
+                kept.append(m)
+                i += 1
+        if len(kept) != len(items):
+            for key in list(parent._modules):
+                del parent._modules[key]
+            for j, m in enumerate(kept):
+                parent.add_module(str(j), m)
+    return model
 
 
 def _fc_stack(in_features: int, hidden, n_out: int = 5) -> nn.Sequential:
@@ -317,11 +355,15 @@ def init_weights(model: nn.Module, init: str = "default") -> nn.Module:
 
 def build_model(name: str, n_beams: int = 1081, head: str = "paper", init: str = "default",
                 psi_frame: str = "world", frame: str = "sensor", angle_min_deg: float = -135.0,
-                angle_increment_deg: float = 0.25) -> EllipseNet:
+                angle_increment_deg: float = 0.25, norm: str = "none") -> EllipseNet:
     """One of the paper's nets (``"alexnet"`` or ``"vgg"``) for scans of ``n_beams`` beams.
 
     The input must already be normalised (see :class:`Normalizer` and :func:`with_normalizer`).
+    ``norm="batch"``: batch normalisation after every conv while training (a deep net without it
+    learns slowly); :func:`fold_batchnorm` turns the trained net into the paper's.
     """
+    if norm not in NORMS:
+        raise ValueError(f"norm must be one of {NORMS}, got {norm!r}")
     if name == "alexnet":
         recipe, hidden = ALEXNET_FEATURES, ALEXNET_HIDDEN
     elif name == "vgg":
@@ -331,7 +373,7 @@ def build_model(name: str, n_beams: int = 1081, head: str = "paper", init: str =
     channels = [item[0] for item in recipe if item != "pool"][-1]
     flatten_size = channels * _output_length(recipe, n_beams)
     angles = np.radians(angle_min_deg + angle_increment_deg * np.arange(n_beams))
-    net = EllipseNet(name, _conv_stack(recipe), _fc_stack(flatten_size, hidden),
+    net = EllipseNet(name, _conv_stack(recipe, norm=norm), _fc_stack(flatten_size, hidden),
                      RadiusHead(head, psi_frame), n_beams, flatten_size, frame, angles)
     return init_weights(net, init)
 
@@ -369,6 +411,8 @@ def count_macs(model: nn.Module, n_beams: int) -> int:
 
     handles = [m.register_forward_hook(hook) for m in model.modules()
                if isinstance(m, (nn.Conv1d, nn.Linear))]
+    modes = [(m, m.training) for m in model.modules()]
+    model.eval()                     # a dummy scan must not move batch norm's running statistics
     try:
         with torch.no_grad():
             p = next(model.parameters())
@@ -376,6 +420,8 @@ def count_macs(model: nn.Module, n_beams: int) -> int:
     finally:
         for h in handles:
             h.remove()
+        for m, training in modes:
+            m.training = training
     return int(sum(macs))
 
 

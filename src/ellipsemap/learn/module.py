@@ -14,6 +14,8 @@ Training logs the objective and the same eq. (1) / symmetric losses on its own b
 
 from __future__ import annotations
 
+import logging
+
 import hydra.utils
 import lightning as L
 import torch
@@ -21,11 +23,13 @@ from torch import nn
 
 from ellipsemap.learn.datamodule import EVAL_SPLITS
 from ellipsemap.learn.loss import ellipse_metrics, objective
-from ellipsemap.learn.models import EllipseNet, count_parameters, with_normalizer
+from ellipsemap.learn.models import EllipseNet, count_parameters, fold_batchnorm, with_normalizer
 from ellipsemap.learn.normalization import RELATIVE
 from ellipsemap.learn.schedule import budget_progress, lr_factor
 
 METRICS = ("loss", "loss_symmetric", "mse", "mae")
+
+log = logging.getLogger("ellipsemap.train")
 
 
 def build_net(model: dict) -> EllipseNet:
@@ -47,6 +51,37 @@ class EllipseModule(L.LightningModule):
         self.loss_name = train["loss"]
         self.aux_radii = float(train["aux"]["radii"])
         self.aux_orientation = float(train["aux"]["orientation"])
+        self.__dict__["_compiled_net"] = None   # kept out of the submodules: checkpoints hold self.net
+        self._compile_pending = False
+
+    # --- torch.compile ------------------------------------------------------------------------
+    def compile_training(self) -> None:
+        """Training steps through ``torch.compile(self.net)`` (same parameters, same checkpoint);
+        evaluation stays eager (its batch sizes vary). Where the compiler cannot run (no C++
+        compiler for Inductor on a CPU, an unsupported platform), the first step says so and the
+        run goes on eagerly."""
+        self.__dict__["_compiled_net"] = torch.compile(self.net, dynamic=False)
+        self._compile_pending = True
+
+    @property
+    def compiled(self) -> bool:
+        return self.__dict__["_compiled_net"] is not None
+
+    def _train_forward(self, x):
+        fast = self.__dict__["_compiled_net"]
+        if fast is None:
+            return self.net(x)
+        if not self._compile_pending:
+            return fast(x)
+        try:   # the first call compiles: a failure here leaves nothing half-done (no backward yet)
+            pred = fast(x)
+        except Exception as err:  # noqa: BLE001  (Inductor raises many kinds; any of them means eager)
+            log.warning("torch.compile failed (%s: %s); training eagerly (train.compile=false "
+                        "silences this)", type(err).__name__, str(err).splitlines()[0][:200])
+            self.__dict__["_compiled_net"] = None
+            pred = self.net(x)
+        self._compile_pending = False
+        return pred
 
     @property
     def ellipse_net(self) -> EllipseNet:
@@ -54,7 +89,10 @@ class EllipseModule(L.LightningModule):
 
     @property
     def n_params(self) -> int:
-        return count_parameters(self.net)
+        """Parameters of the net as shipped (batch norm folded into the convolutions)."""
+        folded = sum(p.numel() for m in self.net.modules() if isinstance(m, nn.BatchNorm1d)
+                     for p in m.parameters() if p.requires_grad)
+        return count_parameters(self.net) - folded
 
     def forward(self, ranges):
         return self.net(ranges)
@@ -62,7 +100,7 @@ class EllipseModule(L.LightningModule):
     # --- training -----------------------------------------------------------------------------
     def training_step(self, batch, batch_idx):
         x, y = batch
-        pred = self.net(x)
+        pred = self._train_forward(x)
         total, terms = objective(pred, y, self.loss_name, self.aux_radii, self.aux_orientation)
         with torch.no_grad():
             m = ellipse_metrics(pred.detach(), y)
@@ -109,7 +147,16 @@ class EllipseModule(L.LightningModule):
         self._evaluate(batch, f"final/{EVAL_SPLITS[dataloader_idx]}")
 
 
-def load_detector(checkpoint, map_location="cpu") -> nn.Sequential:
-    """``nn.Sequential(Normalizer, EllipseNet)`` of a training checkpoint, in eval mode."""
+def load_trained(checkpoint, map_location="cpu") -> EllipseModule:
+    """The module of a training checkpoint, in eval mode, its net the paper's: batch norm (a
+    ``model.norm=batch`` run) folded into the convolutions."""
     module = EllipseModule.load_from_checkpoint(checkpoint, map_location=map_location)
-    return module.net.eval()
+    module.eval()
+    fold_batchnorm(module.net)
+    return module
+
+
+def load_detector(checkpoint, map_location="cpu") -> nn.Sequential:
+    """``nn.Sequential(Normalizer, EllipseNet)`` of a training checkpoint, in eval mode (see
+    :func:`load_trained`)."""
+    return load_trained(checkpoint, map_location).net
