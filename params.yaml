@@ -42,13 +42,15 @@ model:
   norm: none
 train:
   batch_size:
-    alexnet: 128
+    alexnet: 64
     vgg: 64
   lr: 0.001
   weight_decay: 0.0
   schedule:
     name: onecycle
-    warmup: 0.3
+    warmup:
+      alexnet: 0.1
+      vgg: 0.3
     div_start: 25.0
     div_final: 10000.0
   loss: symmetric

@@ -72,6 +72,9 @@ def test_compile_and_batch_size_are_set_per_net_and_checked(smoke_dataset):
             cfg = compose("config", overrides=["profile=smoke", f"model.name={net}",
                                                "train.batch_size={alexnet: 128, vgg: 64}"])
             assert validate_train(cfg)["batch_size"] == expected
+            cfg = compose("config", overrides=["profile=smoke", f"model.name={net}",
+                                               "train.schedule.warmup={alexnet: 0.1, vgg: 0.3}"])
+            assert validate_train(cfg)["schedule"]["warmup"] == {"vgg": 0.3, "alexnet": 0.1}[net]
         cfg = compose("config", overrides=["profile=smoke", "model.name=vgg", "train.batch_size={alexnet: 128}"])
         with pytest.raises(ConfigError, match="train.batch_size has no entry for net 'vgg'"):
             validate_train(cfg)

@@ -11,9 +11,13 @@ train:                 # time-budgeted on 2 CPU cores; each stage adds ~1-2 min 
   n_test: 20000
   n_eval_train: 10000
   precision: auto
-  batch_size:          # the VGG-like net takes more, smaller steps per minute in fp32 (benchmarks/ablation_train.py)
-    alexnet: 128
+  batch_size:          # more, smaller steps per minute (benchmarks/ablation_train.py, fp32 rows)
+    alexnet: 64
     vgg: 64
+  schedule:
+    warmup:            # the AlexNet-like net takes off sooner with a shorter warm-up
+      alexnet: 0.1
+      vgg: 0.3
   tuned_samples:       # scans the budgets buy on a CPU with native bf16
     alexnet: 460000
     vgg: 1020000

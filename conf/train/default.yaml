@@ -12,7 +12,7 @@ lr: 1.0e-3               # Adam; the peak lr of a schedule
 weight_decay: 0.0
 schedule:
   name: onecycle         # constant | onecycle | cosine, over the budget (time or steps, see learn/schedule.py)
-  warmup: 0.3            # fraction of the budget spent warming up
+  warmup: 0.3            # fraction of the budget spent warming up (a number or per net)
   div_start: 25.0        # lr starts at lr / div_start (onecycle, cosine)
   div_final: 1.0e4       # and ends at lr / div_final
 loss: symmetric          # eq1 (the paper's) | symmetric (eq. 1 up to psi + pi, the detector's ambiguity).

@@ -127,6 +127,7 @@ def validate_train(cfg) -> dict:
         if isinstance(w, bool) or not isinstance(w, (int, float)) or w < 0:
             raise ConfigError(f"train.aux.{key}={w!r} must be a number >= 0")
     s = t.get("schedule", {})
+    s["warmup"] = per_net(s.get("warmup"), net, "train.schedule.warmup")
     if s.get("name") not in SCHEDULES:
         raise ConfigError(f"train.schedule.name={s.get('name')!r} must be one of: {', '.join(SCHEDULES)}")
     if not (0.0 <= float(s.get("warmup", -1)) < 1.0):
