@@ -6,8 +6,8 @@ paper's 0.01408 m would cost.
 
 The runs are listed in ``scaling.yaml``: each either a metrics file of a finished training
 (``metrics/train_<net>.json``, an ablation row's, the pipeline's) or numbers recorded from one
-(with where they came from). A line is fitted per net through the runs of the current recipe
-(:mod:`ellipsemap.learn.scaling`); runs of other recipes or precisions are drawn for context.
+(with where they came from), each under its ``recipe``. A line is fitted per net and recipe
+through its runs (:mod:`ellipsemap.learn.scaling`) where they have two lengths or more.
 The per-epoch validation curves of the pipeline's runs are drawn thin: they lie above a finished
 run's point of the same length (the lr was not yet annealed there).
 
@@ -31,11 +31,11 @@ SPEC = Path(__file__).with_suffix(".yaml")
 
 
 def load_runs(spec: dict, root: Path) -> list[dict]:
-    """Every run of ``spec["runs"]`` as ``{net, samples, loss, fit, label, precision}``; a run
+    """Every run of ``spec["runs"]`` as ``{net, recipe, samples, loss, label, precision}``; a run
     given by its metrics file reads ``samples_seen``, ``test.loss`` and ``precision`` there."""
     runs = []
     for r in spec["runs"]:
-        run = {"net": r["net"], "label": r["label"], "fit": bool(r.get("fit", False)),
+        run = {"net": r["net"], "recipe": str(r["recipe"]), "label": r["label"],
                "precision": r.get("precision")}
         if "metrics" in r:
             path = root / r["metrics"]
@@ -68,19 +68,20 @@ def main(argv=None) -> int:
     runs = load_runs(spec, root)
     nets = sorted({r["net"] for r in runs})
     out = {"target_loss": target, "runs": runs, "fits": {}}
-    for net in nets:
-        pts = [r for r in runs if r["net"] == net and r["fit"]]
+    groups = sorted({(r["net"], r["recipe"]) for r in runs})
+    for net, recipe in groups:
+        pts = [r for r in runs if r["net"] == net and r["recipe"] == recipe]
         if len({p["samples"] for p in pts}) < 2:
-            print(f"scaling: {net}: fewer than two fitted runs of different lengths, no fit", file=sys.stderr)
             continue
         law = fit_power_law([p["samples"] for p in pts], [p["loss"] for p in pts])
         need = law.samples_for(target)
         rate = next((p.get("samples_per_s") for p in pts if p.get("samples_per_s")), None)
-        out["fits"][net] = {"a": law.a, "b": law.b, "points": law.n_points, "rms_log": law.rms_log,
-                            "samples_for_target": need, "this_machine_samples_per_s": rate,
-                            "this_machine_hours": need / rate / 3600 if rate and math.isfinite(need) else None,
-                            "gpu_hours": (need / args.gpu_samples_per_s / 3600
-                                          if args.gpu_samples_per_s and math.isfinite(need) else None)}
+        out["fits"][f"{net} {recipe}"] = {
+            "net": net, "recipe": recipe, "a": law.a, "b": law.b, "points": law.n_points, "rms_log": law.rms_log,
+            "samples_for_target": need, "this_machine_samples_per_s": rate,
+            "this_machine_hours": need / rate / 3600 if rate and math.isfinite(need) else None,
+            "gpu_hours": (need / args.gpu_samples_per_s / 3600
+                          if args.gpu_samples_per_s and math.isfinite(need) else None)}
 
     import matplotlib
 
@@ -89,10 +90,11 @@ def main(argv=None) -> int:
     import numpy as np
 
     fig, ax = plt.subplots(figsize=(7.0, 4.6), dpi=120)
+    recipes = sorted({r["recipe"] for r in runs})
     for i, net in enumerate(nets):
         color = f"C{i}"
         for r in (r for r in runs if r["net"] == net):
-            ax.plot(r["samples"], r["loss"], "o" if r["fit"] else "x", color=color, alpha=1.0 if r["fit"] else 0.6)
+            ax.plot(r["samples"], r["loss"], "os^v"[recipes.index(r["recipe"]) % 4], color=color)
             ax.annotate(r["label"], (r["samples"], r["loss"]), fontsize=6, xytext=(3, 3),
                         textcoords="offset points")
         curve = root / f"metrics/train_{net}_curves.csv"
@@ -104,18 +106,18 @@ def main(argv=None) -> int:
                 per_step = pipeline["samples"] / last_step
                 ax.plot([row["step"] * per_step for row in rows], [row["val_loss"] for row in rows], "-",
                         color=color, lw=0.7, alpha=0.5)
-        f = out["fits"].get(net)
-        if f:
-            n_end = max(f["samples_for_target"] if math.isfinite(f["samples_for_target"]) else 1e9, 1e6)
+        for f in (f for f in out["fits"].values() if f["net"] == net):
+            need = f["samples_for_target"]
+            n_end = max(need if math.isfinite(need) else 1e9, 1e6)
             n = np.geomspace(min(r["samples"] for r in runs if r["net"] == net) / 2, n_end * 1.5, 100)
-            ax.plot(n, f["a"] * n ** f["b"], "--", color=color,
-                    label=f"{net}: {f['a']:.3g} n^{f['b']:.3f} ({f['points']} runs)")
+            ax.plot(n, f["a"] * n ** f["b"], "--:"[recipes.index(f["recipe"]) % 2], color=color, lw=1.0,
+                    label=f"{net}, {f['recipe']}: {f['a']:.3g} n^{f['b']:.3f} ({f['points']} runs)")
     ax.axhline(target, color="k", lw=0.8, ls=":", label=f"the paper's {target} m")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("scans seen in training")
     ax.set_ylabel("test eq. (1) (m)")
-    ax.set_title("Test eq. (1) against scans seen (o: the recipe, fitted; x: other runs)")
+    ax.set_title("Test eq. (1) against scans seen (marker: recipe; thin: the pipeline's val curve)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
@@ -129,17 +131,17 @@ def main(argv=None) -> int:
     lines = ["# Test eq. (1) against scans seen", "",
              f"Written by `python benchmarks/scaling.py` from `{Path(args.spec).name}`. Figure: "
              "`reports/figures/scaling.png`.", "",
-             "| net | run | precision | scans seen | test eq. (1) m | fitted |", "|---|---|---|---:|---:|---|"]
+             "| net | recipe | run | precision | scans seen | test eq. (1) m |", "|---|---|---|---|---:|---:|"]
     for r in runs:
-        lines.append(f"| {r['net']} | {r['label']} | {r['precision'] or ''} | {r['samples']:,} | {r['loss']:.4f} | "
-                     f"{'yes' if r['fit'] else ''} |")
-    lines += ["", "| net | fit | rms scatter | scans for " + f"{target} m | this machine | GPU |",
+        lines.append(f"| {r['net']} | {r['recipe']} | {r['label']} | {r['precision'] or ''} | {r['samples']:,} | "
+                     f"{r['loss']:.4f} |")
+    lines += ["", "| net, recipe | fit | rms scatter | scans for " + f"{target} m | this machine | GPU |",
               "|---|---|---:|---:|---:|---:|"]
-    for net, f in out["fits"].items():
+    for key, f in out["fits"].items():
         here = (f"{f['this_machine_hours']:,.0f} h at {f['this_machine_samples_per_s']:.0f} scans/s"
                 if f["this_machine_hours"] else "")
         gpu = f"{f['gpu_hours']:,.1f} h" if f["gpu_hours"] else "no measured rate"
-        lines.append(f"| {net} | {f['a']:.3g} n^{f['b']:.3f} | {100 * (math.exp(f['rms_log']) - 1):.0f} % | "
+        lines.append(f"| {key} | {f['a']:.3g} n^{f['b']:.3f} | {100 * (math.exp(f['rms_log']) - 1):.0f} % | "
                      f"{f['samples_for_target']:,.3g} | {here} | {gpu} |")
     report = root / "reports" / "scaling.md"
     report.write_text("\n".join(lines) + "\n")

@@ -41,19 +41,20 @@ def test_the_script_writes_the_figure_report_and_fit(tmp_path):
     (tmp_path / "metrics" / "train_vgg.json").write_text(json.dumps(
         {"samples_seen": 400000, "samples_per_s": 320.0, "precision": "32-true", "test": {"loss": 0.07}}))
     spec = {"target_loss": 0.01408, "runs": [
-        {"net": "vgg", "label": "short", "samples": 100000, "loss": 0.1, "fit": True},
-        {"net": "vgg", "label": "pipeline (this checkout)", "metrics": "metrics/train_vgg.json", "fit": True},
-        {"net": "vgg", "label": "old recipe", "samples": 200000, "loss": 0.2},
-        {"net": "alexnet", "label": "missing", "metrics": "metrics/train_alexnet.json", "fit": True}]}
+        {"net": "vgg", "recipe": "new", "label": "short", "samples": 100000, "loss": 0.1},
+        {"net": "vgg", "recipe": "new", "label": "pipeline (this checkout)", "metrics": "metrics/train_vgg.json"},
+        {"net": "vgg", "recipe": "old", "label": "old recipe", "samples": 200000, "loss": 0.2},
+        {"net": "alexnet", "recipe": "new", "label": "missing", "metrics": "metrics/train_alexnet.json"}]}
     (tmp_path / "spec.yaml").write_text(yaml.safe_dump(spec))
     proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "scaling.py"), "--spec", str(tmp_path / "spec.yaml"),
                            "--root", str(tmp_path)], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "missing: no" in proc.stderr
     out = json.loads((tmp_path / "metrics" / "scaling.json").read_text())
-    fit = out["fits"]["vgg"]
+    assert set(out["fits"]) == {"vgg new"}          # one run of the old recipe: no line through it
+    fit = out["fits"]["vgg new"]
     assert fit["b"] == pytest.approx(np.log(0.07 / 0.1) / np.log(4.0))
     assert fit["samples_for_target"] == pytest.approx(4e5 * (0.01408 / 0.07) ** (1 / fit["b"]), rel=1e-6)
     assert fit["this_machine_hours"] == pytest.approx(fit["samples_for_target"] / 320 / 3600)
     assert (tmp_path / "reports" / "figures" / "scaling.png").stat().st_size > 5000
-    assert "| vgg | old recipe |" in (tmp_path / "reports" / "scaling.md").read_text()
+    assert "| vgg | old | old recipe |" in (tmp_path / "reports" / "scaling.md").read_text()

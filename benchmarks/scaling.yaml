@@ -1,0 +1,19 @@
+# Finished training runs for benchmarks/scaling.py: test eq. (1) on the first 20,000 test scans
+# against scans seen. A run is a metrics file (read at run time) or numbers recorded from one;
+# `recipe` groups the runs a line is fitted through. All on the laptop profile's data and split.
+target_loss: 0.01408     # the paper's VGG-like test loss (the paper's Table IV)
+runs:
+  # batch 64; warm-up 0.1 (AlexNet-like) / 0.3 (VGG-like): the laptop recipe
+  - {net: vgg, recipe: batch 64, label: "ablation 7 min, 1 thread", metrics: models/ablation/fp32_batch64/metrics/train_vgg.json}
+  - {net: vgg, recipe: batch 64, label: "pipeline (this checkout)", metrics: metrics/train_vgg.json}
+  - {net: alexnet, recipe: batch 64, label: "ablation 7 min, 1 thread", metrics: models/ablation/alexnet_fp32_batch64_warmup0.1/metrics/train_alexnet.json}
+  - {net: alexnet, recipe: batch 64, label: "pipeline (this checkout)", metrics: metrics/train_alexnet.json}
+  # batch 128, warm-up 0.3: the recipe before, recorded from its runs
+  - {net: vgg, recipe: batch 128, label: "ablation 7 min, 1 thread", precision: 32-true, samples: 65792, loss: 0.1948}
+  - {net: vgg, recipe: batch 128, label: "pipeline fp32, AVX2 CPU", precision: 32-true, samples: 304000, loss: 0.0863}
+  - {net: vgg, recipe: batch 128, label: "pipeline fp32, AVX2 CPU, shared", precision: 32-true, samples: 248320, loss: 0.1199}
+  - {net: vgg, recipe: batch 128, label: "pipeline bf16, AMX CPU", precision: bf16-mixed, samples: 1026000, loss: 0.0618}
+  - {net: alexnet, recipe: batch 128, label: "ablation 7 min, 1 thread", precision: 32-true, samples: 31872, loss: 0.1594}
+  - {net: alexnet, recipe: batch 128, label: "pipeline fp32, AVX2 CPU", precision: 32-true, samples: 141000, loss: 0.0930}
+  - {net: alexnet, recipe: batch 128, label: "pipeline fp32, AVX2 CPU, shared", precision: 32-true, samples: 101248, loss: 0.0913}
+  - {net: alexnet, recipe: batch 128, label: "pipeline bf16, AMX CPU", precision: bf16-mixed, samples: 460000, loss: 0.0879}
