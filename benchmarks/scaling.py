@@ -12,8 +12,8 @@ The per-epoch validation curves of the pipeline's runs are drawn thin: they lie 
 run's point of the same length (the lr was not yet annealed there).
 
 Writes ``reports/figures/scaling.png``, ``reports/scaling.md`` and ``metrics/scaling.json``.
-A machine's time is scans over its scans/s: this machine's from the pipeline's metrics; a GPU's
-only where ``--gpu-samples-per-s`` gives a measured rate.
+A machine's time is scans over its scans/s: this machine's the fastest rate in the net's metrics
+files (the pipeline's); a GPU's only where ``--gpu-samples-per-s`` gives a measured rate.
 """
 
 from __future__ import annotations
@@ -75,7 +75,7 @@ def main(argv=None) -> int:
             continue
         law = fit_power_law([p["samples"] for p in pts], [p["loss"] for p in pts])
         need = law.samples_for(target)
-        rate = next((p.get("samples_per_s") for p in pts if p.get("samples_per_s")), None)
+        rate = max((r.get("samples_per_s") or 0 for r in runs if r["net"] == net), default=0) or None
         out["fits"][f"{net} {recipe}"] = {
             "net": net, "recipe": recipe, "a": law.a, "b": law.b, "points": law.n_points, "rms_log": law.rms_log,
             "samples_for_target": need, "this_machine_samples_per_s": rate,
@@ -110,14 +110,15 @@ def main(argv=None) -> int:
             need = f["samples_for_target"]
             n_end = max(need if math.isfinite(need) else 1e9, 1e6)
             n = np.geomspace(min(r["samples"] for r in runs if r["net"] == net) / 2, n_end * 1.5, 100)
-            ax.plot(n, f["a"] * n ** f["b"], "--:"[recipes.index(f["recipe"]) % 2], color=color, lw=1.0,
+            ax.plot(n, f["a"] * n ** f["b"], ("--", ":")[recipes.index(f["recipe"]) % 2], color=color, lw=1.0,
                     label=f"{net}, {f['recipe']}: {f['a']:.3g} n^{f['b']:.3f} ({f['points']} runs)")
     ax.axhline(target, color="k", lw=0.8, ls=":", label=f"the paper's {target} m")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("scans seen in training")
     ax.set_ylabel("test eq. (1) (m)")
-    ax.set_title("Test eq. (1) against scans seen (marker: recipe; thin: the pipeline's val curve)")
+    ax.set_title("Test eq. (1) against scans seen\n(marker and line style: recipe; thin: the pipeline's val curve)",
+                 fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
