@@ -284,32 +284,23 @@ def fold_batchnorm(model: nn.Module) -> nn.Module:
     ``model``): ``w' = w g / s``, ``b' = (b - mu) g / s + beta`` with ``s = sqrt(var + eps)``, the
     normalisation in eval mode. A net built with ``norm="batch"`` is then the paper's net, layer
     for layer and parameter for parameter, and computes what it computed in eval mode."""
-    for parent in list(model.modules()):
-        if not isinstance(parent, nn.Sequential):
+    for parent in [m for m in model.modules() if isinstance(m, nn.Sequential)]:
+        items = list(parent)
+        if not any(isinstance(m, nn.BatchNorm1d) for m in items):
             continue
-        kept, items = [], list(parent)
-        i = 0
-        while i < len(items):
-            m = items[i]
-            nxt = items[i + 1] if i + 1 < len(items) else None
-            if isinstance(m, nn.Conv1d) and isinstance(nxt, nn.BatchNorm1d):
+        kept = []
+        for m in items:
+            if isinstance(m, nn.BatchNorm1d):      # _conv_stack puts one right after each conv (with a bias)
+                conv = kept[-1]
                 with torch.no_grad():
-                    scale = nxt.weight / torch.sqrt(nxt.running_var + nxt.eps)
-                    bias = m.bias if m.bias is not None else torch.zeros_like(nxt.running_mean)
-                    m.weight.mul_(scale.reshape(-1, 1, 1))
-                    if m.bias is None:
-                        m.bias = nn.Parameter(torch.zeros_like(nxt.running_mean))
-                    m.bias.copy_((bias - nxt.running_mean) * scale + nxt.bias)
-                kept.append(m)
-                i += 2
+                    scale = m.weight / torch.sqrt(m.running_var + m.eps)
+                    conv.weight.mul_(scale.reshape(-1, 1, 1))
+                    conv.bias.copy_((conv.bias - m.running_mean) * scale + m.bias)
             else:
                 kept.append(m)
-                i += 1
-        if len(kept) != len(items):
-            for key in list(parent._modules):
-                del parent._modules[key]
-            for j, m in enumerate(kept):
-                parent.add_module(str(j), m)
+        parent._modules.clear()
+        for j, m in enumerate(kept):
+            parent.add_module(str(j), m)
     return model
 
 
