@@ -1,4 +1,4 @@
-"""Training ablation at a fixed wall-clock budget (issue 3): which choices make the shape learnable.
+"""Training ablation at a fixed wall-clock budget: which choices make the shape learnable.
 
     python benchmarks/ablation_train.py                 # every row of ablation_train.yaml
     python benchmarks/ablation_train.py recipe miss_far # some rows

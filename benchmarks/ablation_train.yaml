@@ -1,15 +1,16 @@
-# The training ablation of issue 3 (benchmarks/ablation_train.py): every row trains one net for
-# the same wall-clock budget on the same data, from the laptop profile, with `base` and then its
-# own overrides on top of conf/ (Hydra syntax). `base` is the recipe the ablation started from
-# (the defaults before segment_relative won and became conf/'s default); `recipe` is that recipe
-# alone; the paper row is the paper's recipe.
+# The training ablation (benchmarks/ablation_train.py): which choices make the shape learnable. Every
+# row trains one net for the same wall-clock budget on the same data, from the laptop profile, with
+# `base` and then its own overrides on top of conf/ (Hydra syntax). `base` is the sensor-frame recipe
+# (absolute input, no segment frame) that the frame rows change; `recipe` is that recipe alone; the
+# paper row is the paper's recipe.
 net: vgg
 minutes: 7            # training budget per row (the schedule spans it)
 parallel: 2           # rows trained at once, each on `threads` cores
 threads: 1
 n_breakdown: 5000     # test scans of the per-parameter breakdown (median errors)
-base: [model.frame=sensor, train.normalization=global, train.loss=symmetric, model.head=log_radii]   # the loss: the default
-                      # until session 4; the head: until session 5 (log_shape rows override it)
+base: [model.frame=sensor, train.normalization=global, train.loss=symmetric, model.head=log_radii]   # the loss and the head
+                      # pinned, so the rows stay comparable whatever conf/'s defaults are (the log_shape rows
+                      # override the head)
 rows:
   paper: [model.init=default, model.head=paper, train.loss=eq1, train.aux.radii=0,
           train.aux.orientation=0, train.schedule.name=constant, train.lr=1e-4]
@@ -26,19 +27,19 @@ rows:
   fp32: [train.precision=32-true]
   segment_relative_eq1: [model.frame=segment, train.normalization=relative, train.loss=eq1]
   segment_relative_lr3e-4: [model.frame=segment, train.normalization=relative, train.lr=3e-4]
-  # session 3: on top of segment_relative (the defaults since session 2)
+  # on top of segment_relative (the segment frame with the relative input): its lr, warm-up, batch, aux weight
   sr_orientation3: [model.frame=segment, train.normalization=relative, train.aux.orientation=3.0]
   sr_warmup0.05: [model.frame=segment, train.normalization=relative, train.schedule.warmup=0.05]
   sr_batch256: [model.frame=segment, train.normalization=relative, train.batch_size=256, train.lr=1.4e-3]
   sr_lr2e-3: [model.frame=segment, train.normalization=relative, train.lr=2e-3]
   centred: [model.frame=centred, train.normalization=relative]
   centred_eq1: [model.frame=centred, train.normalization=relative, train.loss=eq1]
-  # session 4: lengths in units of a tenth of the nearest range, in (the relative depth) and out
+  # the scaled frame: lengths in units of a tenth of the nearest range, in (the relative depth) and out
   scaled: [model.frame=scaled, train.normalization=scaled]
   scaled_eq1: [model.frame=scaled, train.normalization=scaled, train.loss=eq1]
   alexnet_sr_eq1: {net: alexnet, overrides: [model.frame=segment, train.normalization=relative, train.loss=eq1]}
   alexnet_scaled_eq1: {net: alexnet, overrides: [model.frame=scaled, train.normalization=scaled, train.loss=eq1]}
-  # session 5: the log-shape head (no psi jump at +-90 deg, learn/models.py) with the symmetric loss it needs
+  # the log-shape head (no psi jump at +-90 deg, learn/models.py) with the symmetric loss it needs
   scaled_shape: [model.frame=scaled, train.normalization=scaled, model.head=log_shape, train.loss=symmetric]
   alexnet_scaled_shape: {net: alexnet, overrides: [model.frame=scaled, train.normalization=scaled, model.head=log_shape, train.loss=symmetric]}
   # fp32 (a CPU without native bf16), on top of the default recipe (scaled frame, log-shape head,

@@ -312,7 +312,7 @@ def test_a_detection_centred_inside_an_element_starts_no_duplicate(clearance):
     """A bad detection of a tracked object (centre 13 cm off in depth, outside the gate of a 1 cm
     detector) starts no element when it lies inside the element (solid objects do not overlap:
     here inside its 0.15 m minor radius); with the clearance off (0) it starts a duplicate, the
-    id-stealing the sitl scenes showed (issue 6). The manoeuvre re-gate is off: it would take such
+    id-stealing that shows in the sitl scenes. The manoeuvre re-gate is off: it would take such
     a view as the object turning (it does not try views inside an element, so with the clearance on
     it changes nothing here)."""
     rng = np.random.default_rng(3)

@@ -2,24 +2,19 @@
 nets: [alexnet, vgg]
 opset: 17
 parity_tol: 1.0e-4   # max abs difference (m; psi as the turn (rx - ry) |sin dpsi| it gives the shape), ONNX Runtime vs a float64 torch run, on n_check test
-                     # scans: an export bug shows as 1e-2 and more; float32 itself gave 2.3e-6 / 2.4e-6 m
-                     # for the session-5 AlexNet / VGG
+                     # scans: far above float32's own rounding (the model card records the parity), far below an export bug
 n_check: 4000        # test scans for the parity check, the accuracy check, the detection noise and the latency
 noise_ranges: [0, 2, 4, 6, 8, 10.5]   # m: bins of the card's detection noise per range (detection_sigma_polar)
 int8: qat            # also write exports/<net>.int8.onnx and measure its cost: qat (fine-tuned with fake
-                     # quantisation, learn/qat.py) | static (post-training, calibrated: costs the laptop VGG
-                     # 0.2 m of eq. (1), its deep convs lose the shape) | none
+                     # quantisation, learn/qat.py) | static (post-training, calibrated: the deep convs lose the
+                     # shape; the int8 card's `check` says how much) | none
 qat:                 # quantisation-aware fine-tuning of each net (export.int8=qat), fp32 on the CPU
   minutes: 3.0       # wall clock per net
   lr: 2.0e-5         # Adam, constant: a nudge of the trained weights
   batch_size: 128
   freeze_after: 200  # steps after which the activation ranges are frozen (then only the weights move)
   weight_bits: 7     # 7 | 8: the weights scaled to [-64, 64] (exported as int8): ONNX Runtime's u8s8 kernels on
-                     # AVX2 sum uint8 x int8 pairs in int16, which saturates with full 8-bit weights. Scaled-
-                     # frame VGG, 3 min, 2000 test scans, eq. (1) of the integer kernels / of the same graph
-                     # run in float, before the convs were fine-tuned as well (learn/qat.py): 8 bits, weight
-                     # ranges frozen with the activations' 0.182 / 0.067 m; 7 bits 0.144 / 0.067; 7 bits,
-                     # weight ranges never frozen 0.068 / 0.067; and now, every layer: 0.069 / 0.069
+                     # AVX2 sum uint8 x int8 pairs in int16, which saturates with full 8-bit weights (learn/qat.py)
   loss: ${train.loss}   # eq1 | symmetric: as in training (a log_shape head needs symmetric)
   n_train: 400000    # the first n training scans it draws batches from
   seed: 0

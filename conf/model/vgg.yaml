@@ -8,28 +8,26 @@ angle_increment_deg: ${sensor.angle_increment_deg}
 # paper: ReLU on rx, ry (the paper's head) | log_radii: rx, ry = exp(output), same parameters |
 # log_shape: the last three outputs are the log of the ellipse's shape matrix, (mean log radius,
 # anisotropy at the doubled angle 2 psi), same parameters: no jump of psi at +-90 deg, so no
-# singularity there (needs train.loss=symmetric; learn/models.py). Measured, 7 min, 1 thread, scaled
-# frame (benchmarks/ablation_train.py): symmetric eq. (1) VGG 0.0807 against log_radii + eq1's 0.0837 m,
-# AlexNet 0.0716 against 0.1258 m; psi error at psi = 90 deg, median 6.9 / 4.3 against 42.7 / 44.9 deg.
+# singularity there (needs train.loss=symmetric; learn/models.py). The default: it removes the psi error
+# at psi = +-90 deg without costing eq. (1) (reports/ablation.md, the *_shape rows).
 head: log_shape
 # default: PyTorch's | kaiming: Kaiming-normal weights, zero biases | glorot: Keras' default.
-# The paper-faithful setup is head=paper init=glorot. With PyTorch's default init the 12-layer
-# VGG net did not learn the shape; kaiming + log_radii was the first setup that did.
+# The paper-faithful setup is head=paper init=glorot. kaiming: with PyTorch's default init the 12-layer
+# VGG net does not learn the shape on a CPU budget (reports/ablation.md, init_default).
 init: kaiming
 # world: the third output is psi (the paper's) | bearing: psi relative to the bearing of the
 # predicted centre, psi = out + atan2(ty, tx) (no parameters; see learn/models.py).
 psi_frame: world
 # sensor: the outputs are the ellipse in the sensor frame (the paper's) | segment: offsets from the
-# nearest return and mean bearing of the scan's returns (no parameters; see learn/models.py).
-# segment, with train.normalization=relative, is what made the shape learnable on a CPU budget
-# (benchmarks/ablation_train.py: VGG eq. (1) 0.20 -> 0.11 m in 7 min). The paper-faithful
-# setup is head=paper init=glorot frame=sensor train.normalization=global. centred: segment, with the
-# input rolled so the segment sits on the middle beam (weights shared by every bearing; measured:
-# no gain, VGG 0.1100 against 0.1099 m in 7 min). scaled: segment, with every length (the input's
+# nearest return and mean bearing of the scan's returns (no parameters; see learn/models.py): the net
+# regresses local quantities, which is what makes the shape learnable on a CPU budget (with
+# train.normalization=relative) | centred: segment, with the input rolled so the segment sits on the
+# middle beam (weights shared by every bearing) | scaled: segment, with every length (the input's
 # depth, the outputs' offsets and radii) in units of a tenth of the nearest range, with
-# train.normalization=scaled: a scan of an object k times larger and k times farther is the same
-# input, so the net need not infer the range to turn beams into metres (measured with eq. (1),
-# 7 min: VGG 0.0925 against 0.1083 m in the segment frame; AlexNet 0.1355 against 0.1231 m: slower to start).
+# train.normalization=scaled. The default, scaled: a scan of an object k times larger and k times
+# farther is the same input, so the net need not infer the range to turn beams into metres
+# (reports/ablation.md compares the frames). The paper-faithful setup is head=paper init=glorot
+# frame=sensor train.normalization=global.
 frame: scaled
 # none: the paper's layers | batch: batch normalisation after every conv while training, folded
 # into the convs when the net is loaded for export or evaluation (learn/models.py fold_batchnorm):

@@ -8,5 +8,5 @@ log_severity: 3         # ONNX Runtime's own log level: 0 verbose, 1 info, 2 war
                         # (int8) graph warns about shapes the exporter wrote: nothing for an operator to act on
 noise: card            # the detection noise R of the map: card (the sd of each output measured on test
                        # scans at export, `detection_sigma` in the model card) | card_polar (the card's
-                       # table per range, along / across the line of sight: `detection_sigma_polar`;
-                       # measured in sitl, VGG: MOTA 0.003-0.015 below card) | mapping (mapping.yaml's)
+                       # table per range, along / across the line of sight: `detection_sigma_polar`; sitl
+                       # tracks slightly worse with it than with card) | mapping (mapping.yaml's)

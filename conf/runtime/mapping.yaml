@@ -40,9 +40,7 @@ occlusion_fraction: 0.5   # occluded when at least this fraction of its beams is
 duplicate_fraction: 0.5   # two elements closer than this times the larger major radius are one: the one with fewer hits goes
 initiation_clearance: 1.0 # a detection centred inside an element (its ellipse, radii times this; 0 = no
                           # test) starts no element: solid objects do not overlap, it is that element
-                          # badly seen. sitl, VGG, multi / multi_moving: 0 (none): 83 / 136 elements
-                          # started, MOTA 0.925 / 0.884, 18 id changes on multi_moving; 1: 8 / 14,
-                          # 0.919 / 0.909, 6
+                          # badly seen: without it a noisy object starts many elements and its id changes (sitl)
 partial_inflation: [4.0, 4.0, 100.0, 100.0, 100.0]  # a partial view (cut off by a nearer object) is gated
                           # with the variances of R times these ([tx, ty, psi, rx, ry]); it keeps the
                           # element it matches alive, updates only its centre, and starts no element
@@ -51,9 +49,8 @@ partial_position_sigma: 1.0  # sd of the centre of a partial view (m) in that ce
 partial_reach: 4.0        # a partial view may match an element only when its centre lies within this
                           # times the element's major radius of the predicted centre (tested before the
                           # assignment; .inf = no test): a coasting element's wide gate must not take a
-                          # cut-off view of another object; a sliver's centre scatters widely. sitl,
-                          # VGG, MOTA multi / multi_moving: 3: 0.919 / 0.906, 4: 0.919 / 0.909,
-                          # 6: 0.921 / 0.910, no test: 0.903 / 0.899
+                          # cut-off view of another object; a sliver's centre scatters widely (sitl's multi scenes
+                          # score a range of reaches alike, no test worse)
 partial_hidden_fraction: 0.0   # a partial view updates its element whole (with the inflated R) when the scan
                           # hides less than this share of the beams the element's ellipse would cover (0 =
                           # only an element never seen whole: a partial view is all that is known of it)
@@ -70,5 +67,5 @@ manoeuvre_sigma_v: 1.0    # sd of an unmodelled change of velocity (m/s; 0 = off
                           # updated with that covariance (a walker turning back keeps its id instead of
                           # losing its gate to a new element)
 manoeuvre_horizon: 0.2    # s: the least time since the change (a turn within the last scan)
-manoeuvre_max_gap: 1.0    # s: elements unseen longer are not re-gated (a walker that turned while hidden
-                          # for 0.3 s behind the barrel, multi_moving at 20.5 s, overshoots 0.6 m)
+manoeuvre_max_gap: 1.0    # s: elements unseen longer are not re-gated (a walker that turns while hidden
+                          # behind an obstacle comes out far from its prediction: sitl's multi_moving)

@@ -1,8 +1,8 @@
 # Training of one net (python -m ellipsemap.train model=vgg ...; DVC stage train@<net>).
 # Profiles set the budget and the sizes; everything else is the recipe.
-# Defaults are the best setup found on the laptop budget (issues 3, 6): the symmetric eq. (1) loss plus auxiliary
-# radii and orientation losses, Adam with a one-cycle lr over the budget, bf16 on CPU, the scaled
-# input (with conf/model's scaled frame).
+# Defaults are the recipe that learns the shape best on the laptop budget (reports/ablation.md): the symmetric
+# eq. (1) loss plus auxiliary radii and orientation losses, Adam with a one-cycle lr over the budget, bf16
+# where it is native, the scaled input (with conf/model's scaled frame).
 # The paper-faithful recipe is loss=eq1 aux.radii=0 aux.orientation=0 schedule.name=constant
 # lr=1e-4 normalization=global (with model.head=paper model.init=glorot model.frame=sensor).
 
@@ -16,9 +16,8 @@ schedule:
   div_start: 25.0        # lr starts at lr / div_start (onecycle, cosine)
   div_final: 1.0e4       # and ends at lr / div_final
 loss: symmetric          # eq1 (the paper's) | symmetric (eq. 1 up to psi + pi, the detector's ambiguity).
-                         # With a scalar psi (model.head=log_radii) eq1 learnt faster (scaled frame, VGG, 7 min:
-                         # 0.0925 against 0.1402 m) but puts the psi jump at +-90 deg; model.head=log_shape needs
-                         # symmetric (its psi is the segment's, not the labels' canonical range)
+                         # model.head=log_shape needs symmetric (its psi is the segment's, not the labels'
+                         # canonical range); eq1 puts the psi jump back at +-90 deg
 aux:                     # weights of auxiliary losses added to `loss` (0 = off), both in metres:
   radii: 1.0             #   mean |r - r*| of rx, ry
   orientation: 1.0       #   (rx* - ry*) |sin(psi - psi*)|, the doubled-angle (cos 2psi, sin 2psi) error
@@ -33,8 +32,8 @@ max_time: null           # null = no limit
 max_samples: null        # scans seen in all ranks (null = no limit): the budget that means the same anywhere
 tuned_samples: null      # scans the profile's time budget was tuned to buy, a number or per net (null = no check)
 budget_warning: 0.5      # warn at once when a time budget is on course for less than this share of tuned_samples
-reference_loss: null     # {samples: [...], loss: [...]} test eq. (1) measured at those scans seen, a node or
-                         # per net: the warning's expected cost (log-linear between the points)
+reference_loss: null     # {samples: [...], loss: [...]} test eq. (1) of finished runs at those scans seen, a node
+                         # or per net: the warning's expected cost (log-linear between the points)
 
 # --- data ---
 normalization: scaled    # global (one scalar min-max, ranges / ~10 m, the paper's) | per_beam; fitted on the

@@ -11,8 +11,8 @@ a partial arc is fitted as well by many ellipses, which is why the paper reports
 Choice (the paper does not give its bounds): radii in ``[0.01, 0.5]`` m, the dataset's largest
 radius as the upper bound. The algebraic residual of a point at distance ``d`` from the ellipse
 is about ``2 d / r``, so it favours large radii and the fit of a partial arc runs to the upper
-bound; with ``[0.01, 1.0]`` the eq. (1) loss on the paper's distribution is about 0.90 m,
-with ``[0.01, 0.5]`` about 0.35 m (the paper: 0.34349). See ``benchmarks/bench_baselines.py``.
+bound: a wider box costs eq. (1) accordingly, and this one matches the paper's figure
+(``reports/detectors.md``; ``benchmarks/bench_baselines.py``).
 """
 
 from __future__ import annotations

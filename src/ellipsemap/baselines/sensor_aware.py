@@ -29,19 +29,15 @@ subject to ``radius_min <= rx, ry <= radius_max`` (the dataset's prior: radii in
   a chunk, are solved at once (vectorised); the start with the lowest cost wins.
 - Valley restarts: with range noise, the best start often stops too small and too near. Size
   and depth along the bearing trade off along a shallow valley of the cost (the back of the
-  object is never seen), in which the starts end short of the minimum: on the paper's psi =
-  45 deg scene the fit sat 2.7 cm too near with rx 2.1 cm too small, while an LM started at
-  the truth finds a lower cost in 6 of 10 scans. So the winner is grown by each of
+  object is never seen), in which the starts end short of the minimum, too small and too near,
+  where an LM started at the truth finds a lower cost. So the winner is grown by each of
   ``refine_scales`` (radii times the scale, centre pushed back along the bearing by the growth
   of the mean radius, the near side staying put) and solved again; the lowest cost wins.
-  On that scene the bias falls to 1.0 cm and 0.7 cm; on the dataset eq. (1) 0.0695 -> 0.065 m
-  for ~1.3x the time.
 
-On the paper's distribution its eq. (1) loss is about 0.065 m, a fifth of ``least_squares``'
-0.34 m (``benchmarks/bench_baselines.py``). What remains is mostly orientation: near-circles
-whose psi the scan cannot tell, and the psi = +-pi/2 wrap of eq. (1) (the symmetric loss is
-about 0.05 m). Adding the true ellipse as a start lowers it only to about 0.06 m: the search
-is close to the global minimum of this cost.
+Its loss on the paper's distribution is in ``reports/detectors.md`` (``benchmarks/bench_baselines.py``
+times it). What remains is mostly orientation: near-circles whose psi the scan cannot tell, and
+the psi = +-pi/2 wrap of eq. (1); adding the true ellipse as a start barely lowers it, so the
+search is close to the global minimum of this cost.
 """
 
 from __future__ import annotations

@@ -228,7 +228,7 @@ def build_trainer(t: dict, out_dir: Path | None, callbacks=(), logger=True, **ov
 
     from ellipsemap.learn.budget import max_steps_for
 
-    if t["progress_bar"]:  # TQDM: Rich's bar costs ~1/3 of a 2-core CPU step (bench_train.py)
+    if t["progress_bar"]:  # TQDM: Rich's bar costs a large share of a CPU step (benchmarks/bench_train.py)
         from lightning.pytorch.callbacks import TQDMProgressBar
 
         callbacks = [*callbacks, TQDMProgressBar(refresh_rate=int(t["progress_bar"]))]

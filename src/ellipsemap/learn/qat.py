@@ -1,7 +1,7 @@
 """Quantisation-aware fine-tuning of a trained detector, exported as an int8 QDQ ONNX graph.
 
-Static post-training quantisation of the laptop VGG costs 0.2 m of eq. (1): its deep convs carry
-the shape in small differences that 8 bits per tensor, calibrated once, round away. Here the
+Static post-training quantisation loses the laptop VGG's shape: its deep convs carry the shape in
+small differences that 8 bits per tensor, calibrated once, round away (the int8 card's ``check``). Here the
 trained net is fine-tuned for a few minutes with the rounding in the loop (fake quantisation:
 per-channel symmetric weights scaled to 7 bits, uint8 activations with moving-average ranges),
 so that its weights learn to live with it; the activation ranges are frozen part-way, the
@@ -58,11 +58,8 @@ def narrow_weights(module: nn.Module, weight_bits: int) -> int:
     [-128, 127], the only signed range ONNX allows, keeping the scales. ONNX Runtime's u8s8 kernels
     on AVX2 without VNNI sum pairs of uint8 x int8 products in int16 (VPMADDUBSW), which saturates
     when both use all 8 bits (255 x 127 x 2 > 32767); its quantisation guide says to reduce the
-    weights' range. Measured on the scaled-frame VGG (3 min of fine-tuning, 2000 test scans, only
-    the fully connected layers then fine-tuned with quantisation, see :func:`qat_modules`): the
-    integer kernels gave eq. (1) 0.182 m with 8-bit weights frozen with the activations, where the
-    same graph run in float gave 0.067 m; 0.144 m with 7 bits; 0.068 m with 7 bits and the weight
-    ranges never frozen (:func:`freeze_activations`). Returns how many observers it narrowed."""
+    weights' range: 7 bits keep the integer kernels as accurate as the same graph run in float.
+    Returns how many observers it narrowed."""
     if weight_bits not in (7, 8):
         raise ValueError(f"weight_bits must be 7 or 8, got {weight_bits!r}")
     n = 0
@@ -81,10 +78,9 @@ def _weight_quantisers(module: nn.Module):
 
 def freeze_activations(module: nn.Module) -> None:
     """Stop the activation observers of ``module``; the weight observers go on, so that a weight
-    that grows widens its channel's range instead of being clamped. Measured, not explained:
-    frozen with the activations, the 7-bit weights gave 0.144 m in the integer kernels against
-    0.068 m (see :func:`narrow_weights`); likely, since Adam moves a small weight by about lr per
-    step whatever its size, channels of small weights were pushed to the clamp and saturated."""
+    that grows widens its channel's range instead of being clamped: frozen weight ranges cost the
+    integer kernels accuracy, likely because Adam moves a small weight by about lr per step whatever
+    its size, pushing channels of small weights to the clamp, where they saturate."""
     import torch.ao.quantization as tq
 
     for m in module.modules():
@@ -112,9 +108,8 @@ def freeze(module: nn.Module) -> None:
 def qat_modules() -> dict:
     """torch's default float -> QAT module mapping, plus the 1D convs it leaves out (``ConvReLU1d``,
     ``Conv1d``): without them the convs keep float weights, which ONNX Runtime then quantises by
-    itself when it loads the graph, per tensor and unseen by the fine-tuning. With them (the
-    scaled-frame VGG, 3 min, 2000 test scans): eq. (1) 0.0688 m in torch, 0.0692 m for the graph run
-    in float, 0.0691 m in the integer kernels."""
+    itself when it loads the graph, per tensor and unseen by the fine-tuning. With them the integer
+    kernels compute what the fine-tuned torch model does (the int8 card's ``check``)."""
     import torch.ao.nn.intrinsic as nni
     import torch.ao.nn.intrinsic.qat as nniqat
     import torch.ao.nn.qat as nnqat

@@ -199,7 +199,7 @@ def detection_covariance(z, sigma, sigma_contour, sigma_psi_max, frame: str = "s
     ``frame="polar"``: the first two are the sd along the detection's line of sight (range) and
     across it; the centre's block is ``U diag(s_range^2, s_cross^2) U^T``, ``U`` the rotation by
     the bearing ``atan2(ty, tx)``. A scan sees the near side of an object: its centre's error is
-    mostly in depth (the CNNs: 2.5 cm in range, 0.7 cm across), which a diagonal R in the sensor
+    mostly in depth (a model card's ``detection_sigma_polar``), which a diagonal R in the sensor
     frame puts on x for an object ahead and on y for one to the side.
     The orientation of a near circle is not observable (paper Table VIII), so the psi sd grows as
     ``hypot(sigma_psi, sigma_contour / |rx - ry|)``, capped at ``sigma_psi_max``.
