@@ -134,7 +134,7 @@ def _fake_msg_class(typename):
             if nodetype == 2:
                 setattr(self, name, _fake_msg_class(desc)())
             else:
-                setattr(self, name, ros._default(TS, nodetype, desc))
+                setattr(self, name, ros.messages._default(TS, nodetype, desc))
     return type(typename.rsplit("/", 1)[-1], (), {"__init__": init})
 
 

@@ -5,8 +5,8 @@
     for frame in rec: ...
 
 Modules: ``trajectory`` (analytic static / linear / circular motion), ``world`` (objects, walls,
-robot, sensor mount, the tilted-scan ray caster), ``simulate`` (frames, noise, recordings),
-``scenario`` (``conf/sim/scenario/*.yaml``, the paper's table sweeps).
+robot, sensor mount), ``raycast`` (the tilted-scan ray caster), ``simulate`` (frames, noise,
+recordings), ``scenario`` (``conf/sim/scenario/*.yaml``, the paper's table sweeps).
 """
 
 from ellipsemap.sim.scenario import Scenario, list_scenarios, list_sweeps, load_scenario, scenario_from_dict, sweep

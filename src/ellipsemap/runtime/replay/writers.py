@@ -1,7 +1,7 @@
 """Replay outputs, each written under a temporary name beside its target and renamed into
 place only when the replay finished: an interrupted or failed replay leaves no partial file.
 
-- ``JsonlWriter``: the map over time, one JSON line per processed scan (``ros.map_to_json``).
+- ``JsonlWriter``: the map over time, one JSON line per processed scan (``map_to_json``).
 - ``MarkerBagWriter``: a ROS 2 bag (MCAP by default, or sqlite3) with
   ``/ellipsemap/markers`` (``visualization_msgs/msg/MarkerArray``), and, to see the map against
   its data, the scans (``/scan``, ``sensor_msgs/msg/LaserScan``) and the sensor pose
@@ -15,8 +15,10 @@ import secrets
 import shutil
 from pathlib import Path
 
-from ellipsemap.runtime import ros
 from ellipsemap.runtime.replay.poses import rpy_to_quat
+from ellipsemap.runtime.ros.messages import (MARKER_TYPE, build_message, frame_to_laser_scan_spec, header_spec,
+                                             map_to_marker_array, typestore)
+from ellipsemap.runtime.ros.serialise import map_to_json
 
 
 def _tmp_name(path: Path) -> Path:
@@ -39,7 +41,7 @@ class JsonlWriter:
         self.lines = 0
 
     def write(self, elements, stamp: float) -> None:
-        self._f.write(ros.map_to_json(elements, stamp) + "\n")
+        self._f.write(map_to_json(elements, stamp) + "\n")
         self.lines += 1
 
     def commit(self) -> Path:
@@ -64,7 +66,7 @@ class MarkerBagWriter:
         from rosbags.rosbag2 import StoragePlugin, Writer
 
         self.path = Path(path)
-        self.ts = ros.typestore(store)
+        self.ts = typestore(store)
         self.style = style
         self.messages = 0
         self.skipped = 0
@@ -74,7 +76,7 @@ class MarkerBagWriter:
         try:
             self._writer = Writer(self._scratch / self.path.name, version=8, storage_plugin=plugin)
             self._writer.open()
-            self._markers = self._writer.add_connection(markers_topic, ros.MARKER_TYPE, typestore=self.ts)
+            self._markers = self._writer.add_connection(markers_topic, MARKER_TYPE, typestore=self.ts)
             self._scans = (self._writer.add_connection(scan_topic, "sensor_msgs/msg/LaserScan", typestore=self.ts)
                            if scans else None)
             self._tf, self._want_tf = None, tf   # added with the first transform
@@ -93,22 +95,22 @@ class MarkerBagWriter:
             self.skipped += 1
             return False
         t_ns = int(round(stamp * 1e9))
-        self._put(self._markers, t_ns, ros.MARKER_TYPE,
-                  ros.map_to_marker_array(elements, stamp, world_frame, ts=self.ts, **self.style))
+        self._put(self._markers, t_ns, MARKER_TYPE,
+                  map_to_marker_array(elements, stamp, world_frame, ts=self.ts, **self.style))
         if frame is not None and self._scans is not None:
             self._put(self._scans, t_ns, "sensor_msgs/msg/LaserScan",
-                      ros.build_message(self.ts, "sensor_msgs/msg/LaserScan", ros.frame_to_laser_scan_spec(frame)))
+                      build_message(self.ts, "sensor_msgs/msg/LaserScan", frame_to_laser_scan_spec(frame)))
         if frame is not None and self._want_tf and frame.pose is not None and world_frame != frame.frame_id:
             if self._tf is None:
                 self._tf = self._writer.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=self.ts)
             p = [float(v) for v in frame.pose]
             x, y, z, roll, pitch, yaw = (p[0], p[1], 0.0, 0.0, 0.0, p[2]) if len(p) == 3 else p
             qx, qy, qz, qw = rpy_to_quat(roll, pitch, yaw)
-            spec = {"transforms": [{"header": ros.header_spec(stamp, world_frame), "child_frame_id": frame.frame_id,
+            spec = {"transforms": [{"header": header_spec(stamp, world_frame), "child_frame_id": frame.frame_id,
                                     "transform": {"translation": {"x": x, "y": y, "z": z},
                                                   "rotation": {"x": qx, "y": qy, "z": qz, "w": qw}}}]}
             self._put(self._tf, t_ns, "tf2_msgs/msg/TFMessage",
-                      ros.build_message(self.ts, "tf2_msgs/msg/TFMessage", spec))
+                      build_message(self.ts, "tf2_msgs/msg/TFMessage", spec))
         return True
 
     def commit(self) -> Path:
