@@ -3,15 +3,14 @@
 # Each stage lists exactly the code, data and params it reads.
 stages:
   generate:
-    cmd: python -m ellipsemap.generate -cd . -cn params
+    cmd: python -m ellipsemap.stages.generate -cd . -cn params
     deps:
-      - src/ellipsemap/generate.py
-      - src/ellipsemap/config.py
+      - src/ellipsemap/__init__.py
+      - src/ellipsemap/compose.py
+      - src/ellipsemap/data
       - src/ellipsemap/sensor.py
-      - src/ellipsemap/data/distribution.py
-      - src/ellipsemap/data/synthesize.py
-      - src/ellipsemap/data/store.py
-      - src/ellipsemap/data/build.py
+      - src/ellipsemap/stages/__init__.py
+      - src/ellipsemap/stages/generate.py
     params:
       - seed
       - sensor
@@ -28,12 +27,13 @@ stages:
       - alexnet
       - vgg
     do:
-      cmd: python -m ellipsemap.train -cd . -cn params model.name=${item}
+      cmd: python -m ellipsemap.stages.train -cd . -cn params model.name=${item}
       deps:
-        - src/ellipsemap/train.py
-        - src/ellipsemap/config.py
-        - src/ellipsemap/sensor.py
+        - src/ellipsemap/__init__.py
+        - src/ellipsemap/compose.py
+        - src/ellipsemap/data/__init__.py
         - src/ellipsemap/data/store.py
+        - src/ellipsemap/learn/__init__.py
         - src/ellipsemap/learn/budget.py
         - src/ellipsemap/learn/curves.py
         - src/ellipsemap/learn/datamodule.py
@@ -44,6 +44,9 @@ stages:
         - src/ellipsemap/learn/normalization.py
         - src/ellipsemap/learn/precision.py
         - src/ellipsemap/learn/schedule.py
+        - src/ellipsemap/sensor.py
+        - src/ellipsemap/stages/__init__.py
+        - src/ellipsemap/stages/train.py
         - data/synthetic
       params:
         - seed
@@ -66,26 +69,46 @@ stages:
             cache: false
   fig5:
     # the paper's Fig. 5 as one PNG, both nets (the `plots:` entry below draws it in `dvc plots show`)
-    cmd: python -m ellipsemap.fig5
+    cmd: python -m ellipsemap.stages.fig5
     deps:
-      - src/ellipsemap/fig5.py
+      - src/ellipsemap/__init__.py
+      - src/ellipsemap/data/__init__.py
+      - src/ellipsemap/data/store.py
+      - src/ellipsemap/learn/__init__.py
       - src/ellipsemap/learn/curves.py
+      - src/ellipsemap/learn/loss.py
+      - src/ellipsemap/learn/models.py
+      - src/ellipsemap/sensor.py
+      - src/ellipsemap/stages/__init__.py
+      - src/ellipsemap/stages/fig5.py
       - metrics/train_alexnet_curves.csv
       - metrics/train_vgg_curves.csv
     plots:
       - reports/figures/loss_curves.png:
           cache: false
   export:
-    cmd: python -m ellipsemap.export -cd . -cn params
+    cmd: python -m ellipsemap.stages.export -cd . -cn params
     deps:
-      - src/ellipsemap/export.py
+      - src/ellipsemap/__init__.py
+      - src/ellipsemap/compose.py
+      - src/ellipsemap/data/__init__.py
+      - src/ellipsemap/data/store.py
+      - src/ellipsemap/evaluation/__init__.py
+      - src/ellipsemap/evaluation/errors.py
+      - src/ellipsemap/geometry.py
+      - src/ellipsemap/learn/__init__.py
+      - src/ellipsemap/learn/datamodule.py
       - src/ellipsemap/learn/export.py
+      - src/ellipsemap/learn/int8.py
       - src/ellipsemap/learn/loss.py
       - src/ellipsemap/learn/models.py
       - src/ellipsemap/learn/module.py
+      - src/ellipsemap/learn/normalization.py
       - src/ellipsemap/learn/qat.py
-      - src/ellipsemap/data/store.py
-      - src/ellipsemap/metrics.py
+      - src/ellipsemap/learn/schedule.py
+      - src/ellipsemap/sensor.py
+      - src/ellipsemap/stages/__init__.py
+      - src/ellipsemap/stages/export.py
       - models/alexnet
       - models/vgg
       - metrics/train_alexnet.json
@@ -100,14 +123,32 @@ stages:
     outs:
       - exports
   evaluate:
-    cmd: python -m ellipsemap.evaluate -cd . -cn params
+    cmd: python -m ellipsemap.stages.evaluate -cd . -cn params
     deps:
-      - src/ellipsemap/evaluate.py
-      - src/ellipsemap/evaluation.py
-      - src/ellipsemap/metrics.py
+      - src/ellipsemap/__init__.py
+      - src/ellipsemap/baselines/__init__.py
+      - src/ellipsemap/baselines/_common.py
+      - src/ellipsemap/baselines/direct.py
+      - src/ellipsemap/baselines/least_squares.py
+      - src/ellipsemap/baselines/ransac.py
+      - src/ellipsemap/baselines/sensor_aware.py
+      - src/ellipsemap/compose.py
+      - src/ellipsemap/data/__init__.py
+      - src/ellipsemap/data/store.py
+      - src/ellipsemap/evaluation
       - src/ellipsemap/geometry.py
-      - src/ellipsemap/baselines
+      - src/ellipsemap/mapping
+      - src/ellipsemap/perception
+      - src/ellipsemap/runtime/__init__.py
+      - src/ellipsemap/runtime/clock.py
+      - src/ellipsemap/runtime/config.py
       - src/ellipsemap/runtime/detector.py
+      - src/ellipsemap/runtime/inputs.py
+      - src/ellipsemap/runtime/resample.py
+      - src/ellipsemap/runtime/situation_awareness.py
+      - src/ellipsemap/sensor.py
+      - src/ellipsemap/stages/__init__.py
+      - src/ellipsemap/stages/evaluate.py
       - data/synthetic
       - exports
     params:
@@ -116,6 +157,7 @@ stages:
       - paths.data
       - paths.exports
       - paths.metrics
+      - paths.reports
       - paths.figures
     metrics:
       - metrics/detectors.json:
@@ -128,16 +170,41 @@ stages:
       - reports/figures/detectors_breakdown.png:
           cache: false
   sitl:
-    cmd: python -m ellipsemap.sitl -cd . -cn params
+    cmd: python -m ellipsemap.stages.sitl -cd . -cn params
     deps:
-      - src/ellipsemap/sitl.py
-      - src/ellipsemap/sim
-      - src/ellipsemap/runtime
+      - src/ellipsemap/__init__.py
+      - src/ellipsemap/baselines/__init__.py
+      - src/ellipsemap/baselines/_common.py
+      - src/ellipsemap/baselines/direct.py
+      - src/ellipsemap/baselines/least_squares.py
+      - src/ellipsemap/baselines/ransac.py
+      - src/ellipsemap/baselines/sensor_aware.py
+      - src/ellipsemap/compose.py
+      - src/ellipsemap/data/__init__.py
+      - src/ellipsemap/data/store.py
+      - src/ellipsemap/geometry.py
       - src/ellipsemap/mapping
       - src/ellipsemap/perception
-      - src/ellipsemap/baselines
-      - src/ellipsemap/geometry.py
+      - src/ellipsemap/runtime/__init__.py
+      - src/ellipsemap/runtime/clock.py
+      - src/ellipsemap/runtime/config.py
+      - src/ellipsemap/runtime/detector.py
+      - src/ellipsemap/runtime/inputs.py
+      - src/ellipsemap/runtime/resample.py
+      - src/ellipsemap/runtime/situation_awareness.py
       - src/ellipsemap/sensor.py
+      - src/ellipsemap/sim/__init__.py
+      - src/ellipsemap/sim/campaign.py
+      - src/ellipsemap/sim/metrics.py
+      - src/ellipsemap/sim/raycast.py
+      - src/ellipsemap/sim/report.py
+      - src/ellipsemap/sim/scenario.py
+      - src/ellipsemap/sim/simulate.py
+      - src/ellipsemap/sim/sitl.py
+      - src/ellipsemap/sim/trajectory.py
+      - src/ellipsemap/sim/world.py
+      - src/ellipsemap/stages/__init__.py
+      - src/ellipsemap/stages/sitl.py
       - conf/sim/scenario
       - conf/runtime
       - exports
@@ -147,6 +214,7 @@ stages:
       - detectors
       - paths.exports
       - paths.metrics
+      - paths.reports
       - paths.figures
     metrics:
       - metrics/sitl.json:
@@ -157,7 +225,7 @@ stages:
       - reports/figures/sitl:
           cache: false
   package:
-    cmd: python -m ellipsemap.package -cd . -cn params
+    cmd: python -m ellipsemap.stages.package -cd . -cn params
     deps:
       - src/ellipsemap
       - pyproject.toml

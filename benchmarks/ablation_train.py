@@ -3,7 +3,7 @@
     python benchmarks/ablation_train.py                 # every row of ablation_train.yaml
     python benchmarks/ablation_train.py recipe miss_far # some rows
 
-Each row is a real `python -m ellipsemap.train` run (the laptop profile, the same dataset at
+Each row is a real `python -m ellipsemap.stages.train` run (the laptop profile, the same dataset at
 ``paths.data``, the same budget, ``threads`` cores each, ``parallel`` rows at once) into
 ``models/ablation/<row>/``; a row whose metrics exist is not run again (delete its folder to
 redo it). Then every row's best checkpoint is evaluated on the first ``n_breakdown`` test
@@ -47,7 +47,7 @@ def run_row(name, overrides, spec):
     metrics = out / "metrics" / f"train_{net}.json"
     if metrics.exists():
         return None
-    cmd = [sys.executable, "-m", "ellipsemap.train", f"model={net}",
+    cmd = [sys.executable, "-m", "ellipsemap.stages.train", f"model.name={net}",
            f"train.max_time.{net}={spec['minutes']}", f"train.threads={spec['threads']}",
            "train.progress_bar=0", f"paths.models={out}/models", f"paths.metrics={out}/metrics",
            f"paths.figures={out}/figures", *spec.get("base", []), *overrides]
@@ -86,7 +86,7 @@ def breakdown(name, spec, scans, target):
     import torch
 
     from ellipsemap.learn.module import load_detector
-    from ellipsemap.metrics import parameter_errors, per_scan
+    from ellipsemap.evaluation.errors import parameter_errors, per_scan
 
     out = WORK / name
     net_name = row_net(spec, name)

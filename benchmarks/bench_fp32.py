@@ -52,7 +52,7 @@ def _child(net: str, variant: str, data: str, steps: int, warmup: int) -> dict:
     import torch
     from hydra import compose, initialize_config_dir
 
-    from ellipsemap.config import conf_dir
+    from ellipsemap.compose import conf_dir
     from ellipsemap.learn.fit import build_datamodule, validate_train
     from ellipsemap.learn.loss import objective
     from ellipsemap.learn.module import EllipseModule
@@ -60,7 +60,7 @@ def _child(net: str, variant: str, data: str, steps: int, warmup: int) -> dict:
     if variant.startswith("threads1"):
         torch.set_num_threads(1)
     batch = {"batch": None, "64": 64, "256": 256, "32": 32}.get(variant.rpartition("batch")[2] or "batch")
-    overrides = ["profile=laptop", f"model={net}", f"paths.data={data}", "train.precision=32-true"]
+    overrides = ["profile=laptop", f"model.name={net}", f"paths.data={data}", "train.precision=32-true"]
     if batch:
         overrides.append(f"train.batch_size={batch}")
     with initialize_config_dir(str(conf_dir()), version_base=None):

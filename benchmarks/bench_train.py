@@ -30,7 +30,7 @@ import lightning as L
 import torch
 from hydra import compose, initialize_config_dir
 
-from ellipsemap.config import conf_dir
+from ellipsemap.compose import conf_dir
 from ellipsemap.learn.fit import build_datamodule, build_trainer, quiet_lightning, validate_train
 from ellipsemap.learn.loss import objective
 from ellipsemap.learn.module import EllipseModule
@@ -104,7 +104,7 @@ def bare_run(cfg, t, dm, batches, warmup, steps):
 
 
 def smoke_dataset(root: Path) -> Path:
-    subprocess.run([sys.executable, "-m", "ellipsemap.generate", "profile=smoke",
+    subprocess.run([sys.executable, "-m", "ellipsemap.stages.generate", "profile=smoke",
                     f"paths.data={root}"], check=True, capture_output=True)
     return root
 
@@ -130,7 +130,7 @@ def main(argv=None):
         results = []
         for name in args.nets:
             with initialize_config_dir(str(conf_dir()), version_base=None):
-                cfg = compose("config", overrides=[f"profile={args.profile}", f"model={name}",
+                cfg = compose("config", overrides=[f"profile={args.profile}", f"model.name={name}",
                                                    f"paths.data={data}", *args.overrides])
             t = validate_train(cfg)
             t["precision"] = choose_precision(t["precision"], t["accelerator"]).precision

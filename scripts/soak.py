@@ -92,7 +92,7 @@ def build_runtime(args, tmp: str):
     if args.untrained:   # exported in a child process: torch stays out of the memory measured here
         import subprocess
 
-        subprocess.run([sys.executable, "-c", "import sys; from ellipsemap.bench import untrained_model; "
+        subprocess.run([sys.executable, "-c", "import sys; from ellipsemap.sim.throughput import untrained_model; "
                         "untrained_model(sys.argv[1])", tmp], check=True)
         path = Path(tmp) / "vgg.onnx"
         return SituationAwareness.from_model(path, config_dir=args.config_dir, **overrides), "untrained vgg (onnx)"

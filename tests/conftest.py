@@ -22,5 +22,5 @@ def run_stage(module, *overrides, cwd=REPO, check=True):
 def smoke_dataset(tmp_path_factory):
     """The smoke profile's dataset, made by the real generate stage."""
     root = tmp_path_factory.mktemp("smoke") / "synthetic"
-    run_stage("ellipsemap.generate", "profile=smoke", f"paths.data={root}")
+    run_stage("ellipsemap.stages.generate", "profile=smoke", f"paths.data={root}")
     return root

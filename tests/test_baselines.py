@@ -219,7 +219,7 @@ def test_other_sensor_geometry(name):
 
 
 def test_detection_sigma_recovers_the_noise_and_ignores_gross_errors():
-    from ellipsemap.metrics import detection_sigma
+    from ellipsemap.evaluation.errors import detection_sigma
 
     rng = np.random.default_rng(3)
     n = 20000
@@ -233,7 +233,7 @@ def test_detection_sigma_recovers_the_noise_and_ignores_gross_errors():
 
 
 def test_detection_sigma_polar_splits_the_centre_error_along_and_across_the_line_of_sight():
-    from ellipsemap.metrics import detection_sigma_polar
+    from ellipsemap.evaluation.errors import detection_sigma_polar
 
     rng = np.random.default_rng(4)
     n = 40000

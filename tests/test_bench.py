@@ -1,11 +1,11 @@
-"""`ellipsemap bench` (ellipsemap.bench.bench_main): scenes, the four timed stages, the JSON."""
+"""`ellipsemap bench` (ellipsemap.sim.throughput.bench_main): scenes, the four timed stages, the JSON."""
 
 import json
 
 import numpy as np
 import pytest
 
-from ellipsemap.bench import bench_main, scene, simulate
+from ellipsemap.sim.throughput import bench_main, scene, simulate
 
 
 @pytest.mark.parametrize("n", [1, 10])
@@ -18,7 +18,7 @@ def test_every_object_of_a_scene_is_in_view_in_every_scan(n):
 
 @pytest.fixture(scope="module")
 def model(tmp_path_factory):
-    from ellipsemap.bench import untrained_model
+    from ellipsemap.sim.throughput import untrained_model
 
     return untrained_model(tmp_path_factory.mktemp("bench"))
 

@@ -37,7 +37,7 @@ def test_ddp_ranks_train_on_disjoint_batches_and_average_the_gradient(smoke_data
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
-    from ellipsemap.config import conf_dir
+    from ellipsemap.compose import conf_dir
     from ellipsemap.learn.fit import build_datamodule, validate_train
 
     with initialize_config_dir(str(conf_dir()), version_base=None):
@@ -62,7 +62,7 @@ def test_ddp_ranks_train_on_disjoint_batches_and_average_the_gradient(smoke_data
 
 def test_the_train_stage_runs_under_ddp_and_writes_one_of_each(smoke_dataset, tmp_path):
     models, metrics, figures = tmp_path / "models", tmp_path / "metrics", tmp_path / "figures"
-    run_stage("ellipsemap.train", "profile=smoke", "model.name=vgg", f"paths.data={smoke_dataset}",
+    run_stage("ellipsemap.stages.train", "profile=smoke", "model.name=vgg", f"paths.data={smoke_dataset}",
               f"paths.models={models}", f"paths.metrics={metrics}", f"paths.figures={figures}",
               "train.strategy=ddp", "train.devices=2", "train.accelerator=cpu", f"hydra.run.dir={tmp_path / 'h'}",
               cwd=tmp_path)
@@ -78,7 +78,7 @@ def test_the_train_stage_runs_under_ddp_and_writes_one_of_each(smoke_dataset, tm
 def test_the_paper_profile_composes_and_starts_on_cpu(smoke_dataset, tmp_path):
     """The paper's recipe (its lr, schedule, batch, epochs) starts here on CPU for a few steps."""
     models, metrics = tmp_path / "models", tmp_path / "metrics"
-    run_stage("ellipsemap.train", "profile=paper", "model.name=alexnet", f"paths.data={smoke_dataset}",
+    run_stage("ellipsemap.stages.train", "profile=paper", "model.name=alexnet", f"paths.data={smoke_dataset}",
               f"paths.models={models}", f"paths.metrics={metrics}", f"paths.figures={tmp_path / 'f'}",
               "train.accelerator=cpu", "train.strategy=auto", "train.devices=1", "train.num_workers=0",
               "train.max_steps=3", "train.n_val=64", "train.n_test=64", "train.n_eval_train=64",

@@ -296,12 +296,12 @@ def test_quantisation_aware_fine_tuning_exports_an_integer_graph(tmp_path):
     with torch.no_grad():
         before = float(characteristic_points_loss_symmetric(det(torch.as_tensor(x, dtype=torch.float32)),
                                                             torch.as_tensor(y, dtype=torch.float32)))
-    run = qat.finetune(det, Split(), characteristic_points_loss_symmetric, minutes=0.1, lr=1e-3, batch_size=32,
-                       freeze_after=5)
+    run = qat.finetune(det, Split(), characteristic_points_loss_symmetric, minutes=5.0, lr=1e-3, batch_size=32,
+                       freeze_after=5, max_steps=12)         # steps, not seconds: the same on a busy machine
     with torch.no_grad():
         ref = det(torch.as_tensor(x, dtype=torch.float32)).numpy()
     after = float(characteristic_points_loss_symmetric(torch.as_tensor(ref), torch.as_tensor(y, dtype=torch.float32)))
-    assert run["steps"] >= 5 and after < before
+    assert run["steps"] == 12 and after < before
     weights = qat._weight_quantisers(det)                 # after the fine-tune: int8's clamp back
     assert len(weights) == 15 and all((w.activation_post_process.quant_min, w.activation_post_process.quant_max)
                                       == (-128, 127) for w in weights)
@@ -326,8 +326,8 @@ def test_quantisation_aware_fine_tuning_exports_an_integer_graph(tmp_path):
 
 
 def test_int8_mode_reads_the_names_and_the_earlier_booleans():
-    from ellipsemap.config import ConfigError
-    from ellipsemap.export import int8_mode
+    from ellipsemap.compose import ConfigError
+    from ellipsemap.learn.int8 import int8_mode
 
     assert [int8_mode(v) for v in (True, False, "QAT", "static", "none")] == ["static", "none", "qat", "static", "none"]
     with pytest.raises(ConfigError, match="export.int8"):

@@ -1,4 +1,4 @@
-"""The deployable bundle (`python -m ellipsemap.package`) and the deploy files.
+"""The deployable bundle (`python -m ellipsemap.stages.package`) and the deploy files.
 
 The slow tests build a bundle around an untrained exported VGG, install it with its own
 install.sh into a fresh virtual environment (dependencies from the package index: about a
@@ -123,7 +123,7 @@ def test_launch_file_starts_the_node_from_the_install(monkeypatch, tmp_path):
 
 
 def test_runtime_requirements_refuse_torch():
-    from ellipsemap.package import check_runtime_requirements
+    from ellipsemap.bundle import check_runtime_requirements
 
     check_runtime_requirements({"core": ["numpy>=1.24", "onnxruntime>=1.17"], "extras": {"replay": ["rosbags"]}})
     for bad in ({"core": ["torch>=2.2"], "extras": {}}, {"core": [], "extras": {"replay": ["hydra-core>=1.3"]}}):
@@ -149,14 +149,14 @@ def bundle(tmp_path_factory):
     export_onnx(build_model("vgg", head="log_radii", init="kaiming"), g.range_min, g.range_max,
                 exports / "vgg.onnx", g, name="vgg", extra={"untrained": True})
     dist = tmp / "dist"
-    proc = run_stage("ellipsemap.package", "profile=smoke", f"paths.exports={exports}", f"package.out={dist}",
+    proc = run_stage("ellipsemap.stages.package", "profile=smoke", f"paths.exports={exports}", f"package.out={dist}",
                      "package.nets=[vgg]")
     return types.SimpleNamespace(tmp=tmp, exports=exports, dist=dist, log=proc.stdout + proc.stderr)
 
 
 @pytest.mark.slow
 def test_bundle_holds_everything_with_checksums(bundle):
-    from ellipsemap.package import sha256_file, verify_manifest
+    from ellipsemap.bundle import sha256_file, verify_manifest
 
     dist = bundle.dist
     m = json.loads((dist / "MANIFEST.json").read_text())
@@ -170,7 +170,7 @@ def test_bundle_holds_everything_with_checksums(bundle):
     assert m["default_model"] == "models/vgg.onnx"
     assert m["models"]["vgg"]["sha256"] == json.loads((bundle.exports / "vgg.json").read_text())["sha256"]
     assert os.access(dist / "install.sh", os.X_OK)
-    from ellipsemap.package import FORBIDDEN, requirement_name
+    from ellipsemap.bundle import FORBIDDEN, requirement_name
 
     names = {requirement_name(r) for r in m["requires"] + m["extras"]["replay"]}
     assert {"numpy", "scipy", "onnxruntime", "rosbags"} <= names and not names & FORBIDDEN, names
@@ -191,8 +191,8 @@ def test_bundle_holds_everything_with_checksums(bundle):
 
 @pytest.mark.slow
 def test_a_failed_package_run_leaves_the_old_bundle(bundle):
-    from ellipsemap.config import ConfigError
-    from ellipsemap.package import build_bundle
+    from ellipsemap.compose import ConfigError
+    from ellipsemap.bundle import build_bundle
 
     before = (bundle.dist / "MANIFEST.json").read_bytes()
     with pytest.raises(ConfigError, match="alexnet"):
@@ -246,7 +246,7 @@ def test_installed_bundle_replays_a_recording_without_torch(bundle):
     assert {"stamp", "n", "n_confirmed", "elements"} <= set(first)
 
     # the benchmark runs there too, on the installed model (simulated scans, no torch)
-    bench = subprocess.run([str(vpy), "-m", "ellipsemap.bench", "--model", str(prefix / "models" / "vgg.onnx"),
+    bench = subprocess.run([str(vpy), "-m", "ellipsemap.sim.throughput", "--model", str(prefix / "models" / "vgg.onnx"),
                             "--objects", "1", "--scans", "20", "--warmup", "5", "--threads", "1"],
                            capture_output=True, text=True, env=env, cwd=tmp, timeout=300)
     assert bench.returncode == 0 and "end to end" in bench.stdout, bench.stdout + bench.stderr

@@ -42,7 +42,7 @@ def test_cpu_flags_are_read_from_cpuinfo(tmp_path):
 
 
 def test_the_defaults_say_auto():
-    from ellipsemap.config import conf_dir
+    from ellipsemap.compose import conf_dir
 
     assert yaml.safe_load((conf_dir() / "train" / "default.yaml").read_text())["precision"] == "auto"
     for profile in ("laptop", "paper"):

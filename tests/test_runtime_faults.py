@@ -347,7 +347,7 @@ def test_replay_refuses_a_model_whose_card_is_of_another_geometry(tmp_path, caps
 
 
 def test_the_input_config_defaults_equal_the_yaml():
-    from ellipsemap.config import conf_dir
+    from ellipsemap.compose import conf_dir
     from ellipsemap.runtime.config import InputConfig
 
     assert InputConfig.from_dict(yaml.safe_load((conf_dir() / "runtime" / "input.yaml").read_text())) == InputConfig(

@@ -60,3 +60,28 @@ def test_an_object_always_in_view_has_no_switch():
     sc = load_scenario("table9/trajectory=2")
     r = run(sc, sensor_aware, duration=20.0)
     assert r.switches == [] and len(set(r.traces[0].ids)) == 1
+
+
+def test_campaign_results_do_not_depend_on_the_workers(tmp_path):
+    """Two worker processes give the rows and scene summaries of one in-order run, in the jobs'
+    order (only the timing differs), and draw the figures they are asked for."""
+    from ellipsemap.sim.campaign import DetectorSpec, Job, run_campaign
+
+    spec = DetectorSpec("direct", classical={"min_hits": 5})
+    jobs = [Job(spec, load_scenario("table6/psi=45"), scene=False, figure=str(tmp_path / "psi45.png")),
+            Job(spec, load_scenario("table7/rx=0.1"), scene=False),
+            Job(spec, load_scenario("multi"), scene=True, keep_frames=True)]
+    kw = dict(duration=3.0)
+    finished = []
+    serial = run_campaign(jobs, kw, workers=1)
+    parallel = run_campaign(jobs, kw, workers=2, on_done=finished.append)
+    assert sorted(serial) == sorted(parallel) == [0, 1, 2]
+    assert len(finished) == 3 and finished[0].scene      # the long scene is started first
+    for i in range(3):
+        (a, fa), (b, fb) = serial[i], parallel[i]
+        a, b = dict(a), dict(b)
+        a.pop("ms_per_scan", None), b.pop("ms_per_scan", None)
+        assert a == b, i
+        assert len(fa) == len(fb)
+    assert len(serial[2][1]) == 60 and serial[0][1] == []
+    assert (tmp_path / "psi45.png").stat().st_size > 0

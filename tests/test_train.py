@@ -16,7 +16,7 @@ import yaml
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from ellipsemap.config import ConfigError, conf_dir
+from ellipsemap.compose import ConfigError, conf_dir
 from ellipsemap.data.store import load_split
 from ellipsemap.geometry import canonical as canonical_np
 from ellipsemap.learn.datamodule import EpochBatchSampler
@@ -74,7 +74,7 @@ def test_smoke_run_writes_metrics_and_outputs(smoke_run):
 def test_normalization_from_the_train_split_only(dataset, tmp_path, kind):
     from ellipsemap.learn.fit import build_datamodule
 
-    cfg = make_cfg(dataset, tmp_path, f"train.normalization={kind}", "model.frame=segment")
+    cfg = make_cfg(dataset, tmp_path, f"model.normalization={kind}", "model.frame=segment")
     dm = build_datamodule(cfg, validate_train(cfg))
     dm.setup("fit")
     norm = dm.normalization
@@ -89,11 +89,11 @@ def test_normalization_from_the_train_split_only(dataset, tmp_path, kind):
 
 
 def test_miss_far_normalization_puts_misses_at_one(dataset, tmp_path):
-    """train.miss=far: lo, hi over the returns only, and a miss enters the net as hi (input 1)."""
+    """model.miss=far: lo, hi over the returns only, and a miss enters the net as hi (input 1)."""
     from ellipsemap.learn.fit import build_datamodule
     from ellipsemap.learn.models import Normalizer
 
-    cfg = make_cfg(dataset, tmp_path, "train.miss=far", "train.normalization=global", "model.frame=sensor")
+    cfg = make_cfg(dataset, tmp_path, "model.miss=far", "model.normalization=global", "model.frame=sensor")
     dm = build_datamodule(cfg, validate_train(cfg))
     dm.setup("fit")
     norm = dm.normalization
@@ -139,7 +139,7 @@ def test_lr_override_changes_the_run_and_does_not_resume_a_stale_one(smoke_run, 
 
 
 def test_resume_after_sigkill(dataset, tmp_path):
-    args = [sys.executable, "-m", "ellipsemap.train", "profile=smoke", *paths(dataset, tmp_path),
+    args = [sys.executable, "-m", "ellipsemap.stages.train", "profile=smoke", *paths(dataset, tmp_path),
             "train.batch_size=8", "train.epoch_scans=160", "train.max_epochs=2",
             "train.checkpoint_every_steps=4", "train.n_val=32", "train.n_test=32",
             "train.n_eval_train=32"]  # 2 epochs of 20 steps, last.ckpt every 4
@@ -164,16 +164,17 @@ def test_resume_after_sigkill(dataset, tmp_path):
 
 
 def test_alexnet_runs(dataset, tmp_path):
-    result = fit(make_cfg(dataset, tmp_path, "model=alexnet", "train.epoch_scans=64"))
+    result = fit(make_cfg(dataset, tmp_path, "model.name=alexnet", "train.epoch_scans=64"))
     assert result["params"] == PAPER_PARAMS["alexnet"] and result["net"] == "alexnet"
     assert (tmp_path / "metrics" / "train_alexnet.json").exists()
 
 
 def test_config_errors(dataset, tmp_path):
     for bad in ("train.loss=l2", "train.lr=0", "train.schedule.name=step", "train.batch_size=0",
-                "train.precision=fp8", "train.normalization=zscore", "model.head=sigmoid",
-                "train.miss=inf", "model.psi_frame=robot", "model.frame=polar",
-                "model.frame=sensor", "model.frame=segment", "train.normalization=relative",
+                "train.precision=fp8", "model.normalization=zscore", "model.head=sigmoid",
+                "model.miss=inf", "model.psi_frame=robot", "model.frame=polar",
+                "model.frame=sensor", "model.frame=segment", "model.normalization=relative",
+                "model.relative.span=0", "model.name=resnet",
                 "train.max_epochs=-1"):
         with pytest.raises(ConfigError):
             validate_train(make_cfg(dataset, tmp_path, bad))
@@ -182,18 +183,43 @@ def test_config_errors(dataset, tmp_path):
     assert validate_train(make_cfg(dataset, tmp_path, "train.loss=eq1", "model.head=log_radii"))["loss"] == "eq1"
     cfg = make_cfg(dataset, tmp_path, "profile=laptop")
     assert validate_train(cfg)["max_time"] == OmegaConf.to_container(cfg.train.max_time)["vgg"]
-    proc = subprocess.run([sys.executable, "-m", "ellipsemap.train", "profile=smoke",
+    proc = subprocess.run([sys.executable, "-m", "ellipsemap.stages.train", "profile=smoke",
                            *paths(dataset, tmp_path), "train.loss=l2"],
                           cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 2 and "train.loss='l2' must be one of" in proc.stdout + proc.stderr
     assert "Traceback" not in proc.stdout + proc.stderr
 
 
-def test_model_configs_differ_only_by_name():
-    """DVC's train@<net> sets model.name on the composed config: the nets share the rest."""
-    nets = {n: yaml.safe_load((conf_dir() / "model" / f"{n}.yaml").read_text()) for n in PAPER_PARAMS}
-    assert {k: v for k, v in nets["alexnet"].items() if k != "name"} == \
-           {k: v for k, v in nets["vgg"].items() if k != "name"}
+def test_model_name_picks_the_architecture():
+    """One model config for both nets (DVC's train@<net> sets model.name): the name alone picks the
+    net, the input keys go to the normaliser, not to the net."""
+    from ellipsemap.learn.models import count_parameters
+    from ellipsemap.learn.module import build_net
+
+    assert sorted(p.name for p in (conf_dir() / "model").glob("*.yaml")) == ["cnn.yaml"]
+    with initialize_config_dir(str(conf_dir()), version_base=None):
+        assert compose("config").model.name == "vgg"
+        for net, n_params in PAPER_PARAMS.items():
+            model = OmegaConf.to_container(compose("config", overrides=[f"model.name={net}"]).model, resolve=True)
+            built = build_net(model)
+            assert built.name == net and count_parameters(built) == n_params
+
+
+def test_model_config_has_every_key_of_the_yaml_and_names_a_missing_one(dataset, tmp_path):
+    from dataclasses import fields
+
+    from omegaconf import open_dict
+
+    from ellipsemap.learn.fit import ModelConfig
+
+    keys = set(yaml.safe_load((conf_dir() / "model" / "cnn.yaml").read_text())) - {"_target_"}
+    assert {f.name for f in fields(ModelConfig)} == keys
+    cfg = make_cfg(dataset, tmp_path)
+    assert ModelConfig.from_dict(cfg.model).relative == (0.1, 1.0)
+    with open_dict(cfg):
+        del cfg.model.miss
+    with pytest.raises(ConfigError, match=r"model\.miss missing: .*conf/model/cnn\.yaml"):
+        validate_train(cfg)
 
 
 # --- pieces -------------------------------------------------------------------------------------
@@ -233,9 +259,9 @@ def test_onecycle_shape():
 
 
 def test_fig5_draws_both_nets_and_refuses_a_missing_curve(tmp_path):
-    """python -m ellipsemap.fig5 (DVC stage fig5): one PNG of every net's curve; a missing or empty
+    """python -m ellipsemap.stages.fig5 (DVC stage fig5): one PNG of every net's curve; a missing or empty
     curve is a clear error (exit 2), not a traceback."""
-    from ellipsemap.fig5 import main
+    from ellipsemap.stages.fig5 import main
     from ellipsemap.learn.curves import write_csv
 
     rows = [{"epoch": e, "step": 10 * e, "seconds": e, "train_loss": 0.3 / e, "val_loss": 0.35 / e} for e in (1, 2, 3)]

@@ -1,4 +1,4 @@
-# The deployable runtime bundle (DVC stage `package`, `python -m ellipsemap.package`): a wheel
+# The deployable runtime bundle (DVC stage `package`, `python -m ellipsemap.stages.package`): a wheel
 # of ellipsemap, the exported models with their cards, the runtime config, the deploy files
 # and MANIFEST.json (sha256 of every file). What it holds runs on numpy, scipy and
 # onnxruntime: no torch, Lightning or Hydra on the robot.

@@ -4,6 +4,8 @@ families: [table6, table7, table8, table9]  # the paper's sweeps (conf/sim/scena
 scenes: [multi, multi_moving, half_hidden]   # multi-object scenes, scored with CLEAR-MOT and GOSPA
 duration: null       # s per scenario; null: the scenario's own (60 s, three laps of the paper's circle)
 seed: 0
+workers: 2           # processes running scenarios at once; the results do not depend on it, ms/scan does
+threads: 1           # ONNX Runtime threads per worker (null: conf/runtime/detector.yaml's)
 gate: 1.0            # m: an object's estimate is the nearest confirmed element within this
 mot_distance: 0.5    # m: CLEAR-MOT match threshold on the centre distance
 gospa_c: 1.0         # m: GOSPA cut-off

@@ -10,17 +10,17 @@ from pathlib import Path
 
 # name -> (module whose main() is a Hydra stage, one-line help)
 STAGES = {
-    "generate": ("ellipsemap.generate", "generate the synthetic dataset (Hydra overrides: key=value ...)"),
-    "train": ("ellipsemap.train", "train one CNN (model=alexnet|vgg, train.lr=..., profile=...)"),
-    "export": ("ellipsemap.export", "export both trained nets to ONNX with their model cards"),
-    "evaluate": ("ellipsemap.evaluate", "every detector on the same scans: Table V, figures"),
-    "sitl": ("ellipsemap.sitl", "simulation in the loop: Tables VI-IX, multi-object scenes"),
-    "package": ("ellipsemap.package", "the deployable runtime bundle in dist/ (wheel, models, config, manifest)"),
+    "generate": ("ellipsemap.stages.generate", "generate the synthetic dataset (Hydra overrides: key=value ...)"),
+    "train": ("ellipsemap.stages.train", "train one CNN (model.name=alexnet|vgg, train.lr=..., profile=...)"),
+    "export": ("ellipsemap.stages.export", "export both trained nets to ONNX with their model cards"),
+    "evaluate": ("ellipsemap.stages.evaluate", "every detector on the same scans: Table V, figures"),
+    "sitl": ("ellipsemap.stages.sitl", "simulation in the loop: Tables VI-IX, multi-object scenes"),
+    "package": ("ellipsemap.stages.package", "the deployable runtime bundle in dist/ (wheel, models, config, manifest)"),
 }
 
 
 def _params(args) -> int:
-    from ellipsemap.config import compose_params
+    from ellipsemap.compose import compose_params
 
     text = compose_params(args.overrides)
     if args.check:
@@ -57,7 +57,9 @@ def _card(args) -> int:
 TOOLS = {
     "replay": ("ellipsemap.runtime.replay.cli", "replay_main",
                "run the runtime over a ROS 1/2 bag or a CARMEN log; map as JSON lines and MarkerArray bag"),
-    "bench": ("ellipsemap.bench", "bench_main",
+    "fig5": ("ellipsemap.stages.fig5", "main",
+             "the paper's Fig. 5 from the train stages' curves: reports/figures/loss_curves.png"),
+    "bench": ("ellipsemap.sim.throughput", "bench_main",
               "end-to-end runtime benchmark (front end, detector, EKF) on simulated scans"),
 }
 

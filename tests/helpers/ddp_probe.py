@@ -13,7 +13,7 @@ import numpy as np
 import torch
 from hydra import compose, initialize_config_dir
 
-from ellipsemap.config import conf_dir
+from ellipsemap.compose import conf_dir
 from ellipsemap.learn.fit import build_datamodule, build_trainer, validate_train
 from ellipsemap.learn.module import EllipseModule
 

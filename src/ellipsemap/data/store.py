@@ -106,7 +106,7 @@ def read_card(root) -> dict:
     if not path.exists():
         raise FileNotFoundError(
             f"no dataset at {root}: {CARD} is missing (the dataset is complete only once its card "
-            f"is written). Generate it with `dvc repro generate` or `python -m ellipsemap.generate`.")
+            f"is written). Generate it with `dvc repro generate` or `python -m ellipsemap.stages.generate`.")
     return json.loads(path.read_text())
 
 

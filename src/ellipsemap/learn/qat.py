@@ -142,9 +142,9 @@ def prepare(detector: nn.Sequential, weight_bits: int = 7) -> nn.Sequential:
 
 
 def finetune(detector: nn.Sequential, split, loss_fn, minutes: float, lr: float, batch_size: int,
-             freeze_after: int, seed: int = 0, threads: int | None = None) -> dict:
+             freeze_after: int, seed: int = 0, threads: int | None = None, max_steps: int | None = None) -> dict:
     """Fine-tune a :func:`prepare`-d detector on ``split`` (a ``SparseSplit``) for ``minutes`` of
-    wall clock with Adam at ``lr``; the activation ranges are frozen after ``freeze_after`` steps
+    wall clock (or ``max_steps`` steps, whichever comes first) with Adam at ``lr``; the activation ranges are frozen after ``freeze_after`` steps
     (the weights' ranges follow the weights to the end). Returns ``{"steps", "seconds", "loss_last"}``."""
     if threads:
         torch.set_num_threads(int(threads))
@@ -152,7 +152,7 @@ def finetune(detector: nn.Sequential, split, loss_fn, minutes: float, lr: float,
     opt = torch.optim.Adam(detector.parameters(), lr=lr)
     detector.train()
     t0, step, recent = time.perf_counter(), 0, []
-    while time.perf_counter() - t0 < 60.0 * minutes:
+    while time.perf_counter() - t0 < 60.0 * minutes and (max_steps is None or step < max_steps):
         x, y = split.gather(rng.integers(0, len(split), batch_size), fill=np.nan)
         loss = loss_fn(detector(torch.as_tensor(x, dtype=torch.float32)), torch.as_tensor(y, dtype=torch.float32))
         opt.zero_grad()

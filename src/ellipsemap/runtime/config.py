@@ -11,7 +11,7 @@ SECTIONS = ("perception", "mapping", "detector", "input")
 
 
 def default_runtime_dir() -> Path:
-    from ellipsemap.config import conf_dir  # plain path logic, no Hydra import
+    from ellipsemap.compose import conf_dir  # plain path logic, no Hydra import
 
     return conf_dir() / "runtime"
 

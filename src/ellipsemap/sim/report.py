@@ -49,6 +49,44 @@ def summary_check(rows: dict) -> dict:
     return worse
 
 
+def _switch(w: dict) -> str:
+    """One id change in words: object, time, how long it was unseen before, the old id's fate."""
+    return (f"object {w['object']} at {w['stamp']:.1f} s after {w['hidden_s']:.2f} s unseen, "
+            f"old id {'deleted' if w['old_deleted'] else 'still mapped'}")
+
+
+def sitl_markdown(results: dict, max_age: float) -> str:
+    """``reports/sitl.md``: the paper's tables per detector, then the multi-object scenes."""
+    md = ["# Simulation in the loop", "",
+          "Our map against the paper's Tables VI-IX (docs/paper.md). The paper's cells not recorded "
+          "there are left out; its summary claim: radii and position MSE < 7e-4 m^2 and MaAE < "
+          "0.09 m, psi MSE < 12 deg^2 and MaAE < 11 deg away from the singular cases.", ""]
+    for name, tables in results["tables"].items():
+        for family, rows in tables.items():
+            md.append(family_table(family, rows, name))
+            worse = summary_check(rows)
+            md.append(f"Cells worse than the paper's summary bound: {len(worse)}"
+                      + (": " + ", ".join(f"{k} {v:.3g}" for k, v in worse.items()) if worse else "") + "\n")
+    md += ["## Multi-object scenes (CLEAR-MOT, GOSPA)", "",
+           f"Id changes of an object's estimate, split by whether the object had been unseen for longer "
+           f"than the map keeps an unseen element (max_age = {max_age:g} s, its old element deleted by "
+           f"then: expected) or not (the map's fault); CLEAR-MOT's own count is `id switches`.", "",
+           "| detector | scene | MOTA | MOTP (m) | id switches | after hidden > max_age | other id changes | "
+           "fragmentations | FP | misses | GOSPA (m) | ms/scan |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for name, sc_rows in results["scenes"].items():
+        for scene, m in sc_rows.items():
+            expected = [w for w in m["switches"] if w["old_deleted"] and w["hidden_s"] > max_age]
+            other = [w for w in m["switches"] if w not in expected]
+            listed = ", ".join(_switch(w) for w in other[:4]) + (", ..." if len(other) > 4 else "")
+            md.append(f"| {name} | {scene} | {m['mota']:.3f} | {m['motp_m'] or float('nan'):.3f} | "
+                      f"{m['num_switches']:.0f} | {len(expected)} | {len(other)}"
+                      + (f" ({listed})" if other else "")
+                      + f" | {m['num_fragmentations']:.0f} | {m['num_false_positives']:.0f} | "
+                      f"{m['num_misses']:.0f} | {m['gospa']:.3f} | {m['ms_per_scan']:.2f} |")
+    return "\n".join(md) + "\n"
+
+
 def figure_trace(path, trace, title: str):
     import matplotlib
     matplotlib.use("Agg")

@@ -55,10 +55,10 @@ def _yaml():
 
 
 def scenario_dir() -> Path:
-    """``$ELLIPSEMAP_SCENARIOS``, else ``<conf>/sim/scenario`` (see ``ellipsemap.config.conf_dir``)."""
+    """``$ELLIPSEMAP_SCENARIOS``, else ``<conf>/sim/scenario`` (see ``ellipsemap.compose.conf_dir``)."""
     if os.environ.get("ELLIPSEMAP_SCENARIOS"):
         return Path(os.environ["ELLIPSEMAP_SCENARIOS"]).resolve()
-    from ellipsemap.config import conf_dir
+    from ellipsemap.compose import conf_dir
 
     return conf_dir() / "sim" / "scenario"
 

@@ -1,7 +1,5 @@
-"""DVC stage `package`: the deployable runtime bundle in `package.out` (`dist/`).
-
-    python -m ellipsemap.package                               # exports/vgg.onnx -> dist/
-    python -m ellipsemap.package package.nets=[alexnet,vgg] package.out=/tmp/dist
+"""The deployable runtime bundle: a wheel, the exported models, the runtime config, the deploy
+files and a manifest (built by the DVC stage `package`, ``ellipsemap.stages.package``).
 
 What goes in (``dist/``)::
 
@@ -33,9 +31,9 @@ import zipfile
 from pathlib import Path
 
 from ellipsemap import __version__
-from ellipsemap.config import ConfigError, conf_dir, stage
+from ellipsemap.compose import ConfigError, conf_dir
 
-log = logging.getLogger("ellipsemap.package")
+log = logging.getLogger("ellipsemap.bundle")
 
 MANIFEST = "MANIFEST.json"
 MANIFEST_FORMAT = 1
@@ -149,7 +147,7 @@ def _copy_model(exports: Path, net: str, dst: Path) -> dict:
     onnx, card_path = exports / f"{net}.onnx", exports / f"{net}.json"
     if not onnx.exists() or not card_path.exists():
         raise ConfigError(f"package.nets lists {net!r}, but {onnx} or its card {card_path.name} is missing: "
-                          f"run `dvc repro export` (or python -m ellipsemap.export export.nets=[{net}]) first")
+                          f"run `dvc repro export` (or python -m ellipsemap.stages.export export.nets=[{net}]) first")
     card = json.loads(card_path.read_text())
     digest = sha256_file(onnx)
     if card.get("sha256") and card["sha256"] != digest:
@@ -262,49 +260,3 @@ def build_bundle(out, *, exports, nets, runtime_config=None, deploy=None, root=N
         shutil.rmtree(staging, ignore_errors=True)
         raise
     return manifest
-
-
-# --- the stage ---------------------------------------------------------------------------------
-
-@stage
-def _run(cfg):
-    p = cfg.package
-    manifest = build_bundle(p.out, exports=cfg.paths.exports, nets=list(p.nets), runtime_config=p.runtime_config,
-                            deploy=p.deploy, default_net=p.get("default_net"))
-    total = sum(f["bytes"] for f in manifest["files"].values())
-    for rel, f in manifest["files"].items():
-        log.info("  %-44s %10s  %s", rel, f"{f['bytes']:,}", f["sha256"][:12])
-    src = manifest["source"]
-    log.info("wrote %s: %d files, %.1f MB; wheel %s; models %s (default %s); source %s%s", p.out,
-             len(manifest["files"]), total / 1e6, manifest["wheel"], ", ".join(manifest["models"]),
-             manifest["default_model"], (src.get("git_commit") or "?")[:12], " (dirty)" if src.get("dirty") else "")
-    log.info("runtime requirements: %s (+ replay: %s)", ", ".join(manifest["requires"]),
-             ", ".join(manifest["extras"]["replay"]))
-
-
-def _has_package_node() -> bool:
-    """Does the config this run composes give a `package` node (a defaults entry, or DVC's params.yaml)?"""
-    args = sys.argv[1:]
-    if any(a.split("=", 1)[0] in ("-cn", "--config-name", "-cd", "--config-dir", "-cp", "--config-path")
-           for a in args):
-        return True   # another config (DVC's params.yaml carries the composed node)
-    if any(a.lstrip("+~").split("=", 1)[0] == "package" for a in args):
-        return True
-    try:
-        import yaml
-
-        defaults = (yaml.safe_load((conf_dir() / "config.yaml").read_text()) or {}).get("defaults", [])
-    except (OSError, ValueError):
-        return True
-    return any(isinstance(d, dict) and any(str(k).split("@")[0].lstrip("/") == "package" for k in d)
-               for d in defaults)
-
-
-def main():
-    if not _has_package_node():   # until conf/config.yaml lists `- package: default`
-        sys.argv.append("+package=default")
-    _run()
-
-
-if __name__ == "__main__":
-    main()

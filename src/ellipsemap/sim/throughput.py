@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 DEFAULT_MODEL = "exports/vgg.onnx"
-TARGET_SCANS_PER_S = 200.0   # with 10 objects in view (issue 7): 10x the UTM-30LX's 20 Hz
+TARGET_SCANS_PER_S = 200.0   # with 10 objects in view: 10x the UTM-30LX's 20 Hz, headroom for the laptop
 
 
 # --- scenes ----------------------------------------------------------------------------------

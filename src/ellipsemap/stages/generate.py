@@ -1,13 +1,13 @@
 """DVC stage `generate`: the synthetic dataset of the paper under `paths.data`.
 
-    python -m ellipsemap.generate profile=smoke data.n_scans=2000
+    python -m ellipsemap.stages.generate profile=smoke data.n_scans=2000
 """
 
 from __future__ import annotations
 
 import logging
 
-from ellipsemap.config import stage, validate_data, validate_sensor
+from ellipsemap.compose import stage, validate_data, validate_sensor
 
 log = logging.getLogger("ellipsemap.generate")
 

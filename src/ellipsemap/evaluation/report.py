@@ -1,88 +1,12 @@
-"""Every detector on the same scans: the paper's Table V for all of them, with their cost.
-
-Classical fits run on a subsample of each split (they are slow; the size is in the JSON);
-the CNNs run through the runtime detector on their exported ONNX graphs. A classical fit that
-gives no ellipse (too few or collinear points, divergence) is scored with the fallback a user
-would get, the centroid of the hits with the dataset's mean radii, and counted as ``no_fit``.
-"""
+"""The detectors' comparison as a reader sees it: the Markdown table (Table V beside ours) and the
+figures (the paper's Fig. 7, the loss broken down by scan property)."""
 
 from __future__ import annotations
 
-import time
-from dataclasses import dataclass
-
 import numpy as np
 
-from ellipsemap import metrics
-
-# The paper's numbers (PAPER.md): Table V (loss on test), and Table IV (test) for the CNNs.
-PAPER = {
-    "least_squares": {"loss": 0.34349},
-    "ransac": {"loss": 0.37044},
-    "alexnet": {"loss": 0.01695, "mse": 0.00874, "mae": 0.01528},
-    "vgg": {"loss": 0.01408, "mse": 0.00445, "mae": 0.01214},
-}
-
-
-@dataclass
-class Scored:
-    name: str
-    pred: dict            # split -> (N, 5)
-    target: dict          # split -> (N, 5)
-    ms_per_scan: float
-    ms_batch10: float
-    no_fit: dict          # split -> fraction
-
-
-def fallback(segments: np.ndarray, geometry, mean_radii) -> np.ndarray:
-    """Centroid of the hits and the mean radii: what a user gets when a fit fails."""
-    pts = geometry.to_points(segments)
-    centre = np.nanmean(pts, axis=1)
-    out = np.zeros((len(segments), 5))
-    out[:, :2] = centre
-    out[:, 3:] = mean_radii
-    return out
-
-
-def time_detector(detect, segments: np.ndarray, repeats: int) -> tuple[float, float]:
-    """Median ms for one segment, and for a batch of 10, per call of ``detect``."""
-    one, ten = [], []
-    for i in range(repeats):
-        s = segments[i % len(segments)][None]
-        t = time.perf_counter()
-        detect(s)
-        one.append(time.perf_counter() - t)
-        b = segments[(np.arange(10) + i) % len(segments)]
-        t = time.perf_counter()
-        detect(b)
-        ten.append(time.perf_counter() - t)
-    return 1e3 * float(np.median(one)), 1e3 * float(np.median(ten))
-
-
-def score(name, detect, splits: dict, geometry, mean_radii, repeats: int) -> Scored:
-    pred, target, no_fit = {}, {}, {}
-    for split, (segments, params) in splits.items():
-        p = np.asarray(detect(segments), dtype=np.float64)
-        bad = ~np.all(np.isfinite(p), axis=1)
-        if bad.any():
-            p[bad] = fallback(segments[bad], geometry, mean_radii)
-        pred[split], target[split] = p, params.astype(np.float64)
-        no_fit[split] = float(bad.mean())
-    test = splits.get("test", next(iter(splits.values())))[0]
-    ms1, ms10 = time_detector(detect, test, repeats)
-    return Scored(name, pred, target, ms1, ms10, no_fit)
-
-
-def to_json(scored: list[Scored], sizes: dict) -> dict:
-    out = {}
-    for s in scored:
-        entry = {split: {**metrics.summarize(s.pred[split], s.target[split]), "no_fit": s.no_fit[split]}
-                 for split in s.pred}
-        entry["ms_per_scan"] = s.ms_per_scan
-        entry["ms_per_10_segments"] = s.ms_batch10
-        entry["scans_evaluated"] = sizes[s.name]
-        out[s.name] = entry
-    return out
+from ellipsemap.evaluation import errors
+from ellipsemap.evaluation.compare import PAPER, Scored
 
 
 def markdown_table(results: dict, machine: str) -> str:
@@ -155,7 +79,7 @@ def figure_breakdown(path, scored: list[Scored], segments):
         mid = (edges[:-1] + edges[1:]) / 2
         which = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(mid) - 1)
         for s in scored:
-            loss = metrics.per_scan(s.pred["test"], s.target["test"])["loss"]
+            loss = errors.per_scan(s.pred["test"], s.target["test"])["loss"]
             med = [np.median(loss[which == b]) if (which == b).any() else np.nan for b in range(len(mid))]
             ax.plot(mid, med, "o-", ms=3, label=s.name)
         ax.set_xlabel(label)

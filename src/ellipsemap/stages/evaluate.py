@@ -1,6 +1,6 @@
 """DVC stage `evaluate`: every detector on the same scans (Table V), figures, Markdown table.
 
-    python -m ellipsemap.evaluate profile=smoke evaluate.n_classical=100
+    python -m ellipsemap.stages.evaluate profile=smoke evaluate.n_classical=100
 """
 
 from __future__ import annotations
@@ -9,9 +9,7 @@ import logging
 import platform
 from pathlib import Path
 
-import numpy as np
-
-from ellipsemap.config import ConfigError, stage
+from ellipsemap.compose import ConfigError, stage
 
 log = logging.getLogger("ellipsemap.evaluate")
 
@@ -26,32 +24,18 @@ def main(cfg):
     from rich.console import Console
     from rich.progress import track
 
-    from ellipsemap import evaluation
     from ellipsemap.baselines import build_detector
-    from ellipsemap.data import SparseSplit, read_card
+    from ellipsemap.data import read_card
     from ellipsemap.data.store import atomic_write_bytes, atomic_write_json
+    from ellipsemap.evaluation import compare, errors, report
     from ellipsemap.runtime import Detector
 
     ev = cfg.evaluate
-    root = Path(cfg.paths.data)
-    card = read_card(root)
+    card = read_card(cfg.paths.data)
     console = Console(stderr=True)
-    splits = list(ev.splits)
-    sizes_wanted = {"classical": int(ev.n_classical), "cnn": int(ev.n_cnn)}
-    cache = {}
-
-    def data(kind):
-        if kind not in cache:
-            out = {}
-            for split in splits:
-                ds = SparseSplit.open(root, split, limit=sizes_wanted[kind])
-                out[split] = ds.gather(np.arange(len(ds)), fill=np.nan)
-            cache[kind] = out
-        return cache[kind]
-
-    geometry = SparseSplit.open(root, "test", limit=1).geometry
-    train_params = SparseSplit.open(root, "train", limit=100_000).params
-    mean_radii = train_params[:, 3:].mean(0)
+    scans = compare.ScanCache(cfg.paths.data, ev.splits, {"classical": int(ev.n_classical), "cnn": int(ev.n_cnn)})
+    geometry = scans.geometry
+    mean_radii = scans.mean_radii(int(ev.n_mean_radii))
 
     detectors = []
     for name in ev.classical:
@@ -70,14 +54,14 @@ def main(cfg):
 
     scored, sizes = [], {}
     for name, kind, detect in track(detectors, description="detectors", console=console):
-        d = data(kind)
-        scored.append(evaluation.score(name, detect, d, geometry, mean_radii, int(ev.timing_repeats)))
-        sizes[name] = {split: len(d[split][1]) for split in splits}
+        d = scans(kind)
+        scored.append(compare.score(name, detect, d, geometry, mean_radii, int(ev.timing_repeats)))
+        sizes[name] = {split: len(d[split][1]) for split in d}
         t = scored[-1]
-        console.print(f"{name:>14}: test loss {evaluation.metrics.summarize(t.pred['test'], t.target['test'])['loss']:.4f} m, "
+        console.print(f"{name:>14}: test loss {errors.summarize(t.pred['test'], t.target['test'])['loss']:.4f} m, "
                       f"{t.ms_per_scan:.2f} ms/scan")
 
-    results = evaluation.to_json(scored, sizes)
+    results = compare.to_json(scored, sizes)
     results["_meta"] = {"dataset_checksum": card["checksum"], "machine": machine(),
                         "scoring": "eq. (1) on canonical predictions; mse/mae over [tx, ty, psi, rx, ry] of "
                                    "canonical forms (raw differences, as the paper and the train stage); "
@@ -87,19 +71,15 @@ def main(cfg):
     metrics_dir = Path(cfg.paths.metrics)
     metrics_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_json(metrics_dir / "detectors.json", results)
-    reports = Path(cfg.paths.figures).parent
+    reports = Path(cfg.paths.reports)
     reports.mkdir(parents=True, exist_ok=True)
-    table = evaluation.markdown_table({k: v for k, v in results.items() if not k.startswith("_")}, machine())
+    table = report.markdown_table({k: v for k, v in results.items() if not k.startswith("_")}, machine())
     atomic_write_bytes(reports / "detectors.md", lambda f: f.write(table.encode()))
     figures = Path(cfg.paths.figures)
     figures.mkdir(parents=True, exist_ok=True)
-    # figures on the scans every detector saw (the classical subsample)
-    n = min(len(s.target["test"]) for s in scored)
-    segs = data("classical")["test"][0][:n] if "classical" in cache else data("cnn")["test"][0][:n]
-    cut = [evaluation.Scored(s.name, {"test": s.pred["test"][:n]}, {"test": s.target["test"][:n]},
-                             s.ms_per_scan, s.ms_batch10, s.no_fit) for s in scored]
-    evaluation.figure_examples(figures / "detectors_examples.png", cut, segs, geometry)
-    evaluation.figure_breakdown(figures / "detectors_breakdown.png", cut, segs)
+    cut, segments = scans.figure_cut(scored)      # the scans every detector saw
+    report.figure_examples(figures / "detectors_examples.png", cut, segments, geometry)
+    report.figure_breakdown(figures / "detectors_breakdown.png", cut, segments)
     console.print(table)
 
 

@@ -1,7 +1,7 @@
 """The paper's Fig. 5: both nets' train and val eq. (1) loss per epoch on one PNG (DVC stage ``fig5``).
 
-    python -m ellipsemap.fig5                                # the two train stages' curves
-    python -m ellipsemap.fig5 a_curves.csv b_curves.csv --out fig.png
+    python -m ellipsemap.stages.fig5                                # the two train stages' curves
+    python -m ellipsemap.stages.fig5 a_curves.csv b_curves.csv --out fig.png
 
 Each CSV is a train stage's per-epoch curve (``metrics/train_<net>_curves.csv``,
 :mod:`ellipsemap.learn.curves`); the net's name is read from the file name.
@@ -23,7 +23,7 @@ def net_name(path: Path) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m ellipsemap.fig5", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m ellipsemap.stages.fig5", description=__doc__.splitlines()[0])
     ap.add_argument("csv", nargs="*", default=list(DEFAULT_CSV), help="per-epoch curves, one per net")
     ap.add_argument("--out", default=DEFAULT_OUT, help=f"PNG to write (default {DEFAULT_OUT})")
     args = ap.parse_args(argv)
