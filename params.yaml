@@ -5,6 +5,7 @@ paths:
   models: models
   exports: exports
   metrics: metrics
+  reports: reports
   figures: reports/figures
 sensor:
   name: hokuyo_utm30lx
@@ -40,6 +41,11 @@ model:
   psi_frame: world
   frame: scaled
   norm: none
+  normalization: scaled
+  relative:
+    offset: 0.1
+    span: 1.0
+  miss: zero
 train:
   batch_size:
     alexnet: 64
@@ -83,11 +89,6 @@ train:
       loss:
       - 0.0863
       - 0.0618
-  normalization: scaled
-  relative:
-    offset: 0.1
-    span: 1.0
-  miss: zero
   n_train: null
   epoch_scans: 50000
   n_val: 5000
@@ -199,6 +200,7 @@ evaluate:
   n_classical: 2000
   n_cnn: 20000
   timing_repeats: 200
+  n_mean_radii: 100000
   threads: 2
 sim:
   scenario: paper
@@ -224,6 +226,8 @@ sitl:
   - half_hidden
   duration: null
   seed: 0
+  workers: 2
+  threads: 1
   gate: 1.0
   mot_distance: 0.5
   gospa_c: 1.0

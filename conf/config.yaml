@@ -1,11 +1,11 @@
 # ellipsemap: the config every stage composes. Override anything on the command line,
-# e.g. `python -m ellipsemap.generate profile=smoke data.n_scans=2000`, or through DVC,
+# e.g. `python -m ellipsemap.stages.generate profile=smoke data.n_scans=2000`, or through DVC,
 # `dvc exp run -S data.noise_sd=0.02` (DVC composes this file into params.yaml).
 defaults:
   - _self_
   - sensor: utm30lx
   - data: paper
-  - model: vgg        # the net `python -m ellipsemap.train` trains; DVC's train@<net> sets model.name
+  - model: cnn        # both nets, model.name picks one (vgg by default); DVC's train@<net> sets model.name
   - train: default
   - detector@detectors.least_squares: least_squares
   - detector@detectors.ransac: ransac
@@ -27,6 +27,7 @@ paths:
   models: models
   exports: exports
   metrics: metrics
+  reports: reports
   figures: reports/figures
 
 hydra:

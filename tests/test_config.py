@@ -6,7 +6,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from conftest import REPO, run_stage
-from ellipsemap.config import compose_params
+from ellipsemap.compose import compose_params
 
 CONF = str(REPO / "conf")
 
@@ -38,7 +38,7 @@ def test_params_yaml_is_the_composition_of_conf():
     ("data.n_scans=1.5", "data.n_scans"),
 ])
 def test_impossible_config_fails_before_any_work_with_one_clear_message(tmp_path, override, key):
-    proc = run_stage("ellipsemap.generate", "profile=smoke", f"paths.data={tmp_path}/d", override, check=False)
+    proc = run_stage("ellipsemap.stages.generate", "profile=smoke", f"paths.data={tmp_path}/d", override, check=False)
     out = proc.stdout + proc.stderr
     assert proc.returncode == 2, out
     assert key in out and "Traceback" not in out
@@ -46,7 +46,7 @@ def test_impossible_config_fails_before_any_work_with_one_clear_message(tmp_path
 
 
 def test_unknown_profile_names_the_choices(tmp_path):
-    proc = run_stage("ellipsemap.generate", "profile=fast", f"paths.data={tmp_path}/d", check=False)
+    proc = run_stage("ellipsemap.stages.generate", "profile=fast", f"paths.data={tmp_path}/d", check=False)
     out = proc.stdout + proc.stderr
     assert proc.returncode != 0
     assert "profile" in out and "laptop" in out and "smoke" in out and "Traceback" not in out

@@ -10,7 +10,7 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from ellipsemap.config import ConfigError, conf_dir
+from ellipsemap.compose import ConfigError, conf_dir
 from ellipsemap.learn.fit import build_datamodule, fit, validate_train
 from ellipsemap.learn.loss import objective
 from ellipsemap.learn.module import EllipseModule
@@ -62,7 +62,7 @@ def test_a_compiler_failure_falls_back_to_eager_with_a_warning(smoke_dataset, mo
     assert "torch.compile failed (RuntimeError: no C++ compiler found)" in caplog.text
 
 
-def test_compile_and_batch_size_are_set_per_net_and_checked(smoke_dataset):
+def test_compile_batch_size_warmup_and_lr_are_set_per_net_and_checked(smoke_dataset):
     with initialize_config_dir(str(conf_dir()), version_base=None):
         for net, expected in (("vgg", True), ("alexnet", False)):
             cfg = compose("config", overrides=["profile=smoke", f"model.name={net}",
@@ -75,6 +75,9 @@ def test_compile_and_batch_size_are_set_per_net_and_checked(smoke_dataset):
             cfg = compose("config", overrides=["profile=smoke", f"model.name={net}",
                                                "train.schedule.warmup={alexnet: 0.1, vgg: 0.3}"])
             assert validate_train(cfg)["schedule"]["warmup"] == {"vgg": 0.3, "alexnet": 0.1}[net]
+            cfg = compose("config", overrides=["profile=smoke", f"model.name={net}",
+                                               "train.lr={alexnet: 1e-3, vgg: 5e-4}"])
+            assert validate_train(cfg)["lr"] == {"vgg": 5e-4, "alexnet": 1e-3}[net]
         cfg = compose("config", overrides=["profile=smoke", "model.name=vgg", "train.batch_size={alexnet: 128}"])
         with pytest.raises(ConfigError, match="train.batch_size has no entry for net 'vgg'"):
             validate_train(cfg)

@@ -1,10 +1,11 @@
-# Training of one net (python -m ellipsemap.train model=vgg ...; DVC stage train@<net>).
+# Training of one net (python -m ellipsemap.stages.train model.name=vgg ...; DVC stage train@<net>).
 # Profiles set the budget and the sizes; everything else is the recipe.
 # Defaults are the recipe that learns the shape best on the laptop budget (reports/ablation.md): the symmetric
 # eq. (1) loss plus auxiliary radii and orientation losses, Adam with a one-cycle lr over the budget, bf16
-# where it is native, the scaled input (with conf/model's scaled frame).
+# where it is native; the scaled input and frame are the model's (conf/model/cnn.yaml).
 # The paper-faithful recipe is loss=eq1 aux.radii=0 aux.orientation=0 schedule.name=constant
-# lr=1e-4 normalization=global (with model.head=paper model.init=glorot model.frame=sensor).
+# lr=1e-4 (with model.head=paper model.init=glorot model.frame=sensor model.normalization=global).
+# learn/fit.py reads every key here as it is (no default in the code): a missing one is an error.
 
 # --- optimisation ---
 batch_size: 128          # per rank; a number or per net {alexnet: n, vgg: n}
@@ -35,14 +36,7 @@ budget_warning: 0.5      # warn at once when a time budget is on course for less
 reference_loss: null     # {samples: [...], loss: [...]} test eq. (1) of finished runs at those scans seen, a node
                          # or per net: the warning's expected cost (log-linear between the points)
 
-# --- data ---
-normalization: scaled    # global (one scalar min-max, ranges / ~10 m, the paper's) | per_beam; fitted on the
-                         # train scans | relative: the depth behind the scan's nearest return (needs
-                         # model.frame=segment): bf16's 8 significant bits: 2 cm steps at 4 m absolute |
-                         # scaled: that depth over a tenth of the nearest range (needs model.frame=scaled)
-relative: {offset: 0.1, span: 1.0}   # relative input = (depth + offset) / span, a miss 0 (depth in m, or
-                                     # in tenths of the nearest range when scaled)
-miss: zero               # what a miss (NaN) is before the min-max: zero (the paper's) | far (range_max)
+# --- data (what the net sees of a scan is the model's: model.normalization, model.miss, model.relative) ---
 n_train: null            # the first n scans of the train split are the training set (null = all)
 epoch_scans: null        # scans per epoch, walking on through the training set (null = all of it)
 n_val: null              # the first n val scans, evaluated every epoch and at the end (null = all)

@@ -1,4 +1,4 @@
-"""Training of one net from the composed config: what ``python -m ellipsemap.train`` runs.
+"""Training of one net from the composed config: what ``python -m ellipsemap.stages.train`` runs.
 
 Outputs, at fixed paths (``<net>`` = ``cfg.model.name``):
 - ``paths.models/<net>/``: ``last.ckpt`` (every epoch, or every ``train.checkpoint_every_steps``),
@@ -23,12 +23,13 @@ import logging
 import math
 import shutil
 import warnings
+from dataclasses import dataclass, fields
 from datetime import timedelta
 from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from ellipsemap.config import ConfigError
+from ellipsemap.compose import ConfigError
 from ellipsemap.learn.precision import choose_precision
 
 log = logging.getLogger("ellipsemap.train")
@@ -42,6 +43,74 @@ RUNTIME_KEYS = ("num_workers", "progress_bar", "log_every_steps", "resume", "eva
 
 
 # --- config -------------------------------------------------------------------------------------
+
+MODEL_FILE = "conf/model/cnn.yaml"
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """``cfg.model`` (``conf/model/cnn.yaml``), checked: ``name`` picks the net, the layers' options
+    go to :func:`ellipsemap.learn.models.build_model`, the input choices (``normalization``,
+    ``miss``, ``relative`` as ``(offset, span)``) to the normalisation fitted on the training scans.
+    No field has a default: the YAML is the one source, and a missing key is an error naming it.
+    See the YAML for what each one means."""
+
+    name: str
+    n_beams: int
+    angle_min_deg: float
+    angle_increment_deg: float
+    head: str
+    init: str
+    psi_frame: str
+    frame: str
+    norm: str
+    normalization: str
+    miss: str
+    relative: tuple
+
+    def __post_init__(self):
+        from ellipsemap.learn.models import FRAMES, HEADS, INITS, MODEL_NAMES, NORMS, PSI_FRAMES
+        from ellipsemap.learn.normalization import KINDS, MISSES
+
+        for key, allowed in (("name", MODEL_NAMES), ("head", HEADS), ("init", INITS), ("norm", NORMS),
+                             ("psi_frame", PSI_FRAMES), ("frame", FRAMES), ("normalization", KINDS),
+                             ("miss", MISSES)):
+            if getattr(self, key) not in allowed:
+                raise ConfigError(f"model.{key}={getattr(self, key)!r} must be one of: {', '.join(allowed)}")
+        frame, kind = self.frame, self.normalization
+        if kind == "relative" and frame not in ("segment", "centred"):
+            raise ConfigError(f"model.normalization=relative drops the absolute range: use it with model.frame=segment "
+                              f"or centred, whose anchor gives the position back (got model.frame={frame})")
+        if (kind == "scaled") != (frame == "scaled"):
+            raise ConfigError(f"model.frame=scaled and model.normalization=scaled go together (lengths in units of "
+                              f"the nearest range, in and out): got model.frame={frame}, model.normalization={kind}")
+        if frame != "sensor" and self.psi_frame != "world":
+            raise ConfigError(f"model.frame={frame} already measures psi from the segment's bearing: "
+                              "use it with model.psi_frame=world")
+
+    @classmethod
+    def from_dict(cls, d) -> "ModelConfig":
+        """From ``cfg.model`` (an OmegaConf node or a dict; Hydra's ``_target_`` is not a field)."""
+        values = OmegaConf.to_container(OmegaConf.create(dict(d)) if isinstance(d, dict) else d, resolve=True)
+        values.pop("_target_", None)
+        names = [f.name for f in fields(cls)]
+        missing = [k for k in names if k not in values]
+        if missing:
+            raise ConfigError(f"{', '.join('model.' + k for k in missing)} missing: the key(s) belong in "
+                              f"{MODEL_FILE} (the code holds no default for them)")
+        unknown = sorted(set(values) - set(names))
+        if unknown:
+            raise ConfigError(f"unknown model key(s) {', '.join('model.' + k for k in unknown)}: "
+                              f"{MODEL_FILE} has {', '.join(names)}")
+        rel = values["relative"]
+        if (not isinstance(rel, dict) or set(rel) != {"offset", "span"}
+                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in rel.values())
+                or not rel["span"] > 0):
+            raise ConfigError(f"model.relative={rel!r} must be {{offset: number, span: number > 0}} (m, or tenths "
+                              "of the nearest range when scaled)")
+        values["relative"] = (float(rel["offset"]), float(rel["span"]))
+        return cls(**values)
+
 
 def per_net(value, net: str, key: str):
     """``value``, or ``value[net]`` when it is a mapping by net name."""
@@ -62,42 +131,19 @@ def _positive_or_null(t, key, *, integer=True):
 
 
 def validate_train(cfg) -> dict:
-    """The resolved ``cfg.train`` of this net as a plain dict, or a :class:`ConfigError`."""
+    """The resolved ``cfg.train`` of this net as a plain dict, or a :class:`ConfigError`; ``cfg.model``
+    is checked too (:class:`ModelConfig`), and the choices that tie the two."""
     from ellipsemap.learn.loss import OBJECTIVES
-    from ellipsemap.learn.models import FRAMES, HEADS, INITS, MODEL_NAMES, NORMS, PSI_FRAMES
-    from ellipsemap.learn.normalization import KINDS, MISSES
     from ellipsemap.learn.schedule import SCHEDULES
 
     if "model" not in cfg or "train" not in cfg:
         raise ConfigError("the config has no `model` or `train` node (conf/config.yaml defaults)")
-    m = OmegaConf.to_container(cfg.model, resolve=True)
-    if m.get("name") not in MODEL_NAMES:
-        raise ConfigError(f"model.name={m.get('name')!r} must be one of: {', '.join(MODEL_NAMES)}")
-    if m.get("head") not in HEADS:
-        raise ConfigError(f"model.head={m.get('head')!r} must be one of: {', '.join(HEADS)}")
-    if m.get("init") not in INITS:
-        raise ConfigError(f"model.init={m.get('init')!r} must be one of: {', '.join(INITS)}")
-    if m.get("norm", "none") not in NORMS:
-        raise ConfigError(f"model.norm={m.get('norm')!r} must be one of: {', '.join(NORMS)}")
-    if m.get("psi_frame", "world") not in PSI_FRAMES:
-        raise ConfigError(f"model.psi_frame={m.get('psi_frame')!r} must be one of: {', '.join(PSI_FRAMES)}")
-    if m.get("frame", "sensor") not in FRAMES:
-        raise ConfigError(f"model.frame={m.get('frame')!r} must be one of: {', '.join(FRAMES)}")
-    frame, kind = m.get("frame", "sensor"), cfg.train.get("normalization")
-    if kind == "relative" and frame not in ("segment", "centred"):
-        raise ConfigError(f"train.normalization=relative drops the absolute range: use it with model.frame=segment "
-                          f"or centred, whose anchor gives the position back (got model.frame={frame})")
-    if (kind == "scaled") != (frame == "scaled"):
-        raise ConfigError(f"model.frame=scaled and train.normalization=scaled go together (lengths in units of the "
-                          f"nearest range, in and out): got model.frame={frame}, train.normalization={kind}")
-    if m.get("frame", "sensor") != "sensor" and m.get("psi_frame", "world") != "world":
-        raise ConfigError(f"model.frame={m.get('frame')} already measures psi from the segment's bearing: "
-                          "use it with model.psi_frame=world")
-    if m.get("head") == "log_shape" and cfg.train.get("loss") == "eq1":
+    m = ModelConfig.from_dict(cfg.model)   # the model's own checks; what follows is the recipe's
+    if m.head == "log_shape" and cfg.train.get("loss") == "eq1":
         raise ConfigError(f"model.head=log_shape gives psi in a half turn of its own (about the segment's bearing "
                           f"in the segment frames), not the labels' canonical range: train it with train.loss=symmetric (got train.loss="
                           f"{cfg.train.get('loss')}), or eq. (1)'s jump at +-90 deg comes back")
-    net = m["name"]
+    net = m.name
     t = OmegaConf.to_container(cfg.train, resolve=True)
     t["max_time"] = per_net(t.get("max_time"), net, "train.max_time")
     t["batch_size"] = per_net(t.get("batch_size"), net, "train.batch_size")
@@ -117,7 +163,7 @@ def validate_train(cfg) -> dict:
                 "checkpoint_every_steps", "threads", "max_samples", "tuned_samples"):
         _positive_or_null(t, key)
     _positive_or_null(t, "max_time", integer=False)
-    lr = t.get("lr")
+    lr = t["lr"] = per_net(t.get("lr"), net, "train.lr")
     if isinstance(lr, bool) or not isinstance(lr, (int, float)) or not (lr > 0 and math.isfinite(lr)):
         raise ConfigError(f"train.lr={lr!r} must be a positive number")
     if t.get("loss") not in OBJECTIVES:
@@ -137,10 +183,6 @@ def validate_train(cfg) -> dict:
             raise ConfigError(f"train.schedule.{key}={s.get(key)!r} must be > 0")
     if str(t.get("precision")) not in PRECISIONS:
         raise ConfigError(f"train.precision={t.get('precision')!r} must be one of: {', '.join(PRECISIONS)}")
-    if t.get("normalization") not in KINDS:
-        raise ConfigError(f"train.normalization={t.get('normalization')!r} must be one of: {', '.join(KINDS)}")
-    if t.get("miss") not in MISSES:
-        raise ConfigError(f"train.miss={t.get('miss')!r} must be one of: {', '.join(MISSES)}")
     if not 0.0 <= float(t.get("budget_warning", -1)) <= 1.0:
         raise ConfigError(f"train.budget_warning={t.get('budget_warning')!r} must be in [0, 1] (the share of "
                           "train.tuned_samples below which a time-budgeted run warns; 0 = never)")
@@ -211,13 +253,15 @@ def resume_point(out_dir: Path, fp: str, resume: bool, extra=(), clean: bool = T
 # --- the run ------------------------------------------------------------------------------------
 
 def build_datamodule(cfg, t: dict):
+    """The data of a run: ``t`` the :func:`validate_train` dict, the input choices ``cfg.model``'s."""
     from ellipsemap.learn.datamodule import ScanDataModule
 
+    m = ModelConfig.from_dict(cfg.model)
     return ScanDataModule(cfg.paths.data, batch_size=t["batch_size"],
                           eval_batch_size=t["eval_batch_size"], n_train=t["n_train"],
                           epoch_scans=t["epoch_scans"], n_val=t["n_val"], n_test=t["n_test"],
-                          n_eval_train=t["n_eval_train"], normalization=t["normalization"],
-                          miss=t["miss"], relative=(t["relative"]["offset"], t["relative"]["span"]),
+                          n_eval_train=t["n_eval_train"], normalization=m.normalization,
+                          miss=m.miss, relative=m.relative,
                           num_workers=t["num_workers"], seed=int(cfg.seed))
 
 

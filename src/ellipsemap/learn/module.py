@@ -24,7 +24,7 @@ from torch import nn
 from ellipsemap.learn.datamodule import EVAL_SPLITS
 from ellipsemap.learn.loss import ellipse_metrics, objective
 from ellipsemap.learn.models import EllipseNet, count_parameters, fold_batchnorm, with_normalizer
-from ellipsemap.learn.normalization import RELATIVE
+from ellipsemap.learn.normalization import MODEL_KEYS, RELATIVE
 from ellipsemap.learn.schedule import budget_progress, lr_factor
 
 METRICS = ("loss", "loss_symmetric", "mse", "mae")
@@ -33,8 +33,11 @@ log = logging.getLogger("ellipsemap.train")
 
 
 def build_net(model: dict) -> EllipseNet:
-    """The net of a ``model`` config (``conf/model/*.yaml``) through ``hydra.utils.instantiate``."""
-    return hydra.utils.instantiate(dict(model), _convert_="all")
+    """The net of a ``model`` config (``conf/model/cnn.yaml``: ``name`` picks it) through
+    ``hydra.utils.instantiate``, less the input keys (``normalization.MODEL_KEYS``): those are the
+    normaliser's, built from the fitted normalisation."""
+    return hydra.utils.instantiate({k: v for k, v in dict(model).items() if k not in MODEL_KEYS},
+                                   _convert_="all")
 
 
 class EllipseModule(L.LightningModule):

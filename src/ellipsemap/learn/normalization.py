@@ -3,7 +3,7 @@
 The input is a scan with misses (NaN) set to 0, then ``(x - lo) / (hi - lo)``; the same
 formula as :class:`ellipsemap.learn.models.Normalizer`, which applies it inside the graph.
 
-Two kinds (``train.normalization``):
+Two kinds (``model.normalization``):
 - ``global`` (the default): one scalar ``lo`` and ``hi`` over every beam of every training scan.
   A range is a physical length whatever beam measured it, and the convolutions share their
   weights along the scan, so the same range must give the same input on every beam. With misses
@@ -13,14 +13,14 @@ Two kinds (``train.normalization``):
   the same object gives a different input depending on its bearing.
 
 - ``relative``: nothing to fit: the depth behind the scan's nearest return, ``lo = -offset``,
-  ``hi = span - offset`` (``train.relative``), so the nearest return is ``offset / span`` and a
+  ``hi = span - offset`` (``model.relative``), so the nearest return is ``offset / span`` and a
   miss 0 (see :class:`ellipsemap.learn.models.Normalizer`). Only with ``model.frame=segment`` (or ``centred``),
   whose anchor gives the position back.
 - ``scaled``: the same, with the depth in units of a tenth of the nearest range,
   ``(r - rho) / (0.1 rho)`` (``models.SCALED_UNIT``); only with ``model.frame=scaled``, whose
   outputs are in the same unit.
 
-What a miss becomes (``train.miss``), before the min-max:
+What a miss becomes (``model.miss``), before the min-max:
 - ``zero`` (the paper's): a range of 0, so ``lo`` is 0 and a near object (0.1 m -> 0.01) is
   barely different from nothing.
 - ``far``: ``hi`` (the farthest training range, ~ range_max): the scan is a flat background at 1
@@ -41,6 +41,7 @@ from ellipsemap.data.store import MISS, SparseSplit, atomic_write_json
 
 KINDS = ("global", "per_beam", "relative", "scaled")
 RELATIVE = ("relative", "scaled")  # kinds measured from the nearest return
+MODEL_KEYS = ("normalization", "miss", "relative")  # cfg.model's input choices: this module's, not the net's
 MISSES = ("zero", "far")
 FILENAME = "normalization.json"
 FORMULA = "x = (r' - lo) / (hi - lo) with r' the ranges (m), misses (NaN) set to miss_value; hi - lo = 0 -> 1"
