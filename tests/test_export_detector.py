@@ -334,6 +334,24 @@ def test_int8_mode_reads_the_names_and_the_earlier_booleans():
         int8_mode("dynamic")
 
 
+def test_quantisation_aware_settings_come_from_the_yaml(tmp_path):
+    """Every export.qat key is read as conf/export/default.yaml has it: a missing one is named, with
+    its file, before any work."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import open_dict
+
+    from ellipsemap.compose import ConfigError, conf_dir
+    from ellipsemap.learn.int8 import QAT_KEYS, quantize_aware
+
+    with initialize_config_dir(str(conf_dir()), version_base=None):
+        cfg = compose("config", overrides=["profile=smoke"])
+    assert set(cfg.export.qat) == set(QAT_KEYS)
+    with open_dict(cfg):
+        del cfg.export.qat.weight_bits
+    with pytest.raises(ConfigError, match=r"export\.qat\.weight_bits missing: .*conf/export/default\.yaml"):
+        quantize_aware(tmp_path / "none.ckpt", tmp_path / "q.onnx", cfg, 1081, np.zeros((1, 1081)))
+
+
 def test_ellipse_difference_is_modulo_pi_in_psi():
     """Parity compares ellipses: psi just under +90 deg and just over -90 deg are 2e-6 rad apart,
     which turns an rx - ry = 0.2 m shape by 4e-7 m; a circle's psi counts for nothing."""

@@ -82,14 +82,14 @@ def test_gate_is_the_chi_square_quantile_of_5_dof():
     for k in (0.9, 1.1):                                         # just inside, just outside
         z = zhat.copy()
         z[0, 0] += k * np.sqrt(gate_threshold(0.99) * S[0, 0])
-        a = associate(zhat, HPHt, z, R0[None], 0.99)
+        a = associate(zhat, HPHt, z, R0[None], 0.99, axis_swap=False, cost="likelihood")
         assert (len(a.elements) == 1) == (k < 1)
 
 
 def test_pi_flip_is_taken_and_the_turned_detection_returned():
     zhat, HPHt = predicted([[2.0, 1.0, 1.5, 0.3, 0.15]])         # element at 86 deg
     z = np.array([[2.01, 0.99, 1.5 - np.pi + 0.02, 0.31, 0.15]])  # detector says -84 deg
-    a = associate(zhat, HPHt, z, R0[None], 0.999)
+    a = associate(zhat, HPHt, z, R0[None], 0.999, axis_swap=False, cost="likelihood")
     assert a.matches == [(0, 0)]
     assert a.flipped.tolist() == [True]
     assert a.z[0, 2] == pytest.approx(1.52)                      # turned back by pi
@@ -102,8 +102,8 @@ def test_pi_flip_is_taken_and_the_turned_detection_returned():
 def test_axis_swap_matches_an_element_whose_axes_crossed():
     zhat, HPHt = predicted([[2.0, 1.0, 0.4, 0.20, 0.22]])        # its own rx < ry now
     z = np.array([[2.0, 1.0, 0.4 + np.pi / 2, 0.22, 0.20]])      # detector: rx >= ry
-    assert not associate(zhat, HPHt, z, R0[None], 0.999).matches
-    a = associate(zhat, HPHt, z, R0[None], 0.999, axis_swap=True)
+    assert not associate(zhat, HPHt, z, R0[None], 0.999, axis_swap=False, cost="likelihood").matches
+    a = associate(zhat, HPHt, z, R0[None], 0.999, axis_swap=True, cost="likelihood")
     assert a.matches == [(0, 0)] and a.hypothesis[0] in (2, 3)
     np.testing.assert_allclose(a.z[0, 3:], [0.20, 0.22])
     assert wrap_angle(a.z[0, 2] - 0.4) == pytest.approx(0.0, abs=1e-12)
@@ -126,7 +126,7 @@ def test_assignment_is_global_not_greedy():
 def test_unmatched_detections_and_elements():
     zhat, HPHt = predicted([[1, 0, 0, 0.3, 0.1], [5, 5, 0, 0.3, 0.1], [0, 3, 1, 0.2, 0.1]])
     z = np.array([[0, 3.01, 1.0, 0.2, 0.1], [-4, 0, 0, 0.3, 0.1], [1.02, 0, 0, 0.3, 0.1]])
-    a = associate(zhat, HPHt, z, np.tile(R0, (3, 1, 1)), 0.999)
+    a = associate(zhat, HPHt, z, np.tile(R0, (3, 1, 1)), 0.999, axis_swap=False, cost="likelihood")
     assert sorted(a.matches) == [(0, 2), (2, 0)]
     assert a.unmatched_detections.tolist() == [1]
     assert a.unmatched_elements.tolist() == [1]
@@ -134,10 +134,10 @@ def test_unmatched_detections_and_elements():
 
 def test_empty_inputs():
     zhat, HPHt = predicted(np.zeros((0, 5)))
-    a = associate(zhat, HPHt, np.ones((2, 5)), np.tile(R0, (2, 1, 1)), 0.99)
+    a = associate(zhat, HPHt, np.ones((2, 5)), np.tile(R0, (2, 1, 1)), 0.99, axis_swap=False, cost="likelihood")
     assert a.matches == [] and a.unmatched_detections.tolist() == [0, 1]
     zhat, HPHt = predicted([[1, 0, 0, 0.3, 0.1]])
-    a = associate(zhat, HPHt, np.zeros((0, 5)), np.zeros((0, 5, 5)), 0.99)
+    a = associate(zhat, HPHt, np.zeros((0, 5)), np.zeros((0, 5, 5)), 0.99, axis_swap=False, cost="likelihood")
     assert a.matches == [] and a.unmatched_elements.tolist() == [0]
 
 
@@ -148,7 +148,7 @@ def test_likelihood_cost_lets_the_sharper_element_win():
     z = np.array([[2.04, 1.0, 0.3, 0.3, 0.15]])
     d2, _ = distance_matrix(zhat, HPHt, z, R0[None])
     assert d2[1, 0] < d2[0, 0]                                # d^2 alone prefers the wide one
-    assert associate(zhat, HPHt, z, R0[None], 0.999, cost="mahalanobis").matches == [(1, 0)]
-    assert associate(zhat, HPHt, z, R0[None], 0.999).matches == [(0, 0)]
+    assert associate(zhat, HPHt, z, R0[None], 0.999, axis_swap=False, cost="mahalanobis").matches == [(1, 0)]
+    assert associate(zhat, HPHt, z, R0[None], 0.999, axis_swap=False, cost="likelihood").matches == [(0, 0)]
     with pytest.raises(ValueError):
-        associate(zhat, HPHt, z, R0[None], 0.999, cost="nearest")
+        associate(zhat, HPHt, z, R0[None], 0.999, axis_swap=False, cost="nearest")

@@ -116,7 +116,7 @@ def test_update_is_the_kalman_update_and_joseph_keeps_p_symmetric():
     H = measurement_jacobian(POSE, CALIB)
     zhat = hx(x, POSE, CALIB)
     z = zhat + rng.normal(0, 0.02, NZ)
-    x1, P1, y, S = update(x, P, z, R, H, zhat)
+    x1, P1, y, S = update(x, P, z, R, H, zhat, min_radius=0.0)
     K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
     np.testing.assert_allclose(error(x1, x), K @ y, atol=1e-12)
     np.testing.assert_allclose(P1, (np.eye(NDX) - K @ H) @ P, atol=1e-12)  # Joseph = (I - KH) P here
@@ -124,7 +124,7 @@ def test_update_is_the_kalman_update_and_joseph_keeps_p_symmetric():
     # the orientation innovation is wrapped: a detection 2 pi away is the same
     z2 = z.copy()
     z2[2] += 2 * np.pi
-    np.testing.assert_allclose(update(x, P, z2, R, H, zhat)[2], y, atol=1e-12)
+    np.testing.assert_allclose(update(x, P, z2, R, H, zhat, min_radius=0.0)[2], y, atol=1e-12)
 
 
 def test_centre_only_update_is_the_full_update_blind_to_the_shape():
@@ -140,7 +140,7 @@ def test_centre_only_update_is_the_full_update_blind_to_the_shape():
     x1, P1 = update_position(x, P, z, R2, H, zhat)
     R = np.zeros((NZ, NZ))
     R[:2, :2], R[2:, 2:] = R2, np.eye(3) * 1e12
-    x_ref, P_ref, _, _ = update(x, P, z, R, H, zhat)
+    x_ref, P_ref, _, _ = update(x, P, z, R, H, zhat, min_radius=0.0)
     np.testing.assert_allclose(error(x1, x), error(x_ref, x), atol=1e-9)
     np.testing.assert_allclose(P1, P_ref, atol=1e-9)
     assert np.trace(P1[:2, :2]) < np.trace(P[:2, :2])          # it did learn the centre
@@ -163,7 +163,7 @@ def test_update_keeps_radii_positive():
 def test_initiation_covariance():
     cfg = MappingConfig()
     R = np.diag([0.03, 0.04, 0.05, 0.02, 0.01]) ** 2
-    x, P = initiate([3.0, 1.0, 0.4, 0.2, 0.3], R, POSE, CALIB, cfg.init_sigma_v, cfg.init_sigma_w)
+    x, P = initiate([3.0, 1.0, 0.4, 0.2, 0.3], R, POSE, CALIB, cfg.init_sigma_v, cfg.init_sigma_w, min_radius=0.0)
     # rx < ry came in: canonical in the sensor frame first (radii swapped, psi + pi/2, R alike)
     np.testing.assert_allclose(x[7:9], [0.3, 0.2])
     np.testing.assert_allclose(np.diag(P)[6:8], [0.01 ** 2, 0.02 ** 2])
@@ -265,13 +265,13 @@ def test_nees_of_a_simulated_track_is_in_the_chi_square_band():
         z[:, 2] = wrap_angle(z[:, 2])
         return z
 
-    x, P = initiate(measure(x_true), R, pose, CALIB, cfg.init_sigma_v, cfg.init_sigma_w)
+    x, P = initiate(measure(x_true), R, pose, CALIB, cfg.init_sigma_v, cfg.init_sigma_w, min_radius=0.0)
     H = measurement_jacobian(pose, CALIB)
     nees = []
     for _ in range(steps):
         x_true = inject(fx(x_true, dt), rng.normal(size=(runs, NDX)) @ Lq.T)
         x, P = predict(x, P, dt, cfg.sigma_a, cfg.sigma_alpha, cfg.sigma_r)
-        x, P, _, _ = update(x, P, measure(x_true), R, H, hx(x, pose, CALIB))
+        x, P, _, _ = update(x, P, measure(x_true), R, H, hx(x, pose, CALIB), min_radius=0.0)
         e = error(x_true, x)
         e[:, E_TH] = wrap_half(e[:, E_TH])
         nees.append(np.einsum("ni,ni->n", e, np.linalg.solve(P, e[..., None])[..., 0]).mean())

@@ -169,3 +169,23 @@ def test_overrides_reach_their_section_and_typos_are_refused():
     assert sa.front_end.cfg.min_hits == 7 and sa.map_config.gate_probability == 0.99
     with pytest.raises(ValueError, match="is not a runtime setting"):
         SituationAwareness.with_classical("direct", min_hitz=7)
+    assert SituationAwareness._config(None, {"log_severity": 1})["detector"]["log_severity"] == 1
+
+
+def test_every_detector_setting_comes_from_the_yaml(tmp_path):
+    """conf/runtime/detector.yaml is the one source of the detector's settings: a runtime config
+    without one of them names it and its file before any model is loaded."""
+    import yaml
+
+    from ellipsemap.compose import conf_dir
+    from ellipsemap.runtime.situation_awareness import DETECTOR_KEYS
+
+    runtime = conf_dir() / "runtime"
+    assert set(yaml.safe_load((runtime / "detector.yaml").read_text())) == DETECTOR_KEYS
+    for f in runtime.glob("*.yaml"):
+        (tmp_path / f.name).write_text(f.read_text())
+    detector = yaml.safe_load((runtime / "detector.yaml").read_text())
+    del detector["max_batch"]
+    (tmp_path / "detector.yaml").write_text(yaml.safe_dump(detector))
+    with pytest.raises(ValueError, match=r"detector\.max_batch missing: .*detector\.yaml"):
+        SituationAwareness.from_model(tmp_path / "no_model.onnx", config_dir=tmp_path)

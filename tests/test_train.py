@@ -222,6 +222,24 @@ def test_model_config_has_every_key_of_the_yaml_and_names_a_missing_one(dataset,
         validate_train(cfg)
 
 
+def test_train_keys_are_the_yaml_s_and_a_missing_one_is_named(dataset, tmp_path):
+    """validate_train reads every key of conf/train/default.yaml as it is: none has a default in the code."""
+    from omegaconf import open_dict
+
+    from ellipsemap.learn.fit import TRAIN_KEYS
+
+    y = yaml.safe_load((conf_dir() / "train" / "default.yaml").read_text())
+    assert sorted(TRAIN_KEYS) == sorted(f"{k}.{s}" if isinstance(v, dict) else k
+                                        for k, v in y.items() for s in (v if isinstance(v, dict) else [None]))
+    for key in ("compile", "schedule.warmup"):
+        cfg = make_cfg(dataset, tmp_path)
+        with open_dict(cfg):
+            parent, _, leaf = f"train.{key}".rpartition(".")
+            del OmegaConf.select(cfg, parent)[leaf]
+        with pytest.raises(ConfigError, match=rf"train\.{key} missing: .*conf/train/default\.yaml"):
+            validate_train(cfg)
+
+
 # --- pieces -------------------------------------------------------------------------------------
 
 def test_canonical_matches_numpy():

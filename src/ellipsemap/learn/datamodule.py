@@ -108,17 +108,18 @@ class EpochBatchSampler(Sampler):
 class ScanDataModule(L.LightningDataModule):
     """Train / val / test of the dataset at ``root`` (see the module docstring).
 
+    Every argument but ``root`` comes from the config (:func:`ellipsemap.learn.fit.build_datamodule`:
+    ``cfg.train``, and ``cfg.model``'s input choices), so none has a default here.
     ``n_train``, ``n_val``, ``n_test``: the first scans of each split used (None = all);
     ``n_eval_train``: the first training scans evaluated at the end (metrics on a subsample).
     ``setup`` fits :attr:`normalization` (a dict, see :mod:`ellipsemap.learn.normalization`) on the
     training scans.
     """
 
-    def __init__(self, root, batch_size: int = 256, eval_batch_size: int = 1024,
-                 n_train: int | None = None, epoch_scans: int | None = None,
-                 n_val: int | None = None, n_test: int | None = None,
-                 n_eval_train: int | None = None, normalization: str = "global",
-                 miss: str = "zero", relative=(0.1, 1.0), num_workers: int = 0, seed: int = 0):
+    def __init__(self, root, *, batch_size: int, eval_batch_size: int, n_train: int | None,
+                 epoch_scans: int | None, n_val: int | None, n_test: int | None,
+                 n_eval_train: int | None, normalization: str, miss: str, relative, num_workers: int,
+                 seed: int):
         super().__init__()
         self.root = str(root)
         self.batch_size, self.eval_batch_size = int(batch_size), int(eval_batch_size)

@@ -44,7 +44,15 @@ RUNTIME_KEYS = ("num_workers", "progress_bar", "log_every_steps", "resume", "eva
 
 # --- config -------------------------------------------------------------------------------------
 
-MODEL_FILE = "conf/model/cnn.yaml"
+MODEL_FILE, TRAIN_FILE = "conf/model/cnn.yaml", "conf/train/default.yaml"
+# Every key of conf/train/default.yaml (nested ones dotted): validate_train reads them as they are,
+# the code holds no default for any (a test checks that this list is the YAML's).
+TRAIN_KEYS = ("batch_size", "lr", "weight_decay", "schedule.name", "schedule.warmup", "schedule.div_start",
+              "schedule.div_final", "loss", "aux.radii", "aux.orientation", "precision", "max_epochs",
+              "max_steps", "max_time", "max_samples", "tuned_samples", "budget_warning", "reference_loss",
+              "n_train", "epoch_scans", "n_val", "n_test", "n_eval_train", "eval_batch_size", "num_workers",
+              "accelerator", "devices", "strategy", "num_nodes", "threads", "compile", "monitor",
+              "checkpoint_every_steps", "resume", "log_every_steps", "progress_bar")
 
 
 @dataclass(frozen=True)
@@ -121,8 +129,18 @@ def per_net(value, net: str, key: str):
     return value
 
 
+def _missing(d: dict, keys) -> list:
+    """The dotted ``keys`` that ``d`` lacks."""
+    out = []
+    for key in keys:
+        node, *rest = key.split(".")
+        if node not in d or (rest and (not isinstance(d[node], dict) or rest[0] not in d[node])):
+            out.append(key)
+    return out
+
+
 def _positive_or_null(t, key, *, integer=True):
-    v = t.get(key)
+    v = t[key]
     if v is None:
         return
     ok = isinstance(v, int) if integer else isinstance(v, (int, float))
@@ -139,65 +157,69 @@ def validate_train(cfg) -> dict:
     if "model" not in cfg or "train" not in cfg:
         raise ConfigError("the config has no `model` or `train` node (conf/config.yaml defaults)")
     m = ModelConfig.from_dict(cfg.model)   # the model's own checks; what follows is the recipe's
-    if m.head == "log_shape" and cfg.train.get("loss") == "eq1":
+    t = OmegaConf.to_container(cfg.train, resolve=True)
+    missing = _missing(t, TRAIN_KEYS)
+    if missing:
+        raise ConfigError(f"{', '.join('train.' + k for k in missing)} missing: the key(s) belong in "
+                          f"{TRAIN_FILE} (the code holds no default for them)")
+    if m.head == "log_shape" and t["loss"] == "eq1":
         raise ConfigError(f"model.head=log_shape gives psi in a half turn of its own (about the segment's bearing "
                           f"in the segment frames), not the labels' canonical range: train it with train.loss=symmetric (got train.loss="
-                          f"{cfg.train.get('loss')}), or eq. (1)'s jump at +-90 deg comes back")
+                          f"{t['loss']}), or eq. (1)'s jump at +-90 deg comes back")
     net = m.name
-    t = OmegaConf.to_container(cfg.train, resolve=True)
-    t["max_time"] = per_net(t.get("max_time"), net, "train.max_time")
-    t["batch_size"] = per_net(t.get("batch_size"), net, "train.batch_size")
+    t["max_time"] = per_net(t["max_time"], net, "train.max_time")
+    t["batch_size"] = per_net(t["batch_size"], net, "train.batch_size")
     for key in ("batch_size", "eval_batch_size"):
-        v = t.get(key)
+        v = t[key]
         if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
             raise ConfigError(f"train.{key}={v!r} must be a positive integer")
-    t["tuned_samples"] = per_net(t.get("tuned_samples"), net, "train.tuned_samples")
-    t["compile"] = per_net(t.get("compile", False), net, "train.compile")
+    t["tuned_samples"] = per_net(t["tuned_samples"], net, "train.tuned_samples")
+    t["compile"] = per_net(t["compile"], net, "train.compile")
     if not isinstance(t["compile"], bool):
         raise ConfigError(f"train.compile={t['compile']!r} must be true or false (or one per net: "
                           "{alexnet: false, vgg: true})")
-    t["max_samples"] = per_net(t.get("max_samples"), net, "train.max_samples")
-    ref = t.get("reference_loss")
+    t["max_samples"] = per_net(t["max_samples"], net, "train.max_samples")
+    ref = t["reference_loss"]
     t["reference_loss"] = ref if ref is None or "samples" in ref else per_net(ref, net, "train.reference_loss")
     for key in ("n_train", "epoch_scans", "n_val", "n_test", "n_eval_train",
                 "checkpoint_every_steps", "threads", "max_samples", "tuned_samples"):
         _positive_or_null(t, key)
     _positive_or_null(t, "max_time", integer=False)
-    lr = t["lr"] = per_net(t.get("lr"), net, "train.lr")
+    lr = t["lr"] = per_net(t["lr"], net, "train.lr")
     if isinstance(lr, bool) or not isinstance(lr, (int, float)) or not (lr > 0 and math.isfinite(lr)):
         raise ConfigError(f"train.lr={lr!r} must be a positive number")
-    if t.get("loss") not in OBJECTIVES:
-        raise ConfigError(f"train.loss={t.get('loss')!r} must be one of: {', '.join(OBJECTIVES)}")
+    if t["loss"] not in OBJECTIVES:
+        raise ConfigError(f"train.loss={t['loss']!r} must be one of: {', '.join(OBJECTIVES)}")
     for key in ("radii", "orientation"):
-        w = t.get("aux", {}).get(key)
+        w = t["aux"][key]
         if isinstance(w, bool) or not isinstance(w, (int, float)) or w < 0:
             raise ConfigError(f"train.aux.{key}={w!r} must be a number >= 0")
-    s = t.get("schedule", {})
-    s["warmup"] = per_net(s.get("warmup"), net, "train.schedule.warmup")
-    if s.get("name") not in SCHEDULES:
-        raise ConfigError(f"train.schedule.name={s.get('name')!r} must be one of: {', '.join(SCHEDULES)}")
-    if not (0.0 <= float(s.get("warmup", -1)) < 1.0):
-        raise ConfigError(f"train.schedule.warmup={s.get('warmup')!r} must be in [0, 1)")
+    s = t["schedule"]
+    s["warmup"] = per_net(s["warmup"], net, "train.schedule.warmup")
+    if s["name"] not in SCHEDULES:
+        raise ConfigError(f"train.schedule.name={s['name']!r} must be one of: {', '.join(SCHEDULES)}")
+    if not (0.0 <= float(s["warmup"]) < 1.0):
+        raise ConfigError(f"train.schedule.warmup={s['warmup']!r} must be in [0, 1)")
     for key in ("div_start", "div_final"):
-        if not float(s.get(key, 0)) > 0:
-            raise ConfigError(f"train.schedule.{key}={s.get(key)!r} must be > 0")
-    if str(t.get("precision")) not in PRECISIONS:
-        raise ConfigError(f"train.precision={t.get('precision')!r} must be one of: {', '.join(PRECISIONS)}")
-    if not 0.0 <= float(t.get("budget_warning", -1)) <= 1.0:
-        raise ConfigError(f"train.budget_warning={t.get('budget_warning')!r} must be in [0, 1] (the share of "
+        if not float(s[key]) > 0:
+            raise ConfigError(f"train.schedule.{key}={s[key]!r} must be > 0")
+    if str(t["precision"]) not in PRECISIONS:
+        raise ConfigError(f"train.precision={t['precision']!r} must be one of: {', '.join(PRECISIONS)}")
+    if not 0.0 <= float(t["budget_warning"]) <= 1.0:
+        raise ConfigError(f"train.budget_warning={t['budget_warning']!r} must be in [0, 1] (the share of "
                           "train.tuned_samples below which a time-budgeted run warns; 0 = never)")
-    unlimited_steps = (t.get("max_epochs") in (-1, None) and t.get("max_steps") in (-1, None)
-                       and not t.get("max_samples"))
+    unlimited_steps = (t["max_epochs"] in (-1, None) and t["max_steps"] in (-1, None)
+                       and not t["max_samples"])
     if unlimited_steps and t["max_time"] is None:
         raise ConfigError("train.max_epochs, train.max_steps, train.max_samples and train.max_time are all "
                           "unlimited: set at least one (the lr schedule spans the budget)")
-    if t.get("epoch_scans") is not None and t["epoch_scans"] < t["batch_size"]:
+    if t["epoch_scans"] is not None and t["epoch_scans"] < t["batch_size"]:
         raise ConfigError(f"train.epoch_scans={t['epoch_scans']} must be >= train.batch_size={t['batch_size']}")
-    pb = t.get("progress_bar")
+    pb = t["progress_bar"]
     if not isinstance(pb, int) or pb < 0:
         raise ConfigError(f"train.progress_bar={pb!r} must be an integer >= 0 (refresh every n steps, 0 = off)")
-    if not isinstance(t.get("num_workers"), int) or t["num_workers"] < 0:
-        raise ConfigError(f"train.num_workers={t.get('num_workers')!r} must be an integer >= 0")
+    if not isinstance(t["num_workers"], int) or t["num_workers"] < 0:
+        raise ConfigError(f"train.num_workers={t['num_workers']!r} must be an integer >= 0")
     return t
 
 
@@ -288,7 +310,7 @@ def build_trainer(t: dict, out_dir: Path | None, callbacks=(), logger=True, **ov
                   default_root_dir=str(out_dir) if out_dir else None)
     kwargs.update(overrides)
     trainer = L.Trainer(**kwargs)
-    cap = max_steps_for(t.get("max_samples"), t["batch_size"], trainer.world_size)
+    cap = max_steps_for(t["max_samples"], t["batch_size"], trainer.world_size)
     if cap is not None and "max_steps" not in overrides:   # the sample budget: same scans on any machine
         limit = trainer.fit_loop.epoch_loop.max_steps
         trainer.fit_loop.epoch_loop.max_steps = cap if limit in (-1, None) else min(limit, cap)
@@ -444,7 +466,7 @@ def _budget(t):
         parts.append(f"{t['max_epochs']} epochs")
     if t["max_steps"] not in (-1, None):
         parts.append(f"{t['max_steps']} steps")
-    if t.get("max_samples"):
+    if t["max_samples"]:
         parts.append(f"{t['max_samples']:,} scans")
     return ", ".join(parts) + (f", epochs of {t['epoch_scans']} scans" if t["epoch_scans"] else "")
 

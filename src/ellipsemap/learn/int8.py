@@ -53,10 +53,12 @@ def quantize_int8(src: Path, dst: Path, calibration: np.ndarray, batch: int = 64
 
 
 INT8 = ("qat", "static", "none")
+# conf/export/default.yaml's export.qat keys: read as they are, the code holds no default for any
+QAT_KEYS = ("minutes", "lr", "batch_size", "freeze_after", "weight_bits", "loss", "n_train", "seed", "threads")
 
 
 def int8_mode(value) -> str:
-    """``export.int8``: qat | static | none (true / false: static / none, the earlier booleans)."""
+    """``export.int8``: qat | static | none (true / false are read as static / none)."""
     mode = ("static" if value else "none") if isinstance(value, bool) else str(value).lower()
     if mode not in INT8:
         raise ConfigError(f"export.int8={value!r} must be one of: {', '.join(INT8)}")
@@ -78,6 +80,10 @@ def quantize_aware(ckpt: Path, dst: Path, cfg, n_beams: int, check_scans: np.nda
     from ellipsemap.learn.module import load_detector
 
     q = cfg.export.qat
+    missing = [k for k in QAT_KEYS if k not in q]
+    if missing:
+        raise ConfigError(f"{', '.join('export.qat.' + k for k in missing)} missing: the key(s) belong in "
+                          "conf/export/default.yaml (the code holds no default for them)")
     if q.loss not in ("eq1", "symmetric"):
         raise ConfigError(f"export.qat.loss={q.loss!r} must be eq1 or symmetric")
     loss_fn = losses.characteristic_points_loss if q.loss == "eq1" else losses.characteristic_points_loss_symmetric

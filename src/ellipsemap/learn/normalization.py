@@ -47,9 +47,10 @@ FILENAME = "normalization.json"
 FORMULA = "x = (r' - lo) / (hi - lo) with r' the ranges (m), misses (NaN) set to miss_value; hi - lo = 0 -> 1"
 
 
-def fit(split: SparseSplit, kind: str = "global", miss: str = "zero", relative=(0.1, 1.0)) -> dict:
+def fit(split: SparseSplit, kind: str, miss: str, relative) -> dict:
     """``{"kind", "lo", "hi", "miss", "miss_value", ...}`` of ``split`` (the training split);
-    ``relative``: ``(offset, span)`` of the ``relative`` kind (m)."""
+    ``kind``, ``miss``, ``relative`` (``(offset, span)`` of the relative kinds): ``model.normalization``,
+    ``model.miss``, ``model.relative`` (conf/model/cnn.yaml, the one place of their values)."""
     if kind not in KINDS:
         raise ValueError(f"normalization must be one of {KINDS}, got {kind!r}")
     if kind in RELATIVE:

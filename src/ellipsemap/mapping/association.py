@@ -177,12 +177,13 @@ class Association:
         return list(zip(self.elements.tolist(), self.detections.tolist()))
 
 
-def associate(zhat, HPHt, z, R, gate_probability, axis_swap=False, cost="likelihood",
-              partial=None, reach=None):
+def associate(zhat, HPHt, z, R, gate_probability, axis_swap, cost, partial=None, reach=None):
     """Gate, score (with the pi flip) and assign; returns an :class:`Association`.
 
     ``zhat`` (n, 5) and ``HPHt`` (n, 5, 5) of the predicted elements, ``z`` (K, 5) and ``R``
-    (K, 5, 5) of the detections; see the module docstring. ``partial`` (K,) bool and ``reach``
+    (K, 5, 5) of the detections; see the module docstring. ``gate_probability``, ``axis_swap``,
+    ``cost``: :class:`~ellipsemap.mapping.MappingConfig`'s (``cost`` its ``assignment_cost``).
+    ``partial`` (K,) bool and ``reach``
     (n,) m: a partial detection (a view cut off by a nearer object) is feasible for element i
     only when its centre lies within ``reach[i]`` of the prediction, before the assignment (a
     coasting element's wide gate must not take another object's cut-off view); the pairs so

@@ -235,7 +235,7 @@ def detection_noise(z, cfg) -> np.ndarray:
                                 cfg.detection_frame)
 
 
-def update(x, P, z, R, H, zhat, min_radius=0.0):
+def update(x, P, z, R, H, zhat, min_radius):
     """EKF update with error-state injection; returns ``x, P, y, S``.
 
     ``H`` from :func:`measurement_jacobian` and ``zhat = hx(x, robot_pose, calib)``.
@@ -243,7 +243,8 @@ def update(x, P, z, R, H, zhat, min_radius=0.0):
     y = z - h(x) (psi wrapped); S = H P H^T + R; K = P H^T S^-1; dx = K y; x = x (+) dx;
     P = (I - K H) P (I - K H)^T + K R K^T (Joseph form). The reset Jacobian of the error state
     after injection is G = I - [dtheta/2]x in 3D; on SO(2) the skew term vanishes and G = I
-    exactly, so P is kept as it is. Radii are kept at or above ``min_radius`` (P unchanged);
+    exactly, so P is kept as it is. Radii are kept at or above ``min_radius`` (m, the config's
+    ``MappingConfig.min_radius``; 0 = no floor; P unchanged);
     rx < ry after an update is left alone: an element's axes are fixed at creation, and only the
     output (:attr:`Element.params`) is put into canonical form.
     """
@@ -314,7 +315,7 @@ def initiation_jacobian(robot_pose, calib=None) -> np.ndarray:
 _SWAP_AXES = np.array([0, 1, 2, 4, 3])
 
 
-def initiate(z, R, robot_pose, calib, sigma_v, sigma_w, min_radius=0.0):
+def initiate(z, R, robot_pose, calib, sigma_v, sigma_w, min_radius):
     """New element(s) from unassociated detection(s) ``z`` (..., 5) with noise ``R`` (..., 5, 5).
 
     A detection with rx < ry is first put into canonical form in the sensor frame (radii swapped,

@@ -14,6 +14,7 @@ import math
 import threading
 from collections import Counter, OrderedDict
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -23,14 +24,15 @@ from ellipsemap.mapping.frames import Calibration
 from ellipsemap.mapping.lifecycle import OcclusionTest
 from ellipsemap.perception import FrontEnd, FrontEndConfig
 from ellipsemap.runtime.clock import DUPLICATE, GLITCH, RESET, STALE, ClockPolicy
-from ellipsemap.runtime.config import InputConfig, apply_overrides, load_runtime_config
+from ellipsemap.runtime.config import InputConfig, apply_overrides, default_runtime_dir, load_runtime_config
 from ellipsemap.runtime.inputs import InputError, as_pose6, as_ranges, as_stamp, valid_beams
 from ellipsemap.runtime.resample import Resampler
 from ellipsemap.sensor import LidarGeometry
 
 log = logging.getLogger("ellipsemap.runtime")
 
-DETECTOR_KEYS = {"threads", "providers", "optimization", "min_radius", "max_batch", "noise"}
+# conf/runtime/detector.yaml's keys: every one is needed (no default in the code), each may be overridden
+DETECTOR_KEYS = {"threads", "providers", "optimization", "min_radius", "max_batch", "log_severity", "noise"}
 INPUT_KEYS = {f.name for f in dataclasses.fields(InputConfig)}
 
 
@@ -165,12 +167,17 @@ class SituationAwareness:
 
         config = cls._config(config_dir, overrides)
         d = config["detector"]
-        detector = Detector.from_onnx(onnx_path, threads=int(d.get("threads", 0)) or None,
-                                      providers=d.get("providers"), optimization=d.get("optimization", "all"),
-                                      min_radius=float(d.get("min_radius", 1e-3)),
-                                      max_batch=int(d.get("max_batch", 256)),
-                                      log_severity=int(d.get("log_severity", 3)))
-        noise = d.get("noise", "card")
+        missing = sorted(DETECTOR_KEYS - set(d))
+        if missing:
+            where = Path(config_dir) if config_dir else default_runtime_dir()
+            raise ValueError(f"{', '.join('detector.' + k for k in missing)} missing: the key(s) belong in "
+                             f"{where / 'detector.yaml'} (conf/runtime/detector.yaml has them all; the code "
+                             "holds no default for them)")
+        detector = Detector.from_onnx(onnx_path, threads=int(d["threads"]) or None,
+                                      providers=d["providers"], optimization=d["optimization"],
+                                      min_radius=float(d["min_radius"]), max_batch=int(d["max_batch"]),
+                                      log_severity=int(d["log_severity"]))
+        noise = d["noise"]
         if noise not in ("card", "card_polar", "mapping"):
             raise ValueError(f"detector.noise={noise!r} must be card, card_polar or mapping")
         # R from the card unless the caller sets the noise model itself (sd, ranges or frame)
