@@ -20,7 +20,7 @@ stages:
       - data/synthetic
   train:
     # train@alexnet, train@vgg. The composed params.yaml holds one `model` node (conf/config.yaml's
-    # default net); the stage sets its name, the nets share the rest (a test checks conf/model/).
+    # default net, conf/model/cnn.yaml); the stage sets its name, the nets share the rest.
     # models/<net>/ persists so that a killed run resumes from last.ckpt; a run of another config
     # (fingerprint in the checkpoint) clears it and starts afresh.
     foreach:

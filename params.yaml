@@ -50,7 +50,9 @@ train:
   batch_size:
     alexnet: 64
     vgg: 64
-  lr: 0.001
+  lr:
+    alexnet: 0.001
+    vgg: 0.0005
   weight_decay: 0.0
   schedule:
     name: onecycle
@@ -77,18 +79,18 @@ train:
   reference_loss:
     alexnet:
       samples:
-      - 141000
-      - 460000
+      - 33024
+      - 145984
       loss:
-      - 0.093
-      - 0.0879
+      - 0.113
+      - 0.0871
     vgg:
       samples:
-      - 304000
-      - 1026000
+      - 69248
+      - 392896
       loss:
-      - 0.0863
-      - 0.0618
+      - 0.1359
+      - 0.0813
   n_train: null
   epoch_scans: 50000
   n_val: 5000

@@ -1,4 +1,4 @@
-# The paper's synthetic dataset: one elliptical cylinder per scan (PAPER.md, "Sensor and data").
+# The paper's synthetic dataset: one elliptical cylinder per scan (docs/paper.md, "Dataset").
 n_scans: 4000000        # after rejection, all splits together
 split:                  # fractions of n_scans, summing to 1
   train: 0.70

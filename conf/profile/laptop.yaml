@@ -14,6 +14,9 @@ train:                 # time-budgeted on 2 CPU cores; loading and the final eva
   batch_size:          # more, smaller steps per minute where bf16 is not native (reports/ablation.md, fp32 rows)
     alexnet: 64
     vgg: 64
+  lr:                  # peak lr halved with the batch (the linear scaling rule): at 1e-3 and batch 64 the VGG-like
+    alexnet: 0.001     # net's loss climbed for most of the peak of a long run (docs/training.md)
+    vgg: 0.0005
   schedule:
     warmup:            # the AlexNet-like net takes off sooner with a shorter warm-up (reports/ablation.md)
       alexnet: 0.1
@@ -21,6 +24,6 @@ train:                 # time-budgeted on 2 CPU cores; loading and the final eva
   tuned_samples:       # scans the budgets buy on a CPU with native bf16
     alexnet: 460000
     vgg: 1020000
-  reference_loss:      # test eq. (1) of this recipe at two budgets (the model cards hold the runs)
-    alexnet: {samples: [141000, 460000], loss: [0.0930, 0.0879]}
-    vgg: {samples: [304000, 1026000], loss: [0.0863, 0.0618]}
+  reference_loss:      # test eq. (1) at batch 64 in fp32 at two budgets: the budget warning's expected loss
+    alexnet: {samples: [33024, 145984], loss: [0.1130, 0.0871]}
+    vgg: {samples: [69248, 392896], loss: [0.1359, 0.0813]}

@@ -1,4 +1,4 @@
-# The scan front end (PAPER.md Fig. 3, components 1-3). The paper gives none of these numbers.
+# The scan front end (docs/paper.md Fig. 3, components 1-3). The paper gives none of these numbers.
 range_min: 0.1        # m: the range limiter's window (the paper limits the UTM-30LX's 30 m to 10 m)
 range_max: 10.0
 arena_x: null         # [min, max] m in the world: drop returns outside a flight-arena box

@@ -1,6 +1,6 @@
 """Ellipse parameters, canonical form, characteristic points, SO(2) quaternions and frames.
 
-Conventions (DESIGN.md): an ellipse is ``[tx, ty, psi, rx, ry]``; canonical form has
+Conventions (docs/design.md): an ellipse is ``[tx, ty, psi, rx, ry]``; canonical form has
 ``rx >= ry > 0`` and ``psi`` in ``[-pi/2, pi/2)``. Every function is vectorised over leading
 axes. Angles are radians.
 """

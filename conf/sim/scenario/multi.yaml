@@ -1,4 +1,4 @@
-# Multi-object scene (the paper's qualitative one, PAPER.md "Simulation"): static and moving
+# Multi-object scene (the paper's qualitative one, docs/paper.md "Simulation"): static and moving
 # ellipses that cross and occlude each other, seen by a hovering LIDAR at the origin looking
 # along +x that tilts a little (so the horizontal projection downstream has work to do).
 # Numbers chosen by ellipsemap (the paper gives none); m, deg, s. Objects never touch each

@@ -1,4 +1,4 @@
-# The paper's simulation family (PAPER.md, "Simulation"; Tables VI-IX): one elliptical cylinder
+# The paper's simulation family (docs/paper.md, "Simulation"; Tables VI-IX): one elliptical cylinder
 # on a circular path, a hovering LIDAR at the origin looking along +x (world = sensor frame in
 # the plane). Baseline: rx = 0.35 m, rx/ry = 2, psi = 45 deg, trajectory 1.
 #

@@ -1,4 +1,4 @@
-"""The paper's distribution of synthetic ellipses (PAPER.md, "Sensor and data").
+"""The paper's distribution of synthetic ellipses (docs/paper.md, "Dataset").
 
 Centre anywhere in the sensor's field of view and range window, uniform over the area
 (default) or over range; ``psi ~ U[psi_min, psi_max)``, ``rx ~ U[rx_min, rx_max]``,

@@ -1,4 +1,4 @@
-"""The paper's two 1D CNN ellipse detectors (PAPER.md "Networks"), the input normaliser and MAC counts.
+"""The paper's two 1D CNN ellipse detectors (docs/paper.md "Networks"), the input normaliser and MAC counts.
 
 Both nets map a normalised scan ``(batch, 1, n_beams)`` (or ``(batch, n_beams)``) to one ellipse
 ``[tx, ty, psi, rx, ry]``. The layer recipes reproduce the paper's trainable parameter counts
@@ -13,7 +13,7 @@ exactly for the Hokuyo's 1081 beams; the flatten size follows ``n_beams`` for an
   FC 250 + ReLU, FC 5.
 
 Heads (the last FC is linear; the paper's and the log-radii heads transform only the radii):
-- ``"paper"``: ReLU on ``rx, ry`` (the paper, DESIGN.md).
+- ``"paper"``: ReLU on ``rx, ry`` (the paper, docs/design.md).
 - ``"log_radii"``: ``exp`` on ``rx, ry``, i.e. the net regresses log radii (same parameter count).
 - ``"log_shape"``: the last three outputs ``(u, a, b)`` are the matrix logarithm of the ellipse's
   shape, ``log(R diag(rx^2, ry^2) R^T) / 2 = u I + [[a, b], [b, -a]]``: ``u`` the mean log radius

@@ -1,4 +1,4 @@
-"""Min-max normalisation of the CNN input, fitted on the training split only (DESIGN.md).
+"""Min-max normalisation of the CNN input, fitted on the training split only (docs/design.md).
 
 The input is a scan with misses (NaN) set to 0, then ``(x - lo) / (hi - lo)``; the same
 formula as :class:`ellipsemap.learn.models.Normalizer`, which applies it inside the graph.

@@ -1,4 +1,4 @@
-"""The scan front end (PAPER.md Fig. 3, components 1-3): range limiter, horizontal
+"""The scan front end (docs/paper.md Fig. 3, components 1-3): range limiter, horizontal
 projection, segmentation into one object per cluster."""
 
 from ellipsemap.perception.front_end import FrontEnd, FrontEndConfig

@@ -1,4 +1,4 @@
-"""SituationAwareness: scans and robot poses in, a map of ellipses out (PAPER.md Fig. 3).
+"""SituationAwareness: scans and robot poses in, a map of ellipses out (docs/paper.md Fig. 3).
 
 front end (range limiter, horizontal projection, segmentation) -> detector (one ellipse per
 segment) -> semantic map (error-state EKF per element). Bad input never stops it: a scan that

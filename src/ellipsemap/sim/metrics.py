@@ -18,7 +18,7 @@ from ellipsemap.geometry import wrap_half
 
 PARAMS = ("rx", "ry", "tx", "ty", "psi")
 
-# The paper's cells that PAPER.md records (Tables VI-VIII), and its summary claim.
+# The paper's cells that docs/paper.md records (Tables VI-VIII), and its summary claim.
 PAPER_CELLS = {
     "table6/psi=45": {"mse": {"rx": 2.79e-4, "ry": 1.80e-4, "tx": 3.34e-4, "ty": 4.79e-4, "psi": 8.0},
                       "maae": {"psi": 9.05}},

@@ -21,7 +21,7 @@ def family_table(family: str, rows: dict, detector: str) -> str:
     head = ("| scenario | " + " | ".join(f"MSE {p}" for p in PARAMS) + " | "
             + " | ".join(f"MaAE {p}" for p in PARAMS) + " | ids | lost |")
     lines = [f"### {TITLES.get(family, family)} ({detector})", "",
-             "MSE in m^2 (psi deg^2), MaAE in m (psi deg); `ours (paper)` where PAPER.md has the cell.", "",
+             "MSE in m^2 (psi deg^2), MaAE in m (psi deg); `ours (paper)` where docs/paper.md has the cell.", "",
              head, "|" + "---|" * (2 * len(PARAMS) + 3)]
     for name, row in rows.items():
         paper = PAPER_CELLS.get(name, {})

@@ -1,7 +1,7 @@
 """DVC stage `train@<net>`: train one of the paper's nets on the synthetic dataset.
 
-    python -m ellipsemap.stages.train model=vgg train.lr=3e-4
-    python -m ellipsemap.stages.train model=alexnet profile=smoke paths.data=/tmp/d paths.models=/tmp/m
+    python -m ellipsemap.stages.train model.name=vgg train.lr=3e-4
+    python -m ellipsemap.stages.train model.name=alexnet profile=smoke paths.data=/tmp/d paths.models=/tmp/m
 
 Writes ``models/<net>/`` (checkpoints, normalization.json, TensorBoard logs),
 ``metrics/train_<net>.json``, ``metrics/train_<net>_curves.csv`` and
