@@ -3,7 +3,7 @@ VENV   := .venv
 BIN    := $(CURDIR)/$(VENV)/bin
 export PATH := $(BIN):$(PATH)
 
-.PHONY: setup pipeline test test-fast bench clean-venv
+.PHONY: setup pipeline test test-fast lint bench clean-venv
 
 setup: $(VENV)/.installed
 
@@ -15,9 +15,14 @@ $(VENV)/.installed: pyproject.toml constraints/cpu.txt scripts/setup.sh
 pipeline: setup
 	dvc repro
 
-# Every test, including a real `dvc repro` in a temporary copy (a few minutes on 2 cores).
-test: setup
+# The lint gate (ruff: pyflakes, pycodestyle, import order, formatting), then every test,
+# including a real `dvc repro` in a temporary copy (a few minutes on 2 cores).
+test: setup lint
 	pytest -q -n 2
+
+lint: setup
+	ruff check .
+	ruff format --check .
 
 test-fast: setup
 	pytest -q -n 2 -m "not slow"

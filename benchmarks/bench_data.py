@@ -34,8 +34,16 @@ def main():
     workers = args.workers or os.cpu_count()
 
     with tempfile.TemporaryDirectory() as tmp:
-        spec = DatasetSpec(g, dist, args.n, {"train": 0.7, "val": 0.15, "test": 0.15}, 0.01, 5,
-                           min(100_000, max(1000, args.n // 40)), seed=0)
+        spec = DatasetSpec(
+            g,
+            dist,
+            args.n,
+            {"train": 0.7, "val": 0.15, "test": 0.15},
+            0.01,
+            5,
+            min(100_000, max(1000, args.n // 40)),
+            seed=0,
+        )
         t = time.perf_counter()
         card = build(spec, tmp, workers=workers)
         gen_s = time.perf_counter() - t
@@ -70,14 +78,21 @@ def main():
         dense_gather = len(idx) * args.batch / (time.perf_counter() - t)
 
     print(f"machine: {os.cpu_count()} cores; {args.n:,} scans, {workers} workers")
-    print(f"generate   {rate:12,.0f} scans/s  ({gen_s:.1f} s; 4M in {4e6 / rate:.1f} s)   "
-          f"baseline dense caster, 1 core: {dense_rate * accept:,.0f} accepted scans/s "
-          f"(4M in {4e6 / (dense_rate * accept):.0f} s)  ratio {rate / (dense_rate * accept):.1f}x")
-    print(f"storage    {per_scan:12.1f} bytes/scan  (4M: {per_scan * 4e6 / 1e9:.3f} GB)   "
-          f"baseline dense float32: {dense_bytes} bytes/scan (4M: {dense_bytes * 4e6 / 1e9:.1f} GB)  "
-          f"ratio 1/{dense_bytes / per_scan:.0f}")
-    print(f"gather     {gather_rate:12,.0f} samples/s (batch {args.batch})   "
-          f"baseline dense in-memory take: {dense_gather:,.0f} samples/s  ratio {gather_rate / dense_gather:.2f}x")
+    print(
+        f"generate   {rate:12,.0f} scans/s  ({gen_s:.1f} s; 4M in {4e6 / rate:.1f} s)   "
+        f"baseline dense caster, 1 core: {dense_rate * accept:,.0f} accepted scans/s "
+        f"(4M in {4e6 / (dense_rate * accept):.0f} s)  ratio {rate / (dense_rate * accept):.1f}x"
+    )
+    print(
+        f"storage    {per_scan:12.1f} bytes/scan  (4M: {per_scan * 4e6 / 1e9:.3f} GB)   "
+        f"baseline dense float32: {dense_bytes} bytes/scan (4M: {dense_bytes * 4e6 / 1e9:.1f} GB)  "
+        f"ratio 1/{dense_bytes / per_scan:.0f}"
+    )
+    print(
+        f"gather     {gather_rate:12,.0f} samples/s (batch {args.batch})   "
+        f"baseline dense in-memory take: {dense_gather:,.0f} samples/s  ratio "
+        f"{gather_rate / dense_gather:.2f}x"
+    )
     print(f"mean hits per scan: {card['splits']['train']['hits']['mean']:.1f}")
 
 

@@ -31,8 +31,18 @@ import subprocess
 import sys
 import time
 
-VARIANTS = ("eager", "compile", "threads1", "threads1x2", "batch64", "batch256", "compile_batch64",
-            "compile_batch32", "batch32", "bf16")
+VARIANTS = (
+    "eager",
+    "compile",
+    "threads1",
+    "threads1x2",
+    "batch64",
+    "batch256",
+    "compile_batch64",
+    "compile_batch32",
+    "batch32",
+    "bf16",
+)
 
 
 def _cpu_model() -> str:
@@ -92,13 +102,28 @@ def _child(net: str, variant: str, data: str, steps: int, warmup: int) -> dict:
         if i >= warmup:
             durations.append(now - last)
         last = now
-    return {"samples_per_s": t["batch_size"] / statistics.median(durations),
-            "warmup_s": warm_s, "threads": torch.get_num_threads(), "batch": t["batch_size"]}
+    return {
+        "samples_per_s": t["batch_size"] / statistics.median(durations),
+        "warmup_s": warm_s,
+        "threads": torch.get_num_threads(),
+        "batch": t["batch_size"],
+    }
 
 
 def _run(net, variant, data, steps, warmup, copies=1) -> dict:
-    cmd = [sys.executable, __file__, "--child", net, variant, "--data", data,
-           "--steps", str(steps), "--warmup", str(warmup)]
+    cmd = [
+        sys.executable,
+        __file__,
+        "--child",
+        net,
+        variant,
+        "--data",
+        data,
+        "--steps",
+        str(steps),
+        "--warmup",
+        str(warmup),
+    ]
     procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True) for _ in range(copies)]
     outs = []
     for p in procs:
@@ -129,9 +154,12 @@ def main(argv=None):
 
     flags = cpu_flags()
     native = [f for f in NATIVE_BF16_FLAGS if f in flags] or ["none"]
-    print(f"CPU: {_cpu_model()}, {os.cpu_count()} cores, AVX2 {'avx2' in flags}, "
-          f"AVX-512 {'avx512f' in flags}, native bf16: {', '.join(native)}; "
-          f"median of {args.steps} steps after {args.warmup}, best of {args.rounds} rounds", flush=True)
+    print(
+        f"CPU: {_cpu_model()}, {os.cpu_count()} cores, AVX2 {'avx2' in flags}, "
+        f"AVX-512 {'avx512f' in flags}, native bf16: {', '.join(native)}; "
+        f"median of {args.steps} steps after {args.warmup}, best of {args.rounds} rounds",
+        flush=True,
+    )
     table = {}
     for net in args.nets:
         best = {}
@@ -143,13 +171,19 @@ def main(argv=None):
                     best[v] = r
                 print(f"  {net} {v}: {r['samples_per_s']:.0f} samples/s", flush=True)
         table[net] = best
-    print(f"\n{'net':8s} {'variant':11s} {'batch':>5s} {'threads':>7s} {'samples/s':>9s} {'vs eager':>8s} {'warm-up s':>9s}")
+    print(
+        f"\n{'net':8s} {'variant':11s} {'batch':>5s} {'threads':>7s} {'samples/s':>9s} "
+        f"{'vs eager':>8s} {'warm-up s':>9s}"
+    )
     for net, best in table.items():
         base = best.get("eager", {}).get("samples_per_s")
         for v, r in best.items():
             ratio = f"{r['samples_per_s'] / base:8.2f}" if base else f"{'':8s}"
             n = "1 x2" if v.endswith("x2") else str(r["threads"])
-            print(f"{net:8s} {v:11s} {r['batch']:5d} {n:>7s} {r['samples_per_s']:9.1f} {ratio} {r['warmup_s']:9.1f}")
+            print(
+                f"{net:8s} {v:11s} {r['batch']:5d} {n:>7s} {r['samples_per_s']:9.1f} {ratio} "
+                f"{r['warmup_s']:9.1f}"
+            )
     if args.out:
         with open(args.out, "w") as f:
             json.dump({"cpu": _cpu_model(), "native_bf16": native, "table": table}, f, indent=1)

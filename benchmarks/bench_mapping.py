@@ -17,7 +17,7 @@ from __future__ import annotations
 import os
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")                    # one core, set before numpy loads
+    os.environ.setdefault(_var, "1")  # one core, set before numpy loads
 
 import argparse  # noqa: E402
 import time  # noqa: E402
@@ -35,8 +35,13 @@ TARGET_MS = {20: 0.5, 200: 5.0}
 def scene(n, rng):
     side = int(np.ceil(np.sqrt(n)))
     grid = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:n] * 1.5
-    return make_state(grid + 1.0, rng.uniform(-0.05, 0.05, (n, 2)), rng.uniform(-1.5, 1.5, n),
-                      rng.uniform(-0.3, 0.3, n), np.tile([0.35, 0.175], (n, 1)))
+    return make_state(
+        grid + 1.0,
+        rng.uniform(-0.05, 0.05, (n, 2)),
+        rng.uniform(-1.5, 1.5, n),
+        rng.uniform(-0.3, 0.3, n),
+        np.tile([0.35, 0.175], (n, 1)),
+    )
 
 
 def detections(x_true, pose, rng, sd):
@@ -64,7 +69,7 @@ def bench(n, repeats, seed=0):
         scans.append(detections(x_true, pose, rng, cfg.detection_sigma))
         x_true = fx(x_true, DT)
     m = SemanticMap(cfg)
-    for k in range(20):                                  # warm up: every element confirmed
+    for k in range(20):  # warm up: every element confirmed
         m.step(k * DT, scans[k], robot_pose=pose)
     assert len(m) == n and m.ids.max() == n - 1, (len(m), n)
     k = iter(range(20, 20 + repeats))
@@ -74,7 +79,7 @@ def bench(n, repeats, seed=0):
         m.step(i * DT, scans[i], robot_pose=pose)
 
     step_ms = median_ms(step, repeats)
-    lost = int(np.sum(m.ids >= n))        # re-initiated (a true detection outside the gate)
+    lost = int(np.sum(m.ids >= n))  # re-initiated (a true detection outside the gate)
 
     # the three stages alone, on a copy of the state (the same calls step makes)
     H = measurement_jacobian(pose)
@@ -85,8 +90,9 @@ def bench(n, repeats, seed=0):
     zhat, HPHt = hx(x, pose), H @ P @ H.T
     assoc_ms = median_ms(lambda: m.associator.associate(hx(x, pose), H @ P @ H.T, z, R), repeats)
     a = m.associator.associate(zhat, HPHt, z, R)
-    update_ms = median_ms(lambda: update(x[a.elements], P[a.elements], a.z, a.R, H,
-                                         zhat[a.elements], cfg.min_radius), repeats)
+    update_ms = median_ms(
+        lambda: update(x[a.elements], P[a.elements], a.z, a.R, H, zhat[a.elements], cfg.min_radius), repeats
+    )
 
     # baseline: n 8x8 products F P F^T in a Python loop
     F = np.eye(8)
@@ -109,8 +115,16 @@ def bench(n, repeats, seed=0):
             e.update(zz, pose, config=cfg)
 
     per_element_ms = median_ms(per_element, max(repeats // 10, 5))
-    return dict(n=n, step=step_ms, predict=predict_ms, associate=assoc_ms, update=update_ms,
-                baseline=base_ms, per_element=per_element_ms, lost=lost)
+    return dict(
+        n=n,
+        step=step_ms,
+        predict=predict_ms,
+        associate=assoc_ms,
+        update=update_ms,
+        baseline=base_ms,
+        per_element=per_element_ms,
+        lost=lost,
+    )
 
 
 def main(argv=None):
@@ -118,18 +132,24 @@ def main(argv=None):
     ap.add_argument("--n", type=int, nargs="+", default=[20, 200])
     ap.add_argument("--repeats", type=int, default=300)
     args = ap.parse_args(argv)
-    print(f"{'n':>5} {'step ms':>8} {'target':>7} {'predict':>8} {'assoc':>8} {'update':>8} "
-          f"{'baseline':>9} {'ratio':>6} {'per-elem':>9}")
+    print(
+        f"{'n':>5} {'step ms':>8} {'target':>7} {'predict':>8} {'assoc':>8} {'update':>8} "
+        f"{'baseline':>9} {'ratio':>6} {'per-elem':>9}"
+    )
     for n in args.n:
         r = bench(n, args.repeats)
         target = TARGET_MS.get(n)
         mark = "" if target is None else ("ok" if r["step"] <= target else "OVER")
-        print(f"{n:>5} {r['step']:8.3f} {target if target else '-':>7} {r['predict']:8.3f} "
-              f"{r['associate']:8.3f} {r['update']:8.3f} {r['baseline']:9.3f} "
-              f"{r['step'] / r['baseline']:6.2f} {r['per_element']:9.3f} {mark}"
-              + (f"  ({r['lost']} re-initiated)" if r["lost"] else ""))
-    print("ms = median per scan; baseline = n x (F @ P @ F.T, 8x8) in a Python loop; "
-          "ratio = step / baseline; per-elem = n x (Element.predict + Element.update)")
+        print(
+            f"{n:>5} {r['step']:8.3f} {target if target else '-':>7} {r['predict']:8.3f} "
+            f"{r['associate']:8.3f} {r['update']:8.3f} {r['baseline']:9.3f} "
+            f"{r['step'] / r['baseline']:6.2f} {r['per_element']:9.3f} {mark}"
+            + (f"  ({r['lost']} re-initiated)" if r["lost"] else "")
+        )
+    print(
+        "ms = median per scan; baseline = n x (F @ P @ F.T, 8x8) in a Python loop; "
+        "ratio = step / baseline; per-elem = n x (Element.predict + Element.update)"
+    )
 
 
 if __name__ == "__main__":

@@ -24,8 +24,11 @@ def bench(name, precision, n_beams, batch, seconds, warmup, device):
     opt = torch.optim.Adam(net.parameters(), lr=1e-4)
     x = torch.rand(batch, 1, n_beams, device=device)
     y = torch.rand(batch, 5, device=device)
-    ctx = (torch.autocast(device_type=device, dtype=torch.bfloat16) if precision == "bf16"
-           else contextlib.nullcontext())
+    ctx = (
+        torch.autocast(device_type=device, dtype=torch.bfloat16)
+        if precision == "bf16"
+        else contextlib.nullcontext()
+    )
 
     def step():
         opt.zero_grad(set_to_none=True)
@@ -46,9 +49,15 @@ def bench(name, precision, n_beams, batch, seconds, warmup, device):
         elapsed = time.perf_counter() - t0
         if elapsed >= seconds:
             break
-    return {"net": name, "precision": precision, "samples_per_s": steps * batch / elapsed,
-            "steps": steps, "loss": loss.item(), "params": count_parameters(net),
-            "macs_per_scan": net.macs_per_scan}
+    return {
+        "net": name,
+        "precision": precision,
+        "samples_per_s": steps * batch / elapsed,
+        "steps": steps,
+        "loss": loss.item(),
+        "params": count_parameters(net),
+        "macs_per_scan": net.macs_per_scan,
+    }
 
 
 def main(argv=None):
@@ -64,17 +73,23 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
-    print(f"torch {torch.__version__}, device {args.device}, threads {torch.get_num_threads()}, "
-          f"batch {args.batch}, n_beams {args.n_beams}")
-    print(f"{'net':8s} {'prec':5s} {'samples/s':>10s} {'steps':>6s} {'params':>10s} "
-          f"{'MMACs/scan':>11s} {'GMAC/s fwd':>11s}")
+    print(
+        f"torch {torch.__version__}, device {args.device}, threads {torch.get_num_threads()}, "
+        f"batch {args.batch}, n_beams {args.n_beams}"
+    )
+    print(
+        f"{'net':8s} {'prec':5s} {'samples/s':>10s} {'steps':>6s} {'params':>10s} "
+        f"{'MMACs/scan':>11s} {'GMAC/s fwd':>11s}"
+    )
     for name in args.nets:
         for precision in args.precisions:
-            r = bench(name, precision, args.n_beams, args.batch, args.seconds, args.warmup,
-                      args.device)
-            print(f"{r['net']:8s} {r['precision']:5s} {r['samples_per_s']:10.1f} {r['steps']:6d} "
-                  f"{r['params']:10d} {r['macs_per_scan'] / 1e6:11.2f} "
-                  f"{r['samples_per_s'] * r['macs_per_scan'] / 1e9:11.2f}", flush=True)
+            r = bench(name, precision, args.n_beams, args.batch, args.seconds, args.warmup, args.device)
+            print(
+                f"{r['net']:8s} {r['precision']:5s} {r['samples_per_s']:10.1f} {r['steps']:6d} "
+                f"{r['params']:10d} {r['macs_per_scan'] / 1e6:11.2f} "
+                f"{r['samples_per_s'] * r['macs_per_scan'] / 1e9:11.2f}",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -27,8 +27,10 @@ def main(argv=None):
     rng = np.random.default_rng(0)
     objects = np.array([[3.0, 0.5, 0.3, 0.3, 0.2], [2.0, -1.5, 0.0, 0.25, 0.15], [5.0, 2.0, 1.0, 0.4, 0.2]])
     scans = [g.cast(objects) + rng.normal(0, 0.01, g.n_beams) for _ in range(50)]
-    runs = {"lock": SituationAwareness.with_classical(args.classical),
-            "no lock": SituationAwareness.with_classical(args.classical)}
+    runs = {
+        "lock": SituationAwareness.with_classical(args.classical),
+        "no lock": SituationAwareness.with_classical(args.classical),
+    }
     runs["no lock"]._lock = contextlib.nullcontext()
     spent = {k: 0.0 for k in runs}
     for start in range(0, args.scans, args.block):
@@ -41,8 +43,10 @@ def main(argv=None):
     lock = threading_lock_cost()
     for name, s in spent.items():
         print(f"{name:8s} {1e3 * s / args.scans:8.3f} ms per scan ({args.classical}, process + map)")
-    print(f"ratio lock / no lock: {spent['lock'] / spent['no lock']:.3f}; one uncontended acquire + release: "
-          f"{lock * 1e9:.0f} ns")
+    print(
+        f"ratio lock / no lock: {spent['lock'] / spent['no lock']:.3f}; one uncontended acquire + release: "
+        f"{lock * 1e9:.0f} ns"
+    )
 
 
 def threading_lock_cost(n: int = 200000) -> float:

@@ -46,11 +46,11 @@ def main():
 
     def dense():
         for i in range(0, n, sim.batch):
-            world.cast(stamps[i:i + sim.batch], dense=True)
+            world.cast(stamps[i : i + sim.batch], dense=True)
 
     dense_s = best_of(args.repeat, dense)
 
-    local = world.objects_in_level_frames(stamps)          # (N, E, 5): the objects in each scan's frame
+    local = world.objects_in_level_frames(stamps)  # (N, E, 5): the objects in each scan's frame
 
     def baseline():
         for k in range(n):
@@ -58,12 +58,16 @@ def main():
 
     base_s = best_of(args.repeat, baseline)
 
-    print(f"scenario {args.scenario}: {len(world.objects)} objects, {len(world.walls)} walls, {n} scans of "
-          f"{g.n_beams} beams ({args.duration:g} s at {args.rate:g} Hz), best of {args.repeat}")
+    print(
+        f"scenario {args.scenario}: {len(world.objects)} objects, {len(world.walls)} walls, {n} scans of "
+        f"{g.n_beams} beams ({args.duration:g} s at {args.rate:g} Hz), best of {args.repeat}"
+    )
     print(f"  Simulation.run            {n / sim_s:9.0f} scans/s  ({sim_s:.3f} s)")
     print(f"  World.cast dense=True     {n / dense_s:9.0f} scans/s  ({dense_s:.3f} s)")
     print(f"  baseline LidarGeometry.cast {n / base_s:7.0f} scans/s  ({base_s:.3f} s)")
-    print(f"  ratio simulation / baseline: {base_s / sim_s:.2f}x  (dense / baseline: {base_s / dense_s:.2f}x)")
+    print(
+        f"  ratio simulation / baseline: {base_s / sim_s:.2f}x  (dense / baseline: {base_s / dense_s:.2f}x)"
+    )
 
 
 if __name__ == "__main__":

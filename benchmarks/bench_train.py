@@ -11,7 +11,8 @@ sparse dataset as training does. The bare loop (compiled too where train.compile
 the same batches gathered beforehand (so the data path counts against Lightning). Rounds
 alternate bare / Lightning; each gives samples/s of its median step and of its mean step, and
 the best round of each is kept (the machine is shared: the median and the best resist other
-users' bursts; the mean also counts Lightning's periodic work). Prints samples/s and the ratio Lightning / bare (the target is >= 90 %).
+users' bursts; the mean also counts Lightning's periodic work). Prints samples/s and the ratio
+Lightning / bare (the target is >= 90 %).
 A script, not a test.
 """
 
@@ -69,9 +70,17 @@ def lightning_run(cfg, t, dm, warmup, steps, tmp):
     if t["compile"]:
         module.compile_training()
     timer = StepTimer(warmup)
-    trainer = build_trainer(t, Path(tmp), callbacks=[timer], max_steps=warmup + steps,
-                            max_epochs=-1, limit_val_batches=0, num_sanity_val_steps=0,
-                            enable_checkpointing=False, enable_model_summary=False)
+    trainer = build_trainer(
+        t,
+        Path(tmp),
+        callbacks=[timer],
+        max_steps=warmup + steps,
+        max_epochs=-1,
+        limit_val_batches=0,
+        num_sanity_val_steps=0,
+        enable_checkpointing=False,
+        enable_model_summary=False,
+    )
     trainer.fit(module, datamodule=dm)
     return rate(t["batch_size"], timer.durations)
 
@@ -104,8 +113,11 @@ def bare_run(cfg, t, dm, batches, warmup, steps):
 
 
 def smoke_dataset(root: Path) -> Path:
-    subprocess.run([sys.executable, "-m", "ellipsemap.stages.generate", "profile=smoke",
-                    f"paths.data={root}"], check=True, capture_output=True)
+    subprocess.run(
+        [sys.executable, "-m", "ellipsemap.stages.generate", "profile=smoke", f"paths.data={root}"],
+        check=True,
+        capture_output=True,
+    )
     return root
 
 
@@ -113,8 +125,11 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nets", nargs="+", default=["alexnet", "vgg"])
     ap.add_argument("--profile", default="laptop")
-    ap.add_argument("--data", default="data/synthetic",
-                    help="dataset (a smoke dataset is generated when it does not exist)")
+    ap.add_argument(
+        "--data",
+        default="data/synthetic",
+        help="dataset (a smoke dataset is generated when it does not exist)",
+    )
     ap.add_argument("--steps", type=int, default=30, help="timed steps per measurement")
     ap.add_argument("--warmup", type=int, default=5, help="untimed steps first")
     ap.add_argument("--rounds", type=int, default=2, help="bare / Lightning pairs; best kept")
@@ -125,13 +140,23 @@ def main(argv=None):
         data = Path(args.data)
         if not (data / "card.json").exists():
             data = smoke_dataset(Path(tmp) / "data")
-        print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, data {data}, "
-              f"profile {args.profile}, median of {args.steps} steps after {args.warmup}, best of {args.rounds} rounds")
+        print(
+            f"torch {torch.__version__}, threads {torch.get_num_threads()}, data {data}, "
+            f"profile {args.profile}, median of {args.steps} steps after {args.warmup}, best of "
+            f"{args.rounds} rounds"
+        )
         results = []
         for name in args.nets:
             with initialize_config_dir(str(conf_dir()), version_base=None):
-                cfg = compose("config", overrides=[f"profile={args.profile}", f"model.name={name}",
-                                                   f"paths.data={data}", *args.overrides])
+                cfg = compose(
+                    "config",
+                    overrides=[
+                        f"profile={args.profile}",
+                        f"model.name={name}",
+                        f"paths.data={data}",
+                        *args.overrides,
+                    ],
+                )
             t = validate_train(cfg)
             t["precision"] = choose_precision(t["precision"], t["accelerator"]).precision
             t["n_val"] = t["n_test"] = t["n_eval_train"] = 1024  # not measured; loads less
@@ -144,16 +169,24 @@ def main(argv=None):
                 bare.append(bare_run(cfg, t, dm, batches, args.warmup, args.steps))
                 light.append(lightning_run(cfg, t, dm, args.warmup, args.steps, Path(tmp) / f"{name}{r}"))
             results.append((name, t, bare, light))
-            print(f"{name}: samples/s (median step, mean step) bare "
-                  f"{[f'{m:.0f}, {a:.0f}' for m, a in bare]}, lightning "
-                  f"{[f'{m:.0f}, {a:.0f}' for m, a in light]}", flush=True)
-        print(f"\n{'net':8s} {'precision':11s} {'compile':7s} {'batch':>5s} {'':6s} {'bare/s':>8s} "
-              f"{'lightning/s':>11s} {'ratio':>6s}")
+            print(
+                f"{name}: samples/s (median step, mean step) bare "
+                f"{[f'{m:.0f}, {a:.0f}' for m, a in bare]}, lightning "
+                f"{[f'{m:.0f}, {a:.0f}' for m, a in light]}",
+                flush=True,
+            )
+        print(
+            f"\n{'net':8s} {'precision':11s} {'compile':7s} {'batch':>5s} {'':6s} {'bare/s':>8s} "
+            f"{'lightning/s':>11s} {'ratio':>6s}"
+        )
         for name, t, bare, light in results:
             for i, kind in enumerate(("median", "mean")):
                 b, lt = max(r[i] for r in bare), max(r[i] for r in light)
-                print(f"{name:8s} {t['precision']:11s} {str(t['compile']):7s} {t['batch_size']:5d} {kind:6s} {b:8.1f} "
-                      f"{lt:11.1f} {lt / b:6.1%}{'' if lt / b >= 0.9 else '  (< 90 %)'}")
+                print(
+                    f"{name:8s} {t['precision']:11s} {str(t['compile']):7s} {t['batch_size']:5d} "
+                    f"{kind:6s} {b:8.1f} "
+                    f"{lt:11.1f} {lt / b:6.1%}{'' if lt / b >= 0.9 else '  (< 90 %)'}"
+                )
 
 
 if __name__ == "__main__":

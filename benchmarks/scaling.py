@@ -35,16 +35,24 @@ def load_runs(spec: dict, root: Path) -> list[dict]:
     given by its metrics file reads ``samples_seen``, ``test.loss`` and ``precision`` there."""
     runs = []
     for r in spec["runs"]:
-        run = {"net": r["net"], "recipe": str(r["recipe"]), "label": r["label"],
-               "precision": r.get("precision")}
+        run = {
+            "net": r["net"],
+            "recipe": str(r["recipe"]),
+            "label": r["label"],
+            "precision": r.get("precision"),
+        }
         if "metrics" in r:
             path = root / r["metrics"]
             if not path.exists():
                 print(f"scaling: {r['label']}: no {path}, skipped", file=sys.stderr)
                 continue
             m = json.loads(path.read_text())
-            run.update(samples=int(m["samples_seen"]), loss=float(m["test"]["loss"]),
-                       precision=m.get("precision", run["precision"]), samples_per_s=m.get("samples_per_s"))
+            run.update(
+                samples=int(m["samples_seen"]),
+                loss=float(m["test"]["loss"]),
+                precision=m.get("precision", run["precision"]),
+                samples_per_s=m.get("samples_per_s"),
+            )
         else:
             run.update(samples=int(r["samples"]), loss=float(r["loss"]))
         runs.append(run)
@@ -55,8 +63,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--spec", default=str(SPEC))
     ap.add_argument("--root", default=str(ROOT))
-    ap.add_argument("--gpu-samples-per-s", type=float, default=None,
-                    help="a measured GPU training rate (scans/s) to turn scans into GPU time")
+    ap.add_argument(
+        "--gpu-samples-per-s",
+        type=float,
+        default=None,
+        help="a measured GPU training rate (scans/s) to turn scans into GPU time",
+    )
     args = ap.parse_args(argv)
     from ellipsemap.data.store import atomic_write_json
     from ellipsemap.learn.curves import read_csv
@@ -77,11 +89,21 @@ def main(argv=None) -> int:
         need = law.samples_for(target)
         rate = max((r.get("samples_per_s") or 0 for r in runs if r["net"] == net), default=0) or None
         out["fits"][f"{net} {recipe}"] = {
-            "net": net, "recipe": recipe, "a": law.a, "b": law.b, "points": law.n_points, "rms_log": law.rms_log,
-            "samples_for_target": need, "this_machine_samples_per_s": rate,
+            "net": net,
+            "recipe": recipe,
+            "a": law.a,
+            "b": law.b,
+            "points": law.n_points,
+            "rms_log": law.rms_log,
+            "samples_for_target": need,
+            "this_machine_samples_per_s": rate,
             "this_machine_hours": need / rate / 3600 if rate and math.isfinite(need) else None,
-            "gpu_hours": (need / args.gpu_samples_per_s / 3600
-                          if args.gpu_samples_per_s and math.isfinite(need) else None)}
+            "gpu_hours": (
+                need / args.gpu_samples_per_s / 3600
+                if args.gpu_samples_per_s and math.isfinite(need)
+                else None
+            ),
+        }
 
     import matplotlib
 
@@ -95,8 +117,9 @@ def main(argv=None) -> int:
         color = f"C{i}"
         for r in (r for r in runs if r["net"] == net):
             ax.plot(r["samples"], r["loss"], "os^v"[recipes.index(r["recipe"]) % 4], color=color)
-            ax.annotate(r["label"], (r["samples"], r["loss"]), fontsize=6, xytext=(3, 3),
-                        textcoords="offset points")
+            ax.annotate(
+                r["label"], (r["samples"], r["loss"]), fontsize=6, xytext=(3, 3), textcoords="offset points"
+            )
         curve = root / f"metrics/train_{net}_curves.csv"
         pipeline = next((r for r in runs if r["net"] == net and r["label"].startswith("pipeline")), None)
         if curve.exists() and pipeline:
@@ -104,21 +127,35 @@ def main(argv=None) -> int:
             last_step = max((row["step"] for row in rows), default=0)
             if rows and last_step:
                 per_step = pipeline["samples"] / last_step
-                ax.plot([row["step"] * per_step for row in rows], [row["val_loss"] for row in rows], "-",
-                        color=color, lw=0.7, alpha=0.5)
+                ax.plot(
+                    [row["step"] * per_step for row in rows],
+                    [row["val_loss"] for row in rows],
+                    "-",
+                    color=color,
+                    lw=0.7,
+                    alpha=0.5,
+                )
         for f in (f for f in out["fits"].values() if f["net"] == net):
             need = f["samples_for_target"]
             n_end = max(need if math.isfinite(need) else 1e9, 1e6)
             n = np.geomspace(min(r["samples"] for r in runs if r["net"] == net) / 2, n_end * 1.5, 100)
-            ax.plot(n, f["a"] * n ** f["b"], ("--", ":")[recipes.index(f["recipe"]) % 2], color=color, lw=1.0,
-                    label=f"{net}, {f['recipe']}: {f['a']:.3g} n^{f['b']:.3f} ({f['points']} runs)")
+            ax.plot(
+                n,
+                f["a"] * n ** f["b"],
+                ("--", ":")[recipes.index(f["recipe"]) % 2],
+                color=color,
+                lw=1.0,
+                label=f"{net}, {f['recipe']}: {f['a']:.3g} n^{f['b']:.3f} ({f['points']} runs)",
+            )
     ax.axhline(target, color="k", lw=0.8, ls=":", label=f"the paper's {target} m")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("scans seen in training")
     ax.set_ylabel("test eq. (1) (m)")
-    ax.set_title("Test eq. (1) against scans seen\n(marker and line style: recipe; thin: the pipeline's val curve)",
-                 fontsize=9)
+    ax.set_title(
+        "Test eq. (1) against scans seen\n(marker and line style: recipe; thin: the pipeline's val curve)",
+        fontsize=9,
+    )
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
@@ -129,21 +166,36 @@ def main(argv=None) -> int:
     plt.close(fig)
     tmp.replace(figure)
 
-    lines = ["# Test eq. (1) against scans seen", "",
-             f"Written by `python benchmarks/scaling.py` from `{Path(args.spec).name}`. Figure: "
-             "`reports/figures/scaling.png`.", "",
-             "| net | recipe | run | precision | scans seen | test eq. (1) m |", "|---|---|---|---|---:|---:|"]
+    lines = [
+        "# Test eq. (1) against scans seen",
+        "",
+        f"Written by `python benchmarks/scaling.py` from `{Path(args.spec).name}`. Figure: "
+        "`reports/figures/scaling.png`.",
+        "",
+        "| net | recipe | run | precision | scans seen | test eq. (1) m |",
+        "|---|---|---|---|---:|---:|",
+    ]
     for r in runs:
-        lines.append(f"| {r['net']} | {r['recipe']} | {r['label']} | {r['precision'] or ''} | {r['samples']:,} | "
-                     f"{r['loss']:.4f} |")
-    lines += ["", "| net, recipe | fit | rms scatter | scans for " + f"{target} m | this machine | GPU |",
-              "|---|---|---:|---:|---:|---:|"]
+        lines.append(
+            f"| {r['net']} | {r['recipe']} | {r['label']} | {r['precision'] or ''} | {r['samples']:,} | "
+            f"{r['loss']:.4f} |"
+        )
+    lines += [
+        "",
+        "| net, recipe | fit | rms scatter | scans for " + f"{target} m | this machine | GPU |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
     for key, f in out["fits"].items():
-        here = (f"{f['this_machine_hours']:,.0f} h at {f['this_machine_samples_per_s']:.0f} scans/s"
-                if f["this_machine_hours"] else "")
+        here = (
+            f"{f['this_machine_hours']:,.0f} h at {f['this_machine_samples_per_s']:.0f} scans/s"
+            if f["this_machine_hours"]
+            else ""
+        )
         gpu = f"{f['gpu_hours']:,.1f} h" if f["gpu_hours"] else "no measured rate"
-        lines.append(f"| {key} | {f['a']:.3g} n^{f['b']:.3f} | {100 * (math.exp(f['rms_log']) - 1):.0f} % | "
-                     f"{f['samples_for_target']:,.3g} | {here} | {gpu} |")
+        lines.append(
+            f"| {key} | {f['a']:.3g} n^{f['b']:.3f} | {100 * (math.exp(f['rms_log']) - 1):.0f} % | "
+            f"{f['samples_for_target']:,.3g} | {here} | {gpu} |"
+        )
     report = root / "reports" / "scaling.md"
     report.write_text("\n".join(lines) + "\n")
     atomic_write_json(root / "metrics" / "scaling.json", out)

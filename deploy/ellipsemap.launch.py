@@ -49,8 +49,17 @@ ARGUMENTS = [
     ("ros_args", "", "further --ros-args, e.g. \"-p mapping.confirm_hits:=4\""),
     ("respawn", "true", "restart the node when it exits"),
 ]
-NODE_PARAMETERS = ("model", "classical", "config_dir", "scan_topic", "pose_type", "pose_topic", "world_frame",
-                   "markers_topic", "json_topic")
+NODE_PARAMETERS = (
+    "model",
+    "classical",
+    "config_dir",
+    "scan_topic",
+    "pose_type",
+    "pose_topic",
+    "world_frame",
+    "markers_topic",
+    "json_topic",
+)
 
 
 def default_model(prefix: str) -> str:
@@ -71,8 +80,14 @@ def node_command(values: dict) -> list:
     if not v.get("classical") and not v.get("model"):
         v["model"] = f"{prefix}/{default_model(prefix)}"
     v["config_dir"] = v.get("config_dir") or f"{prefix}/config/runtime"
-    cmd = [f"{prefix}/venv/bin/python", "-m", "ellipsemap.runtime.ros", "--ros-args",
-           "-r", f"__node:={v['node_name']}"]
+    cmd = [
+        f"{prefix}/venv/bin/python",
+        "-m",
+        "ellipsemap.runtime.ros",
+        "--ros-args",
+        "-r",
+        f"__node:={v['node_name']}",
+    ]
     for name in NODE_PARAMETERS:
         if v.get(name):
             cmd += ["-p", f"{name}:={v[name]}"]
@@ -85,12 +100,24 @@ def _launch_node(context, *args, **kwargs):
     values = {name: LaunchConfiguration(name).perform(context) for name, _, _ in ARGUMENTS}
     cmd = node_command(values)
     env = dict(os.environ, PYTHONUNBUFFERED="1", ELLIPSEMAP_CONF=f"{values['prefix']}/config")
-    return [LogInfo(msg="ellipsemap: " + " ".join(cmd)),
-            ExecuteProcess(cmd=cmd, name=values["node_name"], output="screen", env=env,
-                           respawn=values["respawn"].lower() in ("1", "true", "yes"), respawn_delay=2.0)]
+    return [
+        LogInfo(msg="ellipsemap: " + " ".join(cmd)),
+        ExecuteProcess(
+            cmd=cmd,
+            name=values["node_name"],
+            output="screen",
+            env=env,
+            respawn=values["respawn"].lower() in ("1", "true", "yes"),
+            respawn_delay=2.0,
+        ),
+    ]
 
 
 def generate_launch_description():
-    return LaunchDescription([DeclareLaunchArgument(name, default_value=default, description=description)
-                              for name, default, description in ARGUMENTS]
-                             + [OpaqueFunction(function=_launch_node)])
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument(name, default_value=default, description=description)
+            for name, default, description in ARGUMENTS
+        ]
+        + [OpaqueFunction(function=_launch_node)]
+    )

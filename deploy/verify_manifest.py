@@ -58,8 +58,10 @@ def main(argv=None) -> int:
     for line in found:
         print(f"verify_manifest: {root}/{line}", file=sys.stderr)
     if not found and not args.quiet:
-        print(f"verify_manifest: {checked} files in {root} match {mpath.name} "
-              f"(ellipsemap {manifest.get('version')}, {manifest.get('wheel')})")
+        print(
+            f"verify_manifest: {checked} files in {root} match {mpath.name} "
+            f"(ellipsemap {manifest.get('version')}, {manifest.get('wheel')})"
+        )
     return 1 if found or checked == 0 else 0
 
 

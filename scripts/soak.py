@@ -25,7 +25,6 @@ map grows beyond ``--max-map`` elements.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 import tempfile
@@ -58,28 +57,44 @@ def rss_mb() -> float:
 
 
 def parse(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--minutes", type=float, default=60.0, help="simulated minutes (default 60)")
     p.add_argument("--rate", type=float, default=20.0, help="scans per simulated second (default 20)")
     p.add_argument("--scenario", default="multi", help="a scenario name or YAML file (default multi)")
     det = p.add_mutually_exclusive_group()
     det.add_argument("--model", help=f"exported ONNX model (default {DEFAULT_MODEL} if it exists)")
-    det.add_argument("--classical", metavar="NAME", help="a classical fit instead (default when there is no model: "
-                                                         "sensor_aware, the runtime's own stand-in)")
-    det.add_argument("--untrained", action="store_true",
-                     help="an untrained VGG exported to a temporary folder (needs torch): exercises the ONNX "
-                          "path for memory; its detections are noise, so ids mean nothing")
-    p.add_argument("--threads", type=int, default=None, help="ONNX Runtime threads (default: the runtime config)")
+    det.add_argument(
+        "--classical",
+        metavar="NAME",
+        help="a classical fit instead (default when there is no model: "
+        "sensor_aware, the runtime's own stand-in)",
+    )
+    det.add_argument(
+        "--untrained",
+        action="store_true",
+        help="an untrained VGG exported to a temporary folder (needs torch): exercises the ONNX "
+        "path for memory; its detections are noise, so ids mean nothing",
+    )
+    p.add_argument(
+        "--threads", type=int, default=None, help="ONNX Runtime threads (default: the runtime config)"
+    )
     p.add_argument("--config-dir", help="runtime config directory (default conf/runtime)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--sample-every", type=int, default=200, help="scans between samples (default 200 = 10 s)")
     p.add_argument("--print-every", type=float, default=5.0, help="simulated minutes between progress lines")
     p.add_argument("--gate", type=float, default=1.0, help="m: a truth object's element is within this")
-    p.add_argument("--warmup", type=float, default=2.0,
-                   help="simulated minutes before the memory baseline (default 2; at most a tenth of the run)")
+    p.add_argument(
+        "--warmup",
+        type=float,
+        default=2.0,
+        help="simulated minutes before the memory baseline (default 2; at most a tenth of the run)",
+    )
     p.add_argument("--max-growth-mb", type=float, default=25.0, help="RSS growth allowed after the warm-up")
-    p.add_argument("--max-map", type=int, default=None, help="elements allowed (default 4 x the scene's objects)")
+    p.add_argument(
+        "--max-map", type=int, default=None, help="elements allowed (default 4 x the scene's objects)"
+    )
     p.add_argument("--out", default="reports/soak.json")
     p.add_argument("--figure", default="reports/figures/soak.png")
     return p.parse_args(argv)
@@ -89,19 +104,32 @@ def build_runtime(args, tmp: str):
     from ellipsemap.runtime import SituationAwareness
 
     overrides = {"threads": args.threads} if args.threads is not None else {}
-    if args.untrained:   # exported in a child process: torch stays out of the memory measured here
+    if args.untrained:  # exported in a child process: torch stays out of the memory measured here
         import subprocess
 
-        subprocess.run([sys.executable, "-c", "import sys; from ellipsemap.sim.throughput import untrained_model; "
-                        "untrained_model(sys.argv[1])", tmp], check=True)
+        subprocess.run(
+            [
+                sys.executable,
+                "-c",
+                "import sys; from ellipsemap.sim.throughput import untrained_model; "
+                "untrained_model(sys.argv[1])",
+                tmp,
+            ],
+            check=True,
+        )
         path = Path(tmp) / "vgg.onnx"
-        return SituationAwareness.from_model(path, config_dir=args.config_dir, **overrides), "untrained vgg (onnx)"
+        return SituationAwareness.from_model(
+            path, config_dir=args.config_dir, **overrides
+        ), "untrained vgg (onnx)"
     model = args.model or (DEFAULT_MODEL if not args.classical and Path(DEFAULT_MODEL).exists() else None)
     if model:
         return SituationAwareness.from_model(model, config_dir=args.config_dir, **overrides), f"model {model}"
     name = args.classical or "sensor_aware"
     if not args.classical:
-        print(f"notice: no model at {DEFAULT_MODEL}: the classical {name!r} fit stands in for the CNN", flush=True)
+        print(
+            f"notice: no model at {DEFAULT_MODEL}: the classical {name!r} fit stands in for the CNN",
+            flush=True,
+        )
     return SituationAwareness.with_classical(name, config_dir=args.config_dir), f"classical {name}"
 
 
@@ -150,12 +178,19 @@ class IdTracker:
         return sum(self.switches.values())
 
     def summary(self, names) -> dict:
-        return {str(oid): {"name": names.get(oid, ""), "id_changes": self.changes[oid],
-                           "switches": self.switches[oid], "reacquisitions": self.changes[oid] - self.switches[oid],
-                           "distinct_ids": len(self.ids[oid]), "frames_visible": self.visible[oid],
-                           "frames_matched": self.matched[oid],
-                           "coverage": self.matched[oid] / self.visible[oid] if self.visible[oid] else None}
-                for oid in self.changes}
+        return {
+            str(oid): {
+                "name": names.get(oid, ""),
+                "id_changes": self.changes[oid],
+                "switches": self.switches[oid],
+                "reacquisitions": self.changes[oid] - self.switches[oid],
+                "distinct_ids": len(self.ids[oid]),
+                "frames_visible": self.visible[oid],
+                "frames_matched": self.matched[oid],
+                "coverage": self.matched[oid] / self.visible[oid] if self.visible[oid] else None,
+            }
+            for oid in self.changes
+        }
 
 
 def figure(path: Path, samples: list, result: dict) -> None:
@@ -169,12 +204,17 @@ def figure(path: Path, samples: list, result: dict) -> None:
     ax[0].plot(t, [s["rss_mb"] for s in samples], color="tab:blue")
     ax[0].axvline(result["memory"]["warmup_min"], color="grey", ls=":", lw=1)
     ax[0].set_ylabel("RSS (MB)")
-    ax[0].set_title(f"soak: {result['scans']:,} scans ({result['sim_minutes']:g} simulated min) of "
-                    f"{result['scenario']}, {result['detector']}\n"
-                    f"RSS {result['memory']['growth_mb']:+.1f} MB after warm-up "
-                    f"({result['memory']['slope_mb_per_hour']:+.1f} MB/h); {result['machine']}", fontsize=9)
+    ax[0].set_title(
+        f"soak: {result['scans']:,} scans ({result['sim_minutes']:g} simulated min) of "
+        f"{result['scenario']}, {result['detector']}\n"
+        f"RSS {result['memory']['growth_mb']:+.1f} MB after warm-up "
+        f"({result['memory']['slope_mb_per_hour']:+.1f} MB/h); {result['machine']}",
+        fontsize=9,
+    )
     ax[1].plot(t, [s["map_max"] for s in samples], label="elements (max over the window)", color="tab:orange")
-    ax[1].plot(t, [s["map_mean"] for s in samples], label="elements (mean)", color="tab:orange", ls="--", lw=0.8)
+    ax[1].plot(
+        t, [s["map_mean"] for s in samples], label="elements (mean)", color="tab:orange", ls="--", lw=0.8
+    )
     ax[1].plot(t, [s["confirmed_mean"] for s in samples], label="confirmed (mean)", color="tab:green")
     ax[1].axhline(result["objects"], color="grey", ls=":", lw=1, label="objects in the scene")
     ax[1].set_ylabel("map size")
@@ -216,8 +256,12 @@ def main(argv=None) -> int:
         sa, detector = build_runtime(args, tmp)
         tracker = IdTracker(scenario.world.ids, args.gate)
         sim = Simulation(scenario, seed=args.seed)
-        print(f"soak: {n_total:,} scans ({args.minutes:g} simulated min at {args.rate:g} Hz) of {scenario.name} "
-              f"({len(names)} objects), {detector}, sample every {args.sample_every} scans", flush=True)
+        print(
+            f"soak: {n_total:,} scans ({args.minutes:g} simulated min at {args.rate:g} Hz) of "
+            f"{scenario.name} "
+            f"({len(names)} objects), {detector}, sample every {args.sample_every} scans",
+            flush=True,
+        )
         samples, window, sizes, spent, spent_cpu = [], [], [], 0.0, 0.0
         max_size = 0
         rss0 = rss_mb()
@@ -237,21 +281,35 @@ def main(argv=None) -> int:
             sizes.append((len(elements), sum(e.confirmed for e in elements)))
             if k % args.sample_every == 0 or k == n_total:
                 wall = clock() - start
-                s = {"scan": k, "sim_min": k / args.rate / 60.0, "wall_s": wall, "rss_mb": rss_mb(),
-                     "map_size": len(elements), "confirmed": sum(e.confirmed for e in elements),
-                     "map_max": max(n for n, _ in sizes), "map_mean": float(np.mean([n for n, _ in sizes])),
-                     "confirmed_mean": float(np.mean([c for _, c in sizes])),
-                     "id_changes": tracker.total_changes, "id_switches": tracker.total_switches, "ms_per_scan": 1e3 * float(np.mean(window)),
-                     "ms_p50": 1e3 * float(np.median(window)), "ms_p95": 1e3 * float(np.percentile(window, 95)),
-                     "cpu_s": cpu() - start_cpu}
+                s = {
+                    "scan": k,
+                    "sim_min": k / args.rate / 60.0,
+                    "wall_s": wall,
+                    "rss_mb": rss_mb(),
+                    "map_size": len(elements),
+                    "confirmed": sum(e.confirmed for e in elements),
+                    "map_max": max(n for n, _ in sizes),
+                    "map_mean": float(np.mean([n for n, _ in sizes])),
+                    "confirmed_mean": float(np.mean([c for _, c in sizes])),
+                    "id_changes": tracker.total_changes,
+                    "id_switches": tracker.total_switches,
+                    "ms_per_scan": 1e3 * float(np.mean(window)),
+                    "ms_p50": 1e3 * float(np.median(window)),
+                    "ms_p95": 1e3 * float(np.percentile(window, 95)),
+                    "cpu_s": cpu() - start_cpu,
+                }
                 samples.append(s)
                 window, sizes = [], []
                 if s["sim_min"] >= next_print - 1e-9 or k == n_total:
                     next_print += args.print_every
-                    print(f"  sim {s['sim_min']:6.1f} min | {k:>7,} scans | {k / wall:6.0f} scans/s "
-                          f"({k / args.rate / wall:5.1f}x real time) | rss {s['rss_mb']:7.1f} MB | map {s['map_size']:2d} "
-                          f"({s['confirmed']} confirmed, max {max_size}) | id changes {s['id_changes']} "
-                          f"({s['id_switches']} switches)", flush=True)
+                    print(
+                        f"  sim {s['sim_min']:6.1f} min | {k:>7,} scans | {k / wall:6.0f} scans/s "
+                        f"({k / args.rate / wall:5.1f}x real time) | rss {s['rss_mb']:7.1f} MB | "
+                        f"map {s['map_size']:2d} "
+                        f"({s['confirmed']} confirmed, max {max_size}) | id changes {s['id_changes']} "
+                        f"({s['id_switches']} switches)",
+                        flush=True,
+                    )
         wall, cpu_total = time.perf_counter() - start, time.process_time() - start_cpu
 
     stats = sa.stats()
@@ -266,25 +324,47 @@ def main(argv=None) -> int:
     growth = float(rss[-tenth:].max() - rss[:tenth].max())
     per_object = tracker.summary(names)
     result = {
-        "scenario": scenario.name, "objects": len(names), "detector": detector,
-        "sim_minutes": args.minutes, "rate_hz": args.rate, "scans": samples[-1]["scan"],
-        "wall_s": wall, "scans_per_s": samples[-1]["scan"] / wall, "real_time_factor": duration / wall,
+        "scenario": scenario.name,
+        "objects": len(names),
+        "detector": detector,
+        "sim_minutes": args.minutes,
+        "rate_hz": args.rate,
+        "scans": samples[-1]["scan"],
+        "wall_s": wall,
+        "scans_per_s": samples[-1]["scan"] / wall,
+        "real_time_factor": duration / wall,
         "ms_per_scan": 1e3 * spent / max(1, samples[-1]["scan"]),
         "ms_per_scan_median": float(np.median([s["ms_p50"] for s in samples])),
         # CPU time: what the run cost even if the process was descheduled or stopped meanwhile
-        "cpu_s": cpu_total, "scans_per_cpu_s": samples[-1]["scan"] / cpu_total,
+        "cpu_s": cpu_total,
+        "scans_per_cpu_s": samples[-1]["scan"] / cpu_total,
         "runtime_cpu_ms_per_scan": 1e3 * spent_cpu / max(1, samples[-1]["scan"]),
         "machine": f"{os.cpu_count()} CPUs, {sys.platform}",
-        "memory": {"rss_start_mb": rss0, "warmup_min": warmup_min, "rss_after_warmup_mb": base,
-                   "rss_end_mb": float(rss[-1]), "rss_max_mb": float(max(s["rss_mb"] for s in samples)),
-                   "growth_mb": growth, "slope_mb_per_hour": slope, "max_growth_mb": args.max_growth_mb},
-        "map": {"max": max_size, "mean": float(np.mean([s["map_mean"] for s in samples])),
-                "end": samples[-1]["map_size"], "max_allowed": max_map,
-                "initiated": stats.get("map_initiated", 0), "deleted": stats.get("map_deleted", 0),
-                "merged": stats.get("map_merged", 0)},
-        "ids": {"changes_total": tracker.total_changes, "switches_total": tracker.total_switches,
-                "changes_per_object_per_hour": tracker.total_changes / len(names) / (args.minutes / 60.0),
-                "per_object": per_object},
+        "memory": {
+            "rss_start_mb": rss0,
+            "warmup_min": warmup_min,
+            "rss_after_warmup_mb": base,
+            "rss_end_mb": float(rss[-1]),
+            "rss_max_mb": float(max(s["rss_mb"] for s in samples)),
+            "growth_mb": growth,
+            "slope_mb_per_hour": slope,
+            "max_growth_mb": args.max_growth_mb,
+        },
+        "map": {
+            "max": max_size,
+            "mean": float(np.mean([s["map_mean"] for s in samples])),
+            "end": samples[-1]["map_size"],
+            "max_allowed": max_map,
+            "initiated": stats.get("map_initiated", 0),
+            "deleted": stats.get("map_deleted", 0),
+            "merged": stats.get("map_merged", 0),
+        },
+        "ids": {
+            "changes_total": tracker.total_changes,
+            "switches_total": tracker.total_switches,
+            "changes_per_object_per_hour": tracker.total_changes / len(names) / (args.minutes / 60.0),
+            "per_object": per_object,
+        },
         "stats": stats,
         "samples": samples,
     }
@@ -299,26 +379,45 @@ def main(argv=None) -> int:
     atomic_write_json(out, result)
     figure(Path(args.figure), samples, result)
     m = result["memory"]
-    print(f"soak: {result['scans']:,} scans in {wall:.0f} s ({result['scans_per_s']:.0f} scans/s, "
-          f"{result['real_time_factor']:.1f}x real time, {result['ms_per_scan']:.2f} ms/scan in the runtime, "
-          f"median {result['ms_per_scan_median']:.2f})")
-    print(f"  cpu: {cpu_total:.0f} s ({result['scans_per_cpu_s']:.0f} scans per CPU second, "
-          f"{result['runtime_cpu_ms_per_scan']:.2f} CPU ms/scan in the runtime)")
+    print(
+        f"soak: {result['scans']:,} scans in {wall:.0f} s ({result['scans_per_s']:.0f} scans/s, "
+        f"{result['real_time_factor']:.1f}x real time, {result['ms_per_scan']:.2f} ms/scan in the runtime, "
+        f"median {result['ms_per_scan_median']:.2f})"
+    )
+    print(
+        f"  cpu: {cpu_total:.0f} s ({result['scans_per_cpu_s']:.0f} scans per CPU second, "
+        f"{result['runtime_cpu_ms_per_scan']:.2f} CPU ms/scan in the runtime)"
+    )
     if wall > 1.5 * cpu_total:
-        print(f"  notice: wall time {wall:.0f} s is {wall / cpu_total:.1f}x the CPU time: the process waited "
-              "(a busy machine, or stopped); the wall-clock rates understate the runtime")
-    print(f"  memory: {m['rss_start_mb']:.1f} MB at the start, {m['rss_after_warmup_mb']:.1f} after "
-          f"{warmup_min:g} min, {m['rss_end_mb']:.1f} at the end (max {m['rss_max_mb']:.1f}): "
-          f"{growth:+.1f} MB, {slope:+.2f} MB/h")
-    print(f"  map: max {max_size}, mean {result['map']['mean']:.2f}, end {result['map']['end']} "
-          f"({result['map']['initiated']} initiated, {result['map']['deleted']} deleted, "
-          f"{result['map']['merged']} merged)")
-    print(f"  ids: {tracker.total_changes} changes ({tracker.total_switches} switches, "
-          f"{tracker.total_changes - tracker.total_switches} re-acquisitions), "
-          f"{result['ids']['changes_per_object_per_hour']:.1f} per object per hour")
-    print("  per object: " + ", ".join(f"{v['name'] or k} {v['id_changes']} ({v['switches']} sw) / {v['distinct_ids']} ids "
-                                f"({v['coverage']:.0%} matched)" if v["coverage"] is not None else f"{k} never seen"
-                                for k, v in per_object.items()))
+        print(
+            f"  notice: wall time {wall:.0f} s is {wall / cpu_total:.1f}x the CPU time: the process waited "
+            "(a busy machine, or stopped); the wall-clock rates understate the runtime"
+        )
+    print(
+        f"  memory: {m['rss_start_mb']:.1f} MB at the start, {m['rss_after_warmup_mb']:.1f} after "
+        f"{warmup_min:g} min, {m['rss_end_mb']:.1f} at the end (max {m['rss_max_mb']:.1f}): "
+        f"{growth:+.1f} MB, {slope:+.2f} MB/h"
+    )
+    print(
+        f"  map: max {max_size}, mean {result['map']['mean']:.2f}, end {result['map']['end']} "
+        f"({result['map']['initiated']} initiated, {result['map']['deleted']} deleted, "
+        f"{result['map']['merged']} merged)"
+    )
+    print(
+        f"  ids: {tracker.total_changes} changes ({tracker.total_switches} switches, "
+        f"{tracker.total_changes - tracker.total_switches} re-acquisitions), "
+        f"{result['ids']['changes_per_object_per_hour']:.1f} per object per hour"
+    )
+    print(
+        "  per object: "
+        + ", ".join(
+            f"{v['name'] or k} {v['id_changes']} ({v['switches']} sw) / {v['distinct_ids']} ids "
+            f"({v['coverage']:.0%} matched)"
+            if v["coverage"] is not None
+            else f"{k} never seen"
+            for k, v in per_object.items()
+        )
+    )
     skipped = {k: v for k, v in stats.items() if k.startswith("skipped_")}
     print(f"  skipped: {skipped or 'none'}; wrote {out} and {args.figure}")
     print("soak: " + ("passed" if not problems else "FAILED: " + "; ".join(problems)))

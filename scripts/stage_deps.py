@@ -52,7 +52,7 @@ def closure(module: str) -> set[Path]:
     while todo:
         name = todo.pop()
         parts = name.split(".")
-        for i in range(1, len(parts) + 1):        # importing a.b.c runs a/__init__ and a/b/__init__
+        for i in range(1, len(parts) + 1):  # importing a.b.c runs a/__init__ and a/b/__init__
             path = module_file(".".join(parts[:i]))
             if path is not None and path not in seen:
                 seen.add(path)
@@ -94,7 +94,7 @@ def rewrite(text: str) -> str:
         if m := re.match(r"^  (\w+):$", line):
             stage = m.group(1)
         if line.strip() == "deps:" and stage != "package":
-            indent = line[:len(line) - len(line.lstrip())] + "  "
+            indent = line[: len(line) - len(line.lstrip())] + "  "
             out.append(line)
             i += 1
             others = []

@@ -11,8 +11,14 @@ REPO = Path(__file__).resolve().parents[1]
 def run_stage(module, *overrides, cwd=REPO, check=True):
     """Run a real stage script (a Hydra app) in a subprocess; returns the CompletedProcess."""
     env = dict(os.environ, HYDRA_FULL_ERROR="0")
-    proc = subprocess.run([sys.executable, "-m", module, *overrides], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, "-m", module, *overrides],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     if check and proc.returncode != 0:
         raise AssertionError(f"{module} failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}")
     return proc

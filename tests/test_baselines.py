@@ -9,8 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ellipsemap.baselines import (DETECTORS, NoFit, build_detector, conic_to_ellipse, extract_hits,
-                                  fit_conic_direct, load_detector_config)
+from ellipsemap.baselines import (
+    DETECTORS,
+    NoFit,
+    build_detector,
+    conic_to_ellipse,
+    extract_hits,
+    fit_conic_direct,
+    load_detector_config,
+)
 from ellipsemap.baselines.direct import fit_ellipse_direct
 from ellipsemap.baselines.synthetic import paper_scans
 from ellipsemap.geometry import canonical, points_loss
@@ -40,6 +47,7 @@ def _scan(params):
 
 # --- recovery --------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("truth", WELL_OBSERVED, ids=["ahead", "right"])
 @pytest.mark.parametrize("name", NAMES)
 def test_recovers_noise_free_well_observed_ellipse(name, truth):
@@ -59,7 +67,7 @@ def test_direct_fit_recovers_exact_conic_points():
     truth = np.array([2.0, -0.7, 0.9, 0.45, 0.12])
     t = np.linspace(0.0, 2 * np.pi, 9, endpoint=False)
     c, s = np.cos(truth[2]), np.sin(truth[2])
-    pts = (truth[:2] + np.stack([truth[3] * np.cos(t), truth[4] * np.sin(t)], -1) @ np.array([[c, s], [-s, c]]))
+    pts = truth[:2] + np.stack([truth[3] * np.cos(t), truth[4] * np.sin(t)], -1) @ np.array([[c, s], [-s, c]])
     est = canonical(fit_ellipse_direct(pts))
     np.testing.assert_allclose(est, canonical(truth), atol=1e-6)
     # and from a noise-free scan (only the near side is seen)
@@ -83,9 +91,11 @@ def test_sensor_model_is_the_ray_caster():
     data, *_ = det.pack([hits], GEOMETRY)
     res = det.residuals(truth[None, None], data)[0, 0]
     m, nb = len(hits.index), data[0].shape[-1]
-    np.testing.assert_allclose(res[:m] * det.sigma, hits.ranges - ray_ellipse_range(hits.angles, truth), atol=1e-12)
+    np.testing.assert_allclose(
+        res[:m] * det.sigma, hits.ranges - ray_ellipse_range(hits.angles, truth), atol=1e-12
+    )
     # noise-free at the truth: no range residual, no gap, the free beams miss
-    np.testing.assert_allclose(res[:2 * nb], 0.0, atol=1e-9)
+    np.testing.assert_allclose(res[: 2 * nb], 0.0, atol=1e-9)
     # a candidate grown over the free beams is penalised there
     big = truth + np.array([0.0, 0.0, 0.0, 0.05, 0.05])
     res = det.residuals(big[None, None], data)[0, 0]
@@ -104,7 +114,7 @@ def test_ransac_is_reproducible_and_rejects_outliers():
     truth = WELL_OBSERVED[0]
     scan = _scan(truth)
     hit = np.flatnonzero(np.isfinite(scan))
-    scan[hit[[10, 30, 31, 55]]] -= 0.3        # four spurious returns in front of the object
+    scan[hit[[10, 30, 31, 55]]] -= 0.3  # four spurious returns in front of the object
     det = build_detector("ransac")
     a, b = det.fit(scan, GEOMETRY), det.fit(scan, GEOMETRY)
     np.testing.assert_array_equal(a, b)
@@ -113,6 +123,7 @@ def test_ransac_is_reproducible_and_rejects_outliers():
 
 
 # --- no fit ----------------------------------------------------------------------------------
+
 
 def _wall(n_hits):
     """A straight wall 2 m ahead seen by ``n_hits`` beams: collinear points."""
@@ -158,6 +169,7 @@ def test_wrong_scan_length_is_a_caller_error(name):
 
 # --- output form, registry, configs ----------------------------------------------------------
 
+
 @pytest.mark.parametrize("name", NAMES)
 def test_output_is_canonical(name, random_fits):
     out, _ = random_fits[name]
@@ -177,7 +189,7 @@ def test_registry_and_factory():
     with pytest.raises(KeyError, match="registered"):
         build_detector("hough")
     with pytest.raises(TypeError):
-        build_detector("ransac", iterations=7)        # a config typo is an error
+        build_detector("ransac", iterations=7)  # a config typo is an error
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -190,6 +202,7 @@ def test_yaml_config_is_complete_and_equals_code_defaults(name):
 
 # --- the claim: on the paper's distribution ---------------------------------------------------
 
+
 def test_mean_loss_on_paper_distribution(random_scans, random_fits):
     truth, _ = random_scans
     losses = {}
@@ -197,8 +210,10 @@ def test_mean_loss_on_paper_distribution(random_scans, random_fits):
         out, _ = random_fits[name]
         ok = np.isfinite(out[:, 0])
         losses[name] = float(points_loss(out[ok], truth[ok]).mean())
-    print("\nmean eq. (1) loss on 200 scans of the paper's distribution:",
-          ", ".join(f"{k} {v:.4f}" for k, v in losses.items()))
+    print(
+        "\nmean eq. (1) loss on 200 scans of the paper's distribution:",
+        ", ".join(f"{k} {v:.4f}" for k, v in losses.items()),
+    )
     assert losses["sensor_aware"] < losses["least_squares"]
     assert losses["sensor_aware"] < losses["direct"]
     # the paper's Table V: least squares 0.34349, RANSAC 0.37044
@@ -223,11 +238,19 @@ def test_detection_sigma_recovers_the_noise_and_ignores_gross_errors():
 
     rng = np.random.default_rng(3)
     n = 20000
-    target = np.stack([rng.uniform(1, 5, n), rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n),
-                       rng.uniform(0.3, 0.5, n), rng.uniform(0.05, 0.2, n)], 1)
+    target = np.stack(
+        [
+            rng.uniform(1, 5, n),
+            rng.uniform(-2, 2, n),
+            rng.uniform(-1.5, 1.5, n),
+            rng.uniform(0.3, 0.5, n),
+            rng.uniform(0.05, 0.2, n),
+        ],
+        1,
+    )
     sd = np.array([0.04, 0.02, 0.1, 0.01, 0.015])
     pred = target + rng.normal(0, 1, (n, 5)) * sd
-    gross = rng.random(n) < 0.03                     # 3 % gross errors: 2 m off
+    gross = rng.random(n) < 0.03  # 3 % gross errors: 2 m off
     pred[gross, 0] += 2.0
     np.testing.assert_allclose(detection_sigma(pred, target), sd, rtol=0.05)
 
@@ -238,9 +261,17 @@ def test_detection_sigma_polar_splits_the_centre_error_along_and_across_the_line
     rng = np.random.default_rng(4)
     n = 40000
     d, b = rng.uniform(1, 9, n), rng.uniform(-2.3, 2.3, n)
-    target = np.stack([d * np.cos(b), d * np.sin(b), rng.uniform(-1.5, 1.5, n),
-                       rng.uniform(0.3, 0.5, n), rng.uniform(0.05, 0.2, n)], 1)
-    k = np.digitize(d, [3, 6])                            # depth error grows with range, cross-range too
+    target = np.stack(
+        [
+            d * np.cos(b),
+            d * np.sin(b),
+            rng.uniform(-1.5, 1.5, n),
+            rng.uniform(0.3, 0.5, n),
+            rng.uniform(0.05, 0.2, n),
+        ],
+        1,
+    )
+    k = np.digitize(d, [3, 6])  # depth error grows with range, cross-range too
     along, across = np.array([0.015, 0.02, 0.03])[k], np.array([0.002, 0.005, 0.008])[k]
     e = rng.normal(0, 1, n) * along, rng.normal(0, 1, n) * across
     pred = target.copy()
@@ -250,11 +281,13 @@ def test_detection_sigma_polar_splits_the_centre_error_along_and_across_the_line
     r = np.array(table["range"])
     assert len(r) == 3 and sum(table["n"]) == n
     sigma = np.array(table["sigma"])
-    np.testing.assert_allclose(r, [2, 4.5, 7.5], rtol=0.03)   # each row at its scans' median range
+    np.testing.assert_allclose(r, [2, 4.5, 7.5], rtol=0.03)  # each row at its scans' median range
     np.testing.assert_allclose(sigma[:, 0], [0.015, 0.02, 0.03], rtol=0.04)
     np.testing.assert_allclose(sigma[:, 1], [0.002, 0.005, 0.008], rtol=0.04)
-    assert np.all(sigma[:, 2:] < 1e-9)                    # no shape error was added
-    assert len(detection_sigma_polar(pred[:10], target[:10], [0, 3, 6, 9.5])["range"]) == 0   # too few: left out
+    assert np.all(sigma[:, 2:] < 1e-9)  # no shape error was added
+    assert (
+        len(detection_sigma_polar(pred[:10], target[:10], [0, 3, 6, 9.5])["range"]) == 0
+    )  # too few: left out
 
 
 def test_valley_restarts_remove_the_near_and_small_bias_of_the_sensor_aware_fit():
@@ -274,9 +307,11 @@ def test_valley_restarts_remove_the_near_and_small_bias_of_the_sensor_aware_fit(
 
     def bias(**kw):
         z = np.array(build_detector("sensor_aware", **kw).fit_batch(np.array(scans), G))
-        return np.mean(np.sum((z[:, :2] - targets[:, :2]) * bearing, 1)), np.mean(z[:, 3:].max(1) - targets[:, 3])
+        return np.mean(np.sum((z[:, :2] - targets[:, :2]) * bearing, 1)), np.mean(
+            z[:, 3:].max(1) - targets[:, 3]
+        )
 
     radial0, rx0 = bias(refine_scales=())
     radial, rx = bias()
-    assert radial0 < -0.02 and rx0 < -0.015          # the bias the restarts are for
+    assert radial0 < -0.02 and rx0 < -0.015  # the bias the restarts are for
     assert abs(radial) < 0.015 and abs(rx) < 0.015

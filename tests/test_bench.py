@@ -25,8 +25,23 @@ def model(tmp_path_factory):
 
 def test_bench_times_the_runtime_beside_its_parts(model, tmp_path, capsys):
     out = tmp_path / "bench.json"
-    rc = bench_main(["--model", str(model), "--objects", "1", "3", "--scans", "12", "--warmup", "3",
-                     "--threads", "1", "--json", str(out)])
+    rc = bench_main(
+        [
+            "--model",
+            str(model),
+            "--objects",
+            "1",
+            "3",
+            "--scans",
+            "12",
+            "--warmup",
+            "3",
+            "--threads",
+            "1",
+            "--json",
+            str(out),
+        ]
+    )
     assert rc == 0
     text = capsys.readouterr().out
     for stage in ("end to end", "front end", "detector", "onnxruntime", "scans/s"):
@@ -42,7 +57,7 @@ def test_bench_times_the_runtime_beside_its_parts(model, tmp_path, capsys):
             assert r["ms_mean"] == pytest.approx(1e3 / r["scans_per_s"])
             assert r["ms_p50"] <= r["ms_p95"] <= r["ms_max"]
         assert rows["onnxruntime"]["x_baseline"] == 1.0
-        assert rows["end to end"]["ms_mean"] > rows["detector"]["ms_mean"]   # the net is part of it
+        assert rows["end to end"]["ms_mean"] > rows["detector"]["ms_mean"]  # the net is part of it
     assert res["target"]["objects"] == 3 and res["target"]["wanted"] == 200.0
 
 
@@ -60,7 +75,11 @@ def test_bad_options_exit_2(argv, capsys):
 
 def test_scene_objects_keep_apart():
     objs = scene(10)["objects"]
-    xy = np.array([o["trajectory"].get("position") or o["trajectory"].get("start") or o["trajectory"]["centre"]
-                   for o in objs])
+    xy = np.array(
+        [
+            o["trajectory"].get("position") or o["trajectory"].get("start") or o["trajectory"]["centre"]
+            for o in objs
+        ]
+    )
     d = np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1)) + np.eye(len(xy)) * 99
     assert d.min() > 1.5

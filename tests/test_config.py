@@ -1,11 +1,9 @@
 """The real Hydra config: composition, profiles, params.yaml in step, impossible values refused."""
 
-from pathlib import Path
-
 import pytest
+from conftest import REPO, run_stage
 from hydra import compose, initialize_config_dir
 
-from conftest import REPO, run_stage
 from ellipsemap.compose import compose_params
 
 CONF = str(REPO / "conf")
@@ -25,20 +23,26 @@ def test_profiles_compose():
 
 
 def test_params_yaml_is_the_composition_of_conf():
-    assert (REPO / "params.yaml").read_text() == compose_params(), \
+    assert (REPO / "params.yaml").read_text() == compose_params(), (
         "params.yaml is stale: run `ellipsemap params` after editing conf/"
+    )
 
 
-@pytest.mark.parametrize("override, key", [
-    ("data.rx_min=0.6", "data.rx_min"),
-    ("data.split.train=0.8", "data.split fractions must sum to 1"),
-    ("sensor.n_beams=0", "sensor.n_beams"),
-    ("sensor.range_min=10.0", "sensor.range_min"),
-    ("data.centre=disc", "data.centre='disc' must be one of: area, radius"),
-    ("data.n_scans=1.5", "data.n_scans"),
-])
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("data.rx_min=0.6", "data.rx_min"),
+        ("data.split.train=0.8", "data.split fractions must sum to 1"),
+        ("sensor.n_beams=0", "sensor.n_beams"),
+        ("sensor.range_min=10.0", "sensor.range_min"),
+        ("data.centre=disc", "data.centre='disc' must be one of: area, radius"),
+        ("data.n_scans=1.5", "data.n_scans"),
+    ],
+)
 def test_impossible_config_fails_before_any_work_with_one_clear_message(tmp_path, override, key):
-    proc = run_stage("ellipsemap.stages.generate", "profile=smoke", f"paths.data={tmp_path}/d", override, check=False)
+    proc = run_stage(
+        "ellipsemap.stages.generate", "profile=smoke", f"paths.data={tmp_path}/d", override, check=False
+    )
     out = proc.stdout + proc.stderr
     assert proc.returncode == 2, out
     assert key in out and "Traceback" not in out

@@ -19,9 +19,16 @@ DIST = EllipseDistribution()
 
 
 def small_spec(seed=0, n=3000, shard=700):
-    return DatasetSpec(geometry=G, distribution=DIST, n_scans=n,
-                       split={"train": 0.7, "val": 0.15, "test": 0.15}, noise_sd=0.01, min_hits=5,
-                       shard_size=shard, seed=seed)
+    return DatasetSpec(
+        geometry=G,
+        distribution=DIST,
+        n_scans=n,
+        split={"train": 0.7, "val": 0.15, "test": 0.15},
+        noise_sd=0.01,
+        min_hits=5,
+        shard_size=shard,
+        seed=seed,
+    )
 
 
 def test_sampler_is_the_papers_distribution_before_rejection():
@@ -29,7 +36,7 @@ def test_sampler_is_the_papers_distribution_before_rejection():
     d2 = e[:, 0] ** 2 + e[:, 1] ** 2
     bearing = np.arctan2(e[:, 1], e[:, 0])
     u = {
-        "area": (d2 - G.range_min ** 2) / (G.range_max ** 2 - G.range_min ** 2),
+        "area": (d2 - G.range_min**2) / (G.range_max**2 - G.range_min**2),
         "bearing": (bearing - G.angle_min) / (G.angle_max - G.angle_min),
         "psi": (e[:, 2] + math.pi / 2) / math.pi,
         "rx": (e[:, 3] - 0.05) / 0.45,
@@ -50,8 +57,10 @@ def test_accepted_scans_follow_the_rejection_rules():
     assert np.isfinite(lo).all()
     lo_beam = (lo - G.angle_min) / G.angle_increment
     hi_beam = (hi - G.angle_min) / G.angle_increment
-    assert (lo_beam >= 0).all() and (hi_beam <= G.n_beams - 1).all()        # inside the field of view
-    assert (scans.first >= np.floor(lo_beam)).all() and (scans.first + scans.count - 1 <= np.ceil(hi_beam)).all()
+    assert (lo_beam >= 0).all() and (hi_beam <= G.n_beams - 1).all()  # inside the field of view
+    assert (scans.first >= np.floor(lo_beam)).all() and (
+        scans.first + scans.count - 1 <= np.ceil(hi_beam)
+    ).all()
     offsets = np.cumsum(scans.count) - scans.count
     hits = np.add.reduceat(np.isfinite(scans.ranges).astype(int), offsets)
     assert hits.min() >= 5
@@ -76,7 +85,7 @@ def test_codec_round_trip_within_half_a_step():
     back = codec.table()[codec.encode(r)]
     assert np.isnan(back[3]) and codec.encode(r)[3] == MISS
     assert np.nanmax(np.abs(back - r)) <= codec.step / 2 + 1e-6
-    assert codec.step < 0.01 / 50     # far below the 1 cm noise
+    assert codec.step < 0.01 / 50  # far below the 1 cm noise
 
 
 def test_smoke_dataset_is_statistically_the_papers(smoke_dataset):
@@ -98,7 +107,7 @@ def test_smoke_dataset_is_statistically_the_papers(smoke_dataset):
     assert np.isfinite(true).all()
     assert abs(residual.mean()) < 3e-4
     assert residual.std() == pytest.approx(0.01, rel=0.03)
-    assert stats.normaltest(residual).statistic < 50       # Gaussian, not uniform or clipped
+    assert stats.normaltest(residual).statistic < 50  # Gaussian, not uniform or clipped
 
 
 def test_load_split_shapes_and_limit(smoke_dataset):
@@ -155,4 +164,4 @@ def test_card_describes_the_dataset(smoke_dataset):
         assert key in card
     assert card["sensor"]["geometry"]["n_beams"] == 1081
     assert card["splits"]["train"]["hits"]["min"] >= 5
-    assert 0 < card["storage"]["bytes_per_scan"] < 100     # 0.4 GB / 4M scans = 100 bytes
+    assert 0 < card["storage"]["bytes_per_scan"] < 100  # 0.4 GB / 4M scans = 100 bytes

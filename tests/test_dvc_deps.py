@@ -41,8 +41,12 @@ def test_a_stage_depends_on_the_code_it_runs_and_nothing_else(name):
     stage = STAGES[name]
     wanted = {p for p in closure(entry(stage)) if nonempty(p)}
     listed = stage_sources(stage.get("deps") or stage["do"]["deps"])
-    assert rel(wanted - listed) == [], f"{name}: missing from its deps: run python scripts/stage_deps.py --write"
-    assert rel(listed - wanted) == [], f"{name}: it never imports these: run python scripts/stage_deps.py --write"
+    assert rel(wanted - listed) == [], (
+        f"{name}: missing from its deps: run python scripts/stage_deps.py --write"
+    )
+    assert rel(listed - wanted) == [], (
+        f"{name}: it never imports these: run python scripts/stage_deps.py --write"
+    )
 
 
 def test_the_import_walk_follows_lazy_imports_and_packages():
@@ -51,7 +55,7 @@ def test_the_import_walk_follows_lazy_imports_and_packages():
     found = rel(closure("ellipsemap.stages.sitl"))
     assert "src/ellipsemap/runtime/situation_awareness.py" in found
     assert "src/ellipsemap/runtime/__init__.py" in found and "src/ellipsemap/sim/campaign.py" in found
-    assert "src/ellipsemap/learn/module.py" not in found          # no torch in the sitl stage
+    assert "src/ellipsemap/learn/module.py" not in found  # no torch in the sitl stage
 
 
 def test_the_package_stage_ships_the_whole_source_tree():

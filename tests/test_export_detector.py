@@ -31,8 +31,16 @@ def scans(n=16, seed=0):
     rng = np.random.default_rng(seed)
     d = rng.uniform(1, 8, n)
     b = rng.uniform(-2, 2, n)
-    e = np.stack([d * np.cos(b), d * np.sin(b), rng.uniform(-1.5, 1.5, n), rng.uniform(0.2, 0.5, n),
-                  rng.uniform(0.05, 0.2, n)], 1)
+    e = np.stack(
+        [
+            d * np.cos(b),
+            d * np.sin(b),
+            rng.uniform(-1.5, 1.5, n),
+            rng.uniform(0.2, 0.5, n),
+            rng.uniform(0.05, 0.2, n),
+        ],
+        1,
+    )
     return G.cast_each(e) + rng.normal(0, 0.01, (n, G.n_beams))
 
 
@@ -134,10 +142,14 @@ def test_runtime_takes_the_detection_noise_from_the_card(exported, tmp_path):
     sigma = [0.05, 0.06, 0.4, 0.03, 0.025]
     for f in (path, path.with_suffix(".json")):
         (tmp_path / f.name).write_bytes(f.read_bytes())
-    table = {"range": [2.0, 6.0], "sigma": [[0.02, 0.004, 0.4, 0.04, 0.02], [0.03, 0.008, 0.2, 0.03, 0.02]],
-             "n": [100, 100]}
-    (tmp_path / path.with_suffix(".json").name).write_text(json.dumps({**card, "detection_sigma": sigma,
-                                                                       "detection_sigma_polar": table}))
+    table = {
+        "range": [2.0, 6.0],
+        "sigma": [[0.02, 0.004, 0.4, 0.04, 0.02], [0.03, 0.008, 0.2, 0.03, 0.02]],
+        "n": [100, 100],
+    }
+    (tmp_path / path.with_suffix(".json").name).write_text(
+        json.dumps({**card, "detection_sigma": sigma, "detection_sigma_polar": table})
+    )
     model = tmp_path / path.name
     cfg = SituationAwareness.from_model(model).map_config
     assert cfg.detection_sigma == tuple(sigma) and cfg.detection_frame == "sensor"
@@ -146,7 +158,7 @@ def test_runtime_takes_the_detection_noise_from_the_card(exported, tmp_path):
     assert polar.detection_sigma == tuple(tuple(row) for row in table["sigma"])
     default = MappingConfig().detection_sigma
     assert SituationAwareness.from_model(model, noise="mapping").map_config.detection_sigma == default
-    assert SituationAwareness.from_model(path).map_config.detection_sigma == default   # a card without it
+    assert SituationAwareness.from_model(path).map_config.detection_sigma == default  # a card without it
     with pytest.raises(ValueError, match="detector.noise"):
         SituationAwareness.from_model(model, noise="guess")
 
@@ -162,7 +174,7 @@ def test_segment_frame_is_an_offset_from_the_nearest_return_and_mean_bearing(tmp
     assert sum(p.numel() for p in seg.parameters()) == sum(p.numel() for p in plain.parameters()) == 1846505
     plain.load_state_dict({k: v for k, v in seg.state_dict().items() if k != "angles"})
     x = scans()
-    x[:, :40] = 0.0                                    # a miss given as 0 is a miss too
+    x[:, :40] = 0.0  # a miss given as 0 is a miss too
     with torch.no_grad():
         z = with_normalizer(plain, 0.0, 10.0).double()(torch.as_tensor(x))
         out = with_normalizer(seg, 0.0, 10.0).double()(torch.as_tensor(x))
@@ -172,7 +184,7 @@ def test_segment_frame_is_an_offset_from_the_nearest_return_and_mean_bearing(tmp
     u = np.stack([np.cos(phi), np.sin(phi)], 1)
     n = np.stack([-np.sin(phi), np.cos(phi)], 1)
     centre = (rho + z[:, 0].numpy())[:, None] * u + z[:, 1].numpy()[:, None] * n
-    np.testing.assert_allclose(out[:, :2].numpy(), centre, atol=1e-5)   # float32 beam angles
+    np.testing.assert_allclose(out[:, :2].numpy(), centre, atol=1e-5)  # float32 beam angles
     np.testing.assert_allclose(out[:, 2].numpy(), z[:, 2].numpy() + phi, atol=1e-6)
     np.testing.assert_allclose(out[:, 3:].numpy(), z[:, 3:].numpy(), atol=1e-12)
     export_onnx(seg, 0.0, 10.0, tmp_path / "s.onnx", G, name="vgg")
@@ -196,7 +208,7 @@ def test_relative_input_is_the_depth_behind_the_nearest_return(tmp_path):
     rho = np.where(hit, x, np.inf).min(1, keepdims=True)
     np.testing.assert_allclose(out[hit], ((x - rho + 0.1) / 1.0)[hit], atol=1e-6)
     assert np.all(out[~hit] == 0.0)
-    moved = np.where(hit, x + 2.0, x)                  # the same returns 2 m farther: the same input
+    moved = np.where(hit, x + 2.0, x)  # the same returns 2 m farther: the same input
     np.testing.assert_allclose(norm(torch.as_tensor(moved)).numpy(), out, atol=1e-5)
     torch.manual_seed(3)
     net = build_model("vgg", head="log_radii", init="kaiming", frame="segment")
@@ -225,11 +237,12 @@ def test_centred_frame_turns_with_the_scan_and_exports(tmp_path):
     for i, k in ((1, 400), (2, 830)):
         turn = k * G.angle_increment
         c, s = np.cos(turn), np.sin(turn)
-        np.testing.assert_allclose(out[i, :2], [c * out[0, 0] - s * out[0, 1], s * out[0, 0] + c * out[0, 1]],
-                                   atol=1e-4)
+        np.testing.assert_allclose(
+            out[i, :2], [c * out[0, 0] - s * out[0, 1], s * out[0, 0] + c * out[0, 1]], atol=1e-4
+        )
         np.testing.assert_allclose(out[i, 2], out[0, 2] + turn, atol=1e-4)
         np.testing.assert_allclose(out[i, 3:], out[0, 3:], atol=1e-9)
-    assert np.abs(plain[1, 3:] - plain[0, 3:]).max() > 1e-3   # not so without centring
+    assert np.abs(plain[1, 3:] - plain[0, 3:]).max() > 1e-3  # not so without centring
     export_onnx(net, -0.1, 0.9, tmp_path / "c.onnx", G, name="vgg", relative=True)
     assert parity(net, -0.1, 0.9, tmp_path / "c.onnx", np.concatenate([r, scans()]), relative=True) <= 1e-5
 
@@ -252,17 +265,23 @@ def test_scaled_frame_is_scale_equivariant_and_exports(tmp_path, head):
     assert np.all(x[0, :500] == 0.0)
     far = np.concatenate([r, 2.5 * r])
     with torch.no_grad():
-        out = with_normalizer(net, -0.1, 0.9, relative=True, scaled=True).double()(torch.as_tensor(far)).numpy()
+        out = (
+            with_normalizer(net, -0.1, 0.9, relative=True, scaled=True).double()(torch.as_tensor(far)).numpy()
+        )
         seg = build_model("vgg", head=head, init="kaiming", frame="segment")
         seg.load_state_dict(net.state_dict())
         plain = with_normalizer(seg, -0.1, 0.9, relative=True).double()(torch.as_tensor(far)).numpy()
     np.testing.assert_allclose(out[1, [0, 1, 3, 4]], 2.5 * out[0, [0, 1, 3, 4]], rtol=1e-9)
     np.testing.assert_allclose(out[1, 2], out[0, 2], atol=1e-9)
-    assert np.abs(plain[1, 3:] - 2.5 * plain[0, 3:]).max() > 1e-3   # the segment frame is not
+    assert np.abs(plain[1, 3:] - 2.5 * plain[0, 3:]).max() > 1e-3  # the segment frame is not
     card = export_onnx(net, -0.1, 0.9, tmp_path / "s.onnx", G, name="vgg", relative=True, scaled=True)
     assert card["normalization"]["scaled"] is True and card["architecture"]["frame"] == "scaled"
-    assert parity(net, -0.1, 0.9, tmp_path / "s.onnx", np.concatenate([far, scans()]),
-                  relative=True, scaled=True) <= 1e-5
+    assert (
+        parity(
+            net, -0.1, 0.9, tmp_path / "s.onnx", np.concatenate([far, scans()]), relative=True, scaled=True
+        )
+        <= 1e-5
+    )
 
 
 def test_quantisation_aware_fine_tuning_exports_an_integer_graph(tmp_path):
@@ -279,12 +298,13 @@ def test_quantisation_aware_fine_tuning_exports_an_integer_graph(tmp_path):
     from ellipsemap.learn.models import with_normalizer
 
     torch.manual_seed(5)
-    det = with_normalizer(build_model("vgg", head="log_radii", init="kaiming", frame="segment"), -0.1, 0.9,
-                          relative=True)
+    det = with_normalizer(
+        build_model("vgg", head="log_radii", init="kaiming", frame="segment"), -0.1, 0.9, relative=True
+    )
     x = scans(64, seed=1)
     y = np.column_stack([np.full(64, 4.0), np.zeros(64), np.zeros(64), np.full(64, 0.3), np.full(64, 0.2)])
 
-    class Split:                                          # what finetune draws batches from
+    class Split:  # what finetune draws batches from
         def __len__(self):
             return len(x)
 
@@ -294,30 +314,49 @@ def test_quantisation_aware_fine_tuning_exports_an_integer_graph(tmp_path):
     qat.prepare(det)
     assert sum(isinstance(m, tq.FakeQuantize) for m in det.modules()) >= 12
     with torch.no_grad():
-        before = float(characteristic_points_loss_symmetric(det(torch.as_tensor(x, dtype=torch.float32)),
-                                                            torch.as_tensor(y, dtype=torch.float32)))
-    run = qat.finetune(det, Split(), characteristic_points_loss_symmetric, minutes=5.0, lr=1e-3, batch_size=32,
-                       freeze_after=5, max_steps=12)         # steps, not seconds: the same on a busy machine
+        before = float(
+            characteristic_points_loss_symmetric(
+                det(torch.as_tensor(x, dtype=torch.float32)), torch.as_tensor(y, dtype=torch.float32)
+            )
+        )
+    run = qat.finetune(
+        det,
+        Split(),
+        characteristic_points_loss_symmetric,
+        minutes=5.0,
+        lr=1e-3,
+        batch_size=32,
+        freeze_after=5,
+        max_steps=12,
+    )  # steps, not seconds: the same on a busy machine
     with torch.no_grad():
         ref = det(torch.as_tensor(x, dtype=torch.float32)).numpy()
-    after = float(characteristic_points_loss_symmetric(torch.as_tensor(ref), torch.as_tensor(y, dtype=torch.float32)))
+    after = float(
+        characteristic_points_loss_symmetric(torch.as_tensor(ref), torch.as_tensor(y, dtype=torch.float32))
+    )
     assert run["steps"] == 12 and after < before
-    weights = qat._weight_quantisers(det)                 # after the fine-tune: int8's clamp back
-    assert len(weights) == 15 and all((w.activation_post_process.quant_min, w.activation_post_process.quant_max)
-                                      == (-128, 127) for w in weights)
-    top = [float((mod.weight / w.scale.reshape(-1, *[1] * (mod.weight.dim() - 1))).abs().max())
-           for mod in det.modules() if (w := getattr(mod, "weight_fake_quant", None)) is not None]
-    assert len(top) == 15 and max(top) <= 63.5 + 1e-3 and min(top) > 40.0   # 7 bits used, never clamped
+    weights = qat._weight_quantisers(det)  # after the fine-tune: int8's clamp back
+    assert len(weights) == 15 and all(
+        (w.activation_post_process.quant_min, w.activation_post_process.quant_max) == (-128, 127)
+        for w in weights
+    )
+    top = [
+        float((mod.weight / w.scale.reshape(-1, *[1] * (mod.weight.dim() - 1))).abs().max())
+        for mod in det.modules()
+        if (w := getattr(mod, "weight_fake_quant", None)) is not None
+    ]
+    assert len(top) == 15 and max(top) <= 63.5 + 1e-3 and min(top) > 40.0  # 7 bits used, never clamped
     qat.export_qdq(det, tmp_path / "q.onnx", G.n_beams)
     ops = [n.op_type for n in onnx.load(str(tmp_path / "q.onnx")).graph.node]
     assert ops.count("Conv") == 12 and ops.count("QuantizeLinear") >= 12
-    assert len(onnx.load(str(tmp_path / "q.onnx")).graph.value_info) == 0   # no exporter shapes to warn about
+    assert len(onnx.load(str(tmp_path / "q.onnx")).graph.value_info) == 0  # no exporter shapes to warn about
     plain = ort.SessionOptions()
     plain.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL
     got = ort.InferenceSession(str(tmp_path / "q.onnx"), plain, providers=["CPUExecutionProvider"]).run(
-        None, {"ranges": x.astype(np.float32)})[0]
-    diff = np.abs(got - ref)                              # float rounding can flip a value across a
-    assert np.median(diff) < 1e-5 and diff.max() < 0.05   # quantisation step: rare, one step's size
+        None, {"ranges": x.astype(np.float32)}
+    )[0]
+    diff = np.abs(got - ref)  # float rounding can flip a value across a
+    assert np.median(diff) < 1e-5 and diff.max() < 0.05  # quantisation step: rare, one step's size
     opt = ort.SessionOptions()
     opt.optimized_model_filepath = str(tmp_path / "q.opt.onnx")
     ort.InferenceSession(str(tmp_path / "q.onnx"), opt, providers=["CPUExecutionProvider"])
@@ -329,7 +368,13 @@ def test_int8_mode_reads_the_names_and_the_earlier_booleans():
     from ellipsemap.compose import ConfigError
     from ellipsemap.learn.int8 import int8_mode
 
-    assert [int8_mode(v) for v in (True, False, "QAT", "static", "none")] == ["static", "none", "qat", "static", "none"]
+    assert [int8_mode(v) for v in (True, False, "QAT", "static", "none")] == [
+        "static",
+        "none",
+        "qat",
+        "static",
+        "none",
+    ]
     with pytest.raises(ConfigError, match="export.int8"):
         int8_mode("dynamic")
 

@@ -24,8 +24,9 @@ def _setup(dataset, *overrides):
     dm.setup("fit")
     x, y = dm.splits["train"].gather(np.arange(16), fill=0.0)
     torch.manual_seed(0)
-    module = EllipseModule(model=OmegaConf.to_container(cfg.model, resolve=True), train=t,
-                           normalization=dm.normalization)
+    module = EllipseModule(
+        model=OmegaConf.to_container(cfg.model, resolve=True), train=t, normalization=dm.normalization
+    )
     return cfg, t, module, torch.from_numpy(x), torch.from_numpy(y)
 
 
@@ -38,11 +39,11 @@ def test_a_compiled_step_gives_the_eager_loss_and_gradients(smoke_dataset):
     assert module.compiled
     loss_fast, _ = objective(module._train_forward(x), y, t["loss"], 1.0, 1.0)
     grads_fast = torch.autograd.grad(loss_fast, list(module.net.parameters()))
-    assert module.compiled                      # it did compile here (a C++ compiler is on this machine)
+    assert module.compiled  # it did compile here (a C++ compiler is on this machine)
     torch.testing.assert_close(loss_fast, loss_eager, rtol=1e-4, atol=1e-6)
     for g_fast, g_eager in zip(grads_fast, grads_eager):
         torch.testing.assert_close(g_fast, g_eager, rtol=1e-3, atol=1e-5)
-    assert set(module.state_dict()) == keys     # the checkpoint holds self.net only, as eager
+    assert set(module.state_dict()) == keys  # the checkpoint holds self.net only, as eager
 
 
 def test_a_compiler_failure_falls_back_to_eager_with_a_warning(smoke_dataset, monkeypatch, caplog):
@@ -51,6 +52,7 @@ def test_a_compiler_failure_falls_back_to_eager_with_a_warning(smoke_dataset, mo
     def broken(_net, **_kw):
         def call(_x):
             raise RuntimeError("no C++ compiler found\ndetails")
+
         return call
 
     monkeypatch.setattr(torch, "compile", broken)
@@ -65,20 +67,34 @@ def test_a_compiler_failure_falls_back_to_eager_with_a_warning(smoke_dataset, mo
 def test_compile_batch_size_warmup_and_lr_are_set_per_net_and_checked(smoke_dataset):
     with initialize_config_dir(str(conf_dir()), version_base=None):
         for net, expected in (("vgg", True), ("alexnet", False)):
-            cfg = compose("config", overrides=["profile=smoke", f"model.name={net}",
-                                               "train.compile={alexnet: false, vgg: true}"])
+            cfg = compose(
+                "config",
+                overrides=["profile=smoke", f"model.name={net}", "train.compile={alexnet: false, vgg: true}"],
+            )
             assert validate_train(cfg)["compile"] is expected
         for net, expected in (("vgg", 64), ("alexnet", 128)):
-            cfg = compose("config", overrides=["profile=smoke", f"model.name={net}",
-                                               "train.batch_size={alexnet: 128, vgg: 64}"])
+            cfg = compose(
+                "config",
+                overrides=["profile=smoke", f"model.name={net}", "train.batch_size={alexnet: 128, vgg: 64}"],
+            )
             assert validate_train(cfg)["batch_size"] == expected
-            cfg = compose("config", overrides=["profile=smoke", f"model.name={net}",
-                                               "train.schedule.warmup={alexnet: 0.1, vgg: 0.3}"])
+            cfg = compose(
+                "config",
+                overrides=[
+                    "profile=smoke",
+                    f"model.name={net}",
+                    "train.schedule.warmup={alexnet: 0.1, vgg: 0.3}",
+                ],
+            )
             assert validate_train(cfg)["schedule"]["warmup"] == {"vgg": 0.3, "alexnet": 0.1}[net]
-            cfg = compose("config", overrides=["profile=smoke", f"model.name={net}",
-                                               "train.lr={alexnet: 1e-3, vgg: 5e-4}"])
+            cfg = compose(
+                "config",
+                overrides=["profile=smoke", f"model.name={net}", "train.lr={alexnet: 1e-3, vgg: 5e-4}"],
+            )
             assert validate_train(cfg)["lr"] == {"vgg": 5e-4, "alexnet": 1e-3}[net]
-        cfg = compose("config", overrides=["profile=smoke", "model.name=vgg", "train.batch_size={alexnet: 128}"])
+        cfg = compose(
+            "config", overrides=["profile=smoke", "model.name=vgg", "train.batch_size={alexnet: 128}"]
+        )
         with pytest.raises(ConfigError, match="train.batch_size has no entry for net 'vgg'"):
             validate_train(cfg)
         cfg = compose("config", overrides=["profile=smoke", "train.compile=sometimes"])
@@ -88,9 +104,18 @@ def test_compile_batch_size_warmup_and_lr_are_set_per_net_and_checked(smoke_data
 
 def test_the_train_stage_reports_a_compiled_run(smoke_dataset, tmp_path):
     with initialize_config_dir(str(conf_dir()), version_base=None):
-        cfg = compose("config", overrides=["profile=smoke", "model.name=vgg", f"paths.data={smoke_dataset}",
-                                           f"paths.models={tmp_path}/m", f"paths.metrics={tmp_path}/met",
-                                           f"paths.figures={tmp_path}/f", "train.compile=true"])
+        cfg = compose(
+            "config",
+            overrides=[
+                "profile=smoke",
+                "model.name=vgg",
+                f"paths.data={smoke_dataset}",
+                f"paths.models={tmp_path}/m",
+                f"paths.metrics={tmp_path}/met",
+                f"paths.figures={tmp_path}/f",
+                "train.compile=true",
+            ],
+        )
     out = fit(cfg)
     assert out["compiled"] is True
     assert json.loads((tmp_path / "met" / "train_vgg.json").read_text())["compiled"] is True
@@ -110,7 +135,7 @@ def test_batch_norm_folds_into_the_papers_net(name):
             if isinstance(m, torch.nn.BatchNorm1d):
                 m.weight.uniform_(0.5, 1.5)
                 m.bias.uniform_(-0.2, 0.2)
-        for _ in range(3):                   # running statistics away from their initial 0 / 1
+        for _ in range(3):  # running statistics away from their initial 0 / 1
             net(torch.rand(8, 1, 1081, dtype=torch.float64) * 2 + 0.3)
     net.eval()
     x = torch.rand(4, 1, 1081, dtype=torch.float64)
@@ -121,4 +146,4 @@ def test_batch_norm_folds_into_the_papers_net(name):
     torch.testing.assert_close(after, before, rtol=1e-9, atol=1e-10)
     assert not any(isinstance(m, torch.nn.BatchNorm1d) for m in net.modules())
     assert count_parameters(net) == count_parameters(plain)
-    assert list(net.state_dict()) == list(plain.state_dict())   # layer for layer the paper's net
+    assert list(net.state_dict()) == list(plain.state_dict())  # layer for layer the paper's net

@@ -27,8 +27,8 @@ def test_canonical_form(tx, ty, psi, a, b):
     c = g.canonical([tx, ty, psi, a, b])
     assert c[3] >= c[4] > 0
     assert -math.pi / 2 <= c[2] < math.pi / 2
-    assert point_set(c) == point_set([tx, ty, psi, a, b])   # the same ellipse
-    assert np.allclose(g.canonical(c), c)                     # idempotent
+    assert point_set(c) == point_set([tx, ty, psi, a, b])  # the same ellipse
+    assert np.allclose(g.canonical(c), c)  # idempotent
 
 
 def test_swapping_radii_turns_psi_by_a_quarter_turn():
@@ -42,7 +42,7 @@ def test_points_loss_is_eq1_and_symmetric_variant_ignores_pi_turns():
     t = np.array([1.0, 1.0, 0.3, 0.4, 0.2])
     assert g.points_loss(t, t) == 0.0
     shifted = t + [0.1, 0, 0, 0, 0]
-    assert g.points_loss(shifted, t) == pytest.approx(0.1)    # every point moves 0.1
+    assert g.points_loss(shifted, t) == pytest.approx(0.1)  # every point moves 0.1
     turned = t + [0, 0, math.pi, 0, 0]
     assert g.points_loss(turned, t) == pytest.approx((0.8 + 0.8 + 0.4 + 0.4) / 4)
     assert g.points_loss_symmetric(turned, t) == pytest.approx(0.0, abs=1e-12)
@@ -66,7 +66,7 @@ def test_error_state_composition_to_first_order():
     q = g.quat_from_angle(0.7)
     d = 1e-4
     exact = g.quat_boxplus(q, d)
-    first_order = g.quat_mul(q, [1.0, d / 2])   # q_true = q (x) [1, dtheta/2]
+    first_order = g.quat_mul(q, [1.0, d / 2])  # q_true = q (x) [1, dtheta/2]
     assert np.allclose(exact, first_order, atol=1e-8)
 
 

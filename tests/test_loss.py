@@ -3,14 +3,19 @@ import pytest
 import torch
 
 from ellipsemap.geometry import points_loss, points_loss_symmetric
-from ellipsemap.learn.loss import (characteristic_points_loss,
-                                   characteristic_points_loss_symmetric, mae, mse)
+from ellipsemap.learn.loss import characteristic_points_loss, characteristic_points_loss_symmetric, mae, mse
 
 
 def random_ellipses(rng, n):
-    return np.column_stack([rng.uniform(-5, 5, n), rng.uniform(-5, 5, n),
-                            rng.uniform(-np.pi, np.pi, n), rng.uniform(0.05, 0.5, n),
-                            rng.uniform(0.05, 0.5, n)])
+    return np.column_stack(
+        [
+            rng.uniform(-5, 5, n),
+            rng.uniform(-5, 5, n),
+            rng.uniform(-np.pi, np.pi, n),
+            rng.uniform(0.05, 0.5, n),
+            rng.uniform(0.05, 0.5, n),
+        ]
+    )
 
 
 @pytest.fixture
@@ -26,9 +31,11 @@ def test_equals_eq1_numpy(pair):
     assert per_scan.dtype == torch.float64 and per_scan.shape == (64,)
     np.testing.assert_allclose(per_scan.numpy(), points_loss(pred, target), rtol=0, atol=1e-10)
     assert characteristic_points_loss(tp, tt).item() == pytest.approx(
-        points_loss(pred, target).mean(), abs=1e-10)
+        points_loss(pred, target).mean(), abs=1e-10
+    )
     assert characteristic_points_loss(tp, tt, reduction="sum").item() == pytest.approx(
-        points_loss(pred, target).sum(), abs=1e-9)
+        points_loss(pred, target).sum(), abs=1e-9
+    )
 
 
 def test_symmetric(pair):
@@ -39,8 +46,8 @@ def test_symmetric(pair):
     sym = characteristic_points_loss_symmetric(tp, tt, reduction="none")
     np.testing.assert_allclose(sym.numpy(), points_loss_symmetric(pred, target), atol=1e-10)
     np.testing.assert_allclose(
-        characteristic_points_loss_symmetric(flipped, tt, reduction="none").numpy(),
-        sym.numpy(), atol=1e-10)
+        characteristic_points_loss_symmetric(flipped, tt, reduction="none").numpy(), sym.numpy(), atol=1e-10
+    )
     assert (sym <= characteristic_points_loss(tp, tt, reduction="none")).all()
     assert (sym <= characteristic_points_loss(flipped, tt, reduction="none")).all()
     # an exact flip of the target costs nothing
@@ -50,8 +57,7 @@ def test_symmetric(pair):
     assert characteristic_points_loss(flipped_target, tt).item() > 0.05
 
 
-@pytest.mark.parametrize("fn", [characteristic_points_loss, characteristic_points_loss_symmetric,
-                                mse, mae])
+@pytest.mark.parametrize("fn", [characteristic_points_loss, characteristic_points_loss_symmetric, mse, mae])
 def test_gradient_finite_at_target(pair, fn):
     target = torch.from_numpy(pair[1]).float()
     pred = target.clone().requires_grad_(True)
@@ -87,7 +93,6 @@ def test_mse_mae(pair):
     tp, tt = torch.from_numpy(pred), torch.from_numpy(target)
     assert mse(tp, tt).item() == pytest.approx(((pred - target) ** 2).mean(), abs=1e-12)
     assert mae(tp, tt).item() == pytest.approx(np.abs(pred - target).mean(), abs=1e-12)
-    np.testing.assert_allclose(mse(tp, tt, reduction="none").numpy(),
-                               ((pred - target) ** 2).mean(axis=1))
+    np.testing.assert_allclose(mse(tp, tt, reduction="none").numpy(), ((pred - target) ** 2).mean(axis=1))
     with pytest.raises(ValueError):
         mse(tp, tt, reduction="max")

@@ -31,13 +31,18 @@ from ellipsemap.mapping.element import (
 )
 
 EPS = 1e-6
-POSE = (1.3, -0.7, 0.9)                                # robot in the world (x, y, yaw)
-CALIB = Calibration.from_pose(0.12, -0.05, 0.3)        # sensor in the robot
+POSE = (1.3, -0.7, 0.9)  # robot in the world (x, y, yaw)
+CALIB = Calibration.from_pose(0.12, -0.05, 0.3)  # sensor in the robot
 
 
 def state(rng):
-    return make_state(rng.uniform(-3, 3, 2), rng.uniform(-1, 1, 2), rng.uniform(-1.2, 1.2),
-                      rng.uniform(-1, 1), rng.uniform(0.1, 0.5, 2))
+    return make_state(
+        rng.uniform(-3, 3, 2),
+        rng.uniform(-1, 1, 2),
+        rng.uniform(-1.2, 1.2),
+        rng.uniform(-1, 1),
+        rng.uniform(0.1, 0.5, 2),
+    )
 
 
 def numeric_jacobian(fun, x, minus, n_in):
@@ -50,8 +55,13 @@ def numeric_jacobian(fun, x, minus, n_in):
     for k in range(n_in):
         e = np.zeros(n_in)
         e[k] = EPS
-        cols.append((minus(fun(inject(x, e) if n_in == NDX else x + e), f0)
-                     - minus(fun(inject(x, -e) if n_in == NDX else x - e), f0)) / (2 * EPS))
+        cols.append(
+            (
+                minus(fun(inject(x, e) if n_in == NDX else x + e), f0)
+                - minus(fun(inject(x, -e) if n_in == NDX else x - e), f0)
+            )
+            / (2 * EPS)
+        )
     return np.stack(cols, axis=-1)
 
 
@@ -87,7 +97,7 @@ def test_measurement_and_initiation_are_inverse():
     pose = (0.4, 2.0, -2.5)
     z = np.array([2.0, -1.0, 1.4, 0.4, 0.2])
     x = initiation_function(z, pose, CALIB)
-    assert -np.pi / 2 <= quat_to_angle(x[X_Q]) < np.pi / 2       # psi put into [-pi/2, pi/2)
+    assert -np.pi / 2 <= quat_to_angle(x[X_Q]) < np.pi / 2  # psi put into [-pi/2, pi/2)
     zz = hx(x, pose, CALIB)
     np.testing.assert_allclose(zz[[0, 1, 3, 4]], z[[0, 1, 3, 4]], atol=1e-12)
     assert abs(wrap_half(zz[2] - z[2])) < 1e-12
@@ -143,10 +153,11 @@ def test_centre_only_update_is_the_full_update_blind_to_the_shape():
     x_ref, P_ref, _, _ = update(x, P, z, R, H, zhat, min_radius=0.0)
     np.testing.assert_allclose(error(x1, x), error(x_ref, x), atol=1e-9)
     np.testing.assert_allclose(P1, P_ref, atol=1e-9)
-    assert np.trace(P1[:2, :2]) < np.trace(P[:2, :2])          # it did learn the centre
+    assert np.trace(P1[:2, :2]) < np.trace(P[:2, :2])  # it did learn the centre
     # stacked form: the same per element
-    xs, Ps = update_position(np.stack([x, x]), np.stack([P, P]), np.stack([z, z]),
-                             np.stack([R2, R2]), H, np.stack([zhat, zhat]))
+    xs, Ps = update_position(
+        np.stack([x, x]), np.stack([P, P]), np.stack([z, z]), np.stack([R2, R2]), H, np.stack([zhat, zhat])
+    )
     np.testing.assert_allclose(xs[1], x1, atol=1e-12)
     np.testing.assert_allclose(Ps[1], P1, atol=1e-12)
 
@@ -163,13 +174,15 @@ def test_update_keeps_radii_positive():
 def test_initiation_covariance():
     cfg = MappingConfig()
     R = np.diag([0.03, 0.04, 0.05, 0.02, 0.01]) ** 2
-    x, P = initiate([3.0, 1.0, 0.4, 0.2, 0.3], R, POSE, CALIB, cfg.init_sigma_v, cfg.init_sigma_w, min_radius=0.0)
+    x, P = initiate(
+        [3.0, 1.0, 0.4, 0.2, 0.3], R, POSE, CALIB, cfg.init_sigma_v, cfg.init_sigma_w, min_radius=0.0
+    )
     # rx < ry came in: canonical in the sensor frame first (radii swapped, psi + pi/2, R alike)
     np.testing.assert_allclose(x[7:9], [0.3, 0.2])
-    np.testing.assert_allclose(np.diag(P)[6:8], [0.01 ** 2, 0.02 ** 2])
-    np.testing.assert_allclose(np.diag(P)[2:4], cfg.init_sigma_v ** 2)
-    np.testing.assert_allclose(P[5, 5], cfg.init_sigma_w ** 2)
-    np.testing.assert_allclose(np.trace(P[:2, :2]), 0.03 ** 2 + 0.04 ** 2)
+    np.testing.assert_allclose(np.diag(P)[6:8], [0.01**2, 0.02**2])
+    np.testing.assert_allclose(np.diag(P)[2:4], cfg.init_sigma_v**2)
+    np.testing.assert_allclose(P[5, 5], cfg.init_sigma_w**2)
+    np.testing.assert_allclose(np.trace(P[:2, :2]), 0.03**2 + 0.04**2)
     np.testing.assert_allclose(x[2:4], 0.0)
     assert x[6] == 0.0
 
@@ -186,15 +199,17 @@ def test_static_ellipse_converges(process_noise_scale):
     """Error and covariance shrink; to the steady state of the config's process noise, or to ~0."""
     rng = np.random.default_rng(5)
     base = MappingConfig()
-    cfg = base.replace(sigma_a=base.sigma_a * process_noise_scale,
-                       sigma_alpha=base.sigma_alpha * process_noise_scale,
-                       sigma_r=base.sigma_r * process_noise_scale)
+    cfg = base.replace(
+        sigma_a=base.sigma_a * process_noise_scale,
+        sigma_alpha=base.sigma_alpha * process_noise_scale,
+        sigma_r=base.sigma_r * process_noise_scale,
+    )
     sd = np.array(cfg.detection_sigma)
     x_true = make_state([3.0, 1.0], [0, 0], 0.6, 0.0, [0.4, 0.2])
     errs, variances = [], []
     el = None
     for k in range(200):
-        pose = (0.5 * np.cos(0.05 * k), 0.3 * np.sin(0.05 * k), 0.1 * k % 1.0)   # moving robot
+        pose = (0.5 * np.cos(0.05 * k), 0.3 * np.sin(0.05 * k), 0.1 * k % 1.0)  # moving robot
         z = simulate_detection(x_true, pose, CALIB, rng, sd)
         if el is None:
             el = Element.initiate(0, 0.0, z, pose, CALIB, config=cfg)
@@ -209,8 +224,8 @@ def test_static_ellipse_converges(process_noise_scale):
     quiet = process_noise_scale < 1.0
     assert np.all(sd_final[[0, 1, 6, 7]] < (0.01 if quiet else 0.025))
     assert sd_final[4] < (0.03 if quiet else 0.1)
-    assert np.all(variances[-1] < variances[0])           # every variance shrinks
-    mean_abs_noise = sd[0] * np.sqrt(2 / np.pi)            # of one detection's position
+    assert np.all(variances[-1] < variances[0])  # every variance shrinks
+    mean_abs_noise = sd[0] * np.sqrt(2 / np.pi)  # of one detection's position
     assert np.mean(errs[-50:, :2]) < (0.5 if quiet else 0.85) * mean_abs_noise
 
 
@@ -231,13 +246,13 @@ def test_constant_velocity_is_estimated(sigma_a):
         x_true = fx(x_true, 0.05)
     sd_v = np.sqrt(np.diag(el.cov_v))
     assert np.all(np.abs(el.v - [0.8, 0.5]) < 4 * sd_v)
-    if sigma_a < 0.1:                                    # a quiet model pins the velocity down
+    if sigma_a < 0.1:  # a quiet model pins the velocity down
         assert np.linalg.norm(el.v - [0.8, 0.5]) < 0.05
         assert np.all(sd_v < 0.05)
 
 
 def test_element_view_is_canonical():
-    x = make_state([1, 2], [0, 0], 1.2, 0.3, [0.2, 0.4])   # its own axes: rx < ry
+    x = make_state([1, 2], [0, 0], 1.2, 0.3, [0.2, 0.4])  # its own axes: rx < ry
     P = np.diag(np.arange(1.0, 9.0))
     el = Element(id=7, x=x, P=P, stamp=0.0, created=0.0, last_update=0.0)
     np.testing.assert_allclose(el.r, [0.4, 0.2])
@@ -256,9 +271,13 @@ def test_nees_of_a_simulated_track_is_in_the_chi_square_band():
     Lq, Lr = np.linalg.cholesky(Q), np.linalg.cholesky(R)
     pose = np.array(POSE)
     # truth drawn from the initiation's prior: v ~ N(0, sigma_v^2), w ~ N(0, sigma_w^2)
-    x_true = make_state(rng.uniform(-3, 3, (runs, 2)), rng.normal(0, cfg.init_sigma_v, (runs, 2)),
-                        rng.uniform(-1.0, 1.0, runs), rng.normal(0, cfg.init_sigma_w, runs),
-                        np.tile([0.4, 0.2], (runs, 1)))
+    x_true = make_state(
+        rng.uniform(-3, 3, (runs, 2)),
+        rng.normal(0, cfg.init_sigma_v, (runs, 2)),
+        rng.uniform(-1.0, 1.0, runs),
+        rng.normal(0, cfg.init_sigma_w, runs),
+        np.tile([0.4, 0.2], (runs, 1)),
+    )
 
     def measure(x):
         z = hx(x, pose, CALIB) + rng.normal(size=(runs, NZ)) @ Lr.T
@@ -289,8 +308,7 @@ def test_written_out_quaternion_steps_equal_the_geometry_module():
     x = np.stack([state(rng) for _ in range(6)])
     dx = rng.normal(0, 0.3, (6, NDX))
     np.testing.assert_allclose(inject(x, dx)[:, X_Q], quat_boxplus(x[:, X_Q], dx[:, E_TH]), atol=1e-15)
-    np.testing.assert_allclose(fx(x, 0.1)[:, X_Q], quat_mul(x[:, X_Q], quat_exp(x[:, 6] * 0.1)),
-                               atol=1e-15)
-    q_RS = quat_mul(quat_from_angle(POSE[2]), np.asarray(CALIB.q))      # eq. 14 as products
+    np.testing.assert_allclose(fx(x, 0.1)[:, X_Q], quat_mul(x[:, X_Q], quat_exp(x[:, 6] * 0.1)), atol=1e-15)
+    q_RS = quat_mul(quat_from_angle(POSE[2]), np.asarray(CALIB.q))  # eq. 14 as products
     psi_S = quat_to_angle(quat_mul(quat_conj(q_RS), x[:, X_Q]))
     np.testing.assert_allclose(wrap_angle(hx(x, POSE, CALIB)[:, 2] - psi_S), 0.0, atol=1e-12)

@@ -14,7 +14,7 @@ from ellipsemap.mapping.element import fx, hx, make_state
 
 YAML = Path(__file__).resolve().parents[1] / "conf" / "runtime" / "mapping.yaml"
 DT = 0.05
-ORIGIN = (0.0, 0.0, 0.0)                                  # a robot standing at the world origin
+ORIGIN = (0.0, 0.0, 0.0)  # a robot standing at the world origin
 ANGLE_MIN, ANGLE_INC, N_BEAMS = np.deg2rad(-135.0), np.deg2rad(0.25), 1081
 
 
@@ -33,7 +33,7 @@ def ray_cast_circles(centres, radii):
     ranges = np.full(N_BEAMS, np.inf)
     for c, r in zip(np.atleast_2d(centres), np.atleast_1d(radii)):
         b = d @ c
-        disc = b ** 2 - c @ c + r ** 2
+        disc = b**2 - c @ c + r**2
         hit = (disc >= 0) & (b > 0)
         ranges[hit] = np.minimum(ranges[hit], b[hit] - np.sqrt(disc[hit]))
     return np.where(np.isfinite(ranges), ranges, np.nan)
@@ -58,9 +58,10 @@ def test_static_ellipse_keeps_one_confirmed_element():
     calib = Calibration.from_pose(0.1, 0.0, 0.2)
     m = SemanticMap(cfg)
     for k in range(60):
-        pose = (0.02 * k, 0.0, 0.0, 0.01, -0.02, 0.01 * k)           # 6-DoF pose, x, y, yaw used
-        r = m.step(k * DT, detect(x_true, pose, calib, rng, cfg.detection_sigma),
-                   robot_pose=pose, calib=calib)
+        pose = (0.02 * k, 0.0, 0.0, 0.01, -0.02, 0.01 * k)  # 6-DoF pose, x, y, yaw used
+        r = m.step(
+            k * DT, detect(x_true, pose, calib, rng, cfg.detection_sigma), robot_pose=pose, calib=calib
+        )
         assert k == 0 or r.updated == [0]
         assert m.elements[0].confirmed == (k + 1 >= cfg.confirm_hits)
     (el,) = m.elements
@@ -77,19 +78,19 @@ def test_psi_crossing_90_deg_stays_continuous():
     x_true = make_state([2.5, -0.5], [0, 0], np.pi / 2 - 0.25, 0.25, [0.4, 0.15])
     m = SemanticMap(cfg)
     headings, reported = [], []
-    for k in range(80):                                    # psi goes 76 -> 132 deg
+    for k in range(80):  # psi goes 76 -> 132 deg
         z = detect(x_true, ORIGIN, None, rng, cfg.detection_sigma)
         reported.append(z[0, 2])
-        r = m.step(k * DT, z, robot_pose=ORIGIN)
+        m.step(k * DT, z, robot_pose=ORIGIN)
         assert len(m) == 1 and m.ids.tolist() == [0]
         headings.append(m.elements[0].heading)
         x_true = fx(x_true, DT)
     reported, headings = np.array(reported), np.array(headings)
-    assert reported.max() > 1.4 and reported.min() < -1.4     # the detector did wrap
+    assert reported.max() > 1.4 and reported.min() < -1.4  # the detector did wrap
     assert np.all(np.abs(wrap_angle(np.diff(headings))) < 0.15)
-    assert headings[-1] > np.pi / 2 + 0.1                      # went on past +90 deg ...
+    assert headings[-1] > np.pi / 2 + 0.1  # went on past +90 deg ...
     assert abs(wrap_angle(headings[-1] - (np.pi / 2 - 0.25 + 0.25 * 79 * DT))) < 0.15
-    assert -np.pi / 2 <= m.elements[0].psi < np.pi / 2         # ... the output is canonical
+    assert -np.pi / 2 <= m.elements[0].psi < np.pi / 2  # ... the output is canonical
     assert m.stats["matched_flipped"] > 0
 
 
@@ -99,9 +100,12 @@ def test_rotating_ellipse_gets_its_turn_rate(sigma_alpha):
     cfg = MappingConfig(sigma_alpha=sigma_alpha)
     x_true = make_state([3.0, 1.0], [0, 0], 0.0, 0.8, [0.4, 0.15])
     m = SemanticMap(cfg)
-    for k in range(120):                                   # 6 s: psi turns through 4.8 rad
-        m.step(k * DT, detect(x_true, (0.5, 0.2, 0.3), None, rng, cfg.detection_sigma),
-               robot_pose=(0.5, 0.2, 0.3))
+    for k in range(120):  # 6 s: psi turns through 4.8 rad
+        m.step(
+            k * DT,
+            detect(x_true, (0.5, 0.2, 0.3), None, rng, cfg.detection_sigma),
+            robot_pose=(0.5, 0.2, 0.3),
+        )
         assert m.ids.tolist() == [0]
         x_true = fx(x_true, DT)
     el = m.elements[0]
@@ -143,8 +147,12 @@ def test_two_crossing_elements_keep_their_ids():
         rng = np.random.default_rng(10 + seed)
         # their paths cross; at t = 2 s they pass 0.4 m apart (two solid objects cannot be at the
         # same place): A heading up-right, B down-right; identical shapes
-        x_true = np.stack([make_state([-2.0, -1.0], [1.0, 0.5], 0.3, 0.0, [0.3, 0.15]),
-                           make_state([-2.4, 1.0], [1.0, -0.5], 0.3, 0.0, [0.3, 0.15])])
+        x_true = np.stack(
+            [
+                make_state([-2.0, -1.0], [1.0, 0.5], 0.3, 0.0, [0.3, 0.15]),
+                make_state([-2.4, 1.0], [1.0, -0.5], 0.3, 0.0, [0.3, 0.15]),
+            ]
+        )
         pose = (-1.0, -4.0, np.pi / 2)
         m = SemanticMap(cfg)
         for k in range(80):
@@ -173,13 +181,13 @@ def test_deletion_after_the_timeout():
         k += 1
     assert r.deleted == [0]
     assert (k - 1) * DT - last > cfg.max_age
-    assert (k - 1) * DT - last <= cfg.max_age + DT + 1e-9   # at the first scan past the timeout
+    assert (k - 1) * DT - last <= cfg.max_age + DT + 1e-9  # at the first scan past the timeout
 
 
 def test_tentative_element_goes_after_its_misses_and_ids_are_never_reused():
     cfg = MappingConfig()
     m = SemanticMap(cfg)
-    m.step(0.0, [[2.0, 0.0, 0.1, 0.3, 0.1]], robot_pose=ORIGIN)       # a one-off: tentative
+    m.step(0.0, [[2.0, 0.0, 0.1, 0.3, 0.1]], robot_pose=ORIGIN)  # a one-off: tentative
     for k in range(1, cfg.max_tentative_misses + 1):
         r = m.step(k * DT, np.zeros((0, 5)), robot_pose=ORIGIN)
     assert r.deleted == [0] and len(m) == 0
@@ -191,42 +199,49 @@ def test_occluded_element_is_kept():
     rng = np.random.default_rng(5)
     cfg = MappingConfig()
     target = make_state([4.0, 0.0], [0, 0], 0.3, 0.0, [0.3, 0.15])
-    occluder = np.array([2.0, 0.05, 0.0, 0.4, 0.4])          # a circle between sensor and target
+    occluder = np.array([2.0, 0.05, 0.0, 0.4, 0.4])  # a circle between sensor and target
 
     def run(aware):
         m = SemanticMap(cfg)
         for k in range(20):
             m.step(k * DT, detect(target, ORIGIN, None, rng, cfg.detection_sigma), robot_pose=ORIGIN)
         assert m.elements[0].confirmed
-        for k in range(20, 60):                                # 2 s behind the occluder
+        for k in range(20, 60):  # 2 s behind the occluder
             scan = ray_cast_circles([occluder[:2], [4.0, 0.0]], [occluder[3], 0.3])
-            test = OcclusionTest(scan, ANGLE_MIN, ANGLE_INC, cfg.occlusion_margin,
-                                 cfg.occlusion_fraction)
-            r = m.step(k * DT, occluder[None] + rng.normal(0, 0.01, (1, 5)), robot_pose=ORIGIN,
-                       occluded_fn=test.occluded if aware else None)
+            test = OcclusionTest(scan, ANGLE_MIN, ANGLE_INC, cfg.occlusion_margin, cfg.occlusion_fraction)
+            r = m.step(
+                k * DT,
+                occluder[None] + rng.normal(0, 0.01, (1, 5)),
+                robot_pose=ORIGIN,
+                occluded_fn=test.occluded if aware else None,
+            )
             if aware and k > 20:
                 assert r.occluded == [0]
-        for k in range(60, 70):                                # visible again
+        for k in range(60, 70):  # visible again
             z = detect(target, ORIGIN, None, rng, cfg.detection_sigma)
             r = m.step(k * DT, z, robot_pose=ORIGIN)
         return m, r
 
     m, r = run(aware=True)
-    assert 0 in r.updated                                      # the same id again
+    assert 0 in r.updated  # the same id again
     assert np.linalg.norm(m.element(0).t - [4.0, 0.0]) < 0.1
     m, r = run(aware=False)
-    assert 0 not in m.ids                                      # deleted while hidden
+    assert 0 not in m.ids  # deleted while hidden
     assert 0 not in r.updated
 
 
 def test_occlusion_test_sees_nearer_returns_and_the_field_of_view():
     scan = ray_cast_circles([[2.0, 0.0]], [0.5])
     test = OcclusionTest(scan, ANGLE_MIN, ANGLE_INC, margin=0.1, min_fraction=0.5, range_max=10.0)
-    z = np.array([[4.0, 0.0, 0, 0.3, 0.1],      # behind the circle: occluded
-                  [1.0, 2.0, 0, 0.3, 0.1],      # beside it: visible
-                  [2.0, 0.0, 0, 0.5, 0.5],      # the circle itself: its own returns never block it
-                  [-3.0, 0.1, 0, 0.3, 0.1],     # behind the sensor (outside 270 deg): not seen
-                  [12.0, 0.0, 0, 0.3, 0.1]])    # beyond range_max
+    z = np.array(
+        [
+            [4.0, 0.0, 0, 0.3, 0.1],  # behind the circle: occluded
+            [1.0, 2.0, 0, 0.3, 0.1],  # beside it: visible
+            [2.0, 0.0, 0, 0.5, 0.5],  # the circle itself: its own returns never block it
+            [-3.0, 0.1, 0, 0.3, 0.1],  # behind the sensor (outside 270 deg): not seen
+            [12.0, 0.0, 0, 0.3, 0.1],
+        ]
+    )  # beyond range_max
     assert test.occluded(z).tolist() == [True, False, False, True, True]
 
 
@@ -254,14 +269,15 @@ def test_predicted_does_not_change_the_filter_and_stale_scans_are_skipped():
     assert isinstance(m.predicted(m.time)[0], Element)
     assert SemanticMap().predicted(1.0) == []
     with pytest.raises(TypeError):
-        SemanticMap().step(0.0, np.zeros((0, 5)))                # the robot pose is required
+        SemanticMap().step(0.0, np.zeros((0, 5)))  # the robot pose is required
 
 
 def test_duplicate_elements_of_one_object_are_merged():
     from ellipsemap.mapping.lifecycle import DuplicateTest
+
     t = np.array([[0.0, 0.0], [0.05, 0.0], [1.0, 0.0], [1.0, 0.08]])
     gone = DuplicateTest(0.5).to_delete(t, np.array([0.3, 0.3, 0.2, 0.2]), np.array([10, 3, 5, 5]))
-    assert gone.tolist() == [False, True, False, True]     # fewer hits goes; a tie: the younger
+    assert gone.tolist() == [False, True, False, True]  # fewer hits goes; a tie: the younger
     assert not DuplicateTest(0.5).to_delete(t[[0, 2]], np.array([0.3, 0.2]), np.array([1, 1])).any()
 
 
@@ -274,17 +290,17 @@ def test_partial_views_keep_a_half_hidden_object_with_a_bounded_covariance(sigma
     cfg = MappingConfig(partial_position_sigma=sigma)
     x_true = make_state([4.0, 0.5], [0, 0], 0.3, 0.0, [0.4, 0.2])
     m = SemanticMap(cfg)
-    for k in range(20):                                    # seen whole: confirmed
+    for k in range(20):  # seen whole: confirmed
         m.step(k * DT, detect(x_true, ORIGIN, None, rng, cfg.detection_sigma), robot_pose=ORIGIN)
     assert m.elements[0].confirmed
-    before = m.predicted(419 * DT)[0]                      # where coasting alone would take it
+    before = m.predicted(419 * DT)[0]  # where coasting alone would take it
     deleted_at = None
-    for k in range(20, 420):                               # then 20 s of partial views only
+    for k in range(20, 420):  # then 20 s of partial views only
         z = detect(x_true, ORIGIN, None, rng, cfg.detection_sigma)
-        z[0, 2] += 0.6                                     # a cut-off shape: psi and radii wrong
+        z[0, 2] += 0.6  # a cut-off shape: psi and radii wrong
         z[0, 3:] *= 0.5
         r = m.step(k * DT, z, robot_pose=ORIGIN, partial=[True])
-        assert r.initiated == []                           # a partial view starts nothing
+        assert r.initiated == []  # a partial view starts nothing
         if not len(m):
             deleted_at = k * DT
             break
@@ -293,9 +309,9 @@ def test_partial_views_keep_a_half_hidden_object_with_a_bounded_covariance(sigma
         return
     assert deleted_at is None and m.ids.tolist() == [before.id] and m.stats["partial_views"] == 400
     el = m.elements[0]
-    assert np.trace(el.P[:2, :2]) < 2 * sigma ** 2         # bounded, far below max_position_trace
+    assert np.trace(el.P[:2, :2]) < 2 * sigma**2  # bounded, far below max_position_trace
     assert np.linalg.norm(el.t - [4.0, 0.5]) < 0.1
-    assert abs(wrap_half(el.psi - before.psi)) < 0.02      # the cut-off shape did not pull psi ...
+    assert abs(wrap_half(el.psi - before.psi)) < 0.02  # the cut-off shape did not pull psi ...
     np.testing.assert_allclose(el.r, before.r, atol=0.02)  # ... nor the radii
 
 
@@ -316,20 +332,21 @@ def test_a_detection_centred_inside_an_element_starts_no_duplicate(clearance):
     a view as the object turning (it does not try views inside an element, so with the clearance on
     it changes nothing here)."""
     rng = np.random.default_rng(3)
-    cfg = MappingConfig(initiation_clearance=clearance, detection_sigma=(0.01, 0.01, 0.05, 0.02, 0.02),
-                        manoeuvre_sigma_v=0.0)
+    cfg = MappingConfig(
+        initiation_clearance=clearance, detection_sigma=(0.01, 0.01, 0.05, 0.02, 0.02), manoeuvre_sigma_v=0.0
+    )
     x_true = make_state([7.0, 0.5], [0, 0], 1.4, 0.0, [0.25, 0.15])
     m = _confirmed_map(x_true, cfg, rng)
     z = detect(x_true, ORIGIN, None, rng, np.zeros(5))
-    z[0, 0] -= 0.13                                        # 9 sd of tx: outside the gate
+    z[0, 0] -= 0.13  # 9 sd of tx: outside the gate
     r = m.step(20 * DT, z, robot_pose=ORIGIN)
-    assert r.updated == []                                 # it did fail the gate
+    assert r.updated == []  # it did fail the gate
     if clearance == 0.0:
         assert len(r.initiated) == 1 and len(m) == 2
     else:
         assert r.initiated == [] and len(m) == 1 and m.stats["initiations_suppressed"] == 1
     far = detect(make_state([7.0, 1.5], [0, 0], 0.0, 0.0, [0.25, 0.15]), ORIGIN, None, rng, np.zeros(5))
-    assert len(m.step(21 * DT, far, robot_pose=ORIGIN).initiated) == 1   # a new object 1 m away does
+    assert len(m.step(21 * DT, far, robot_pose=ORIGIN).initiated) == 1  # a new object 1 m away does
 
 
 @pytest.mark.parametrize("reach", [4.0, 1e9])
@@ -341,9 +358,9 @@ def test_a_partial_view_out_of_reach_does_not_drag_the_element(reach):
     cfg = MappingConfig(partial_reach=reach)
     x_true = make_state([6.0, 0.0], [0, 0], 1.4, 0.0, [0.25, 0.15])
     m = _confirmed_map(x_true, cfg, rng)
-    m._P[0, :2, :2] = np.eye(2) * 1.0                      # a long-coasting element: a wide gate
+    m._P[0, :2, :2] = np.eye(2) * 1.0  # a long-coasting element: a wide gate
     other = detect(make_state([6.0, -1.5], [0, 0], 0.3, 0.0, [0.5, 0.2]), ORIGIN, None, rng, np.zeros(5))
-    for k in range(20, 30):                                # 0.5 s: well inside max_age
+    for k in range(20, 30):  # 0.5 s: well inside max_age
         m.step(k * DT, other, robot_pose=ORIGIN, partial=[True])
     moved = np.linalg.norm(m.elements[0].t - [6.0, 0.0])
     if reach == 4.0:
@@ -363,15 +380,18 @@ def test_reach_and_clearance_with_several_elements_and_detections():
     truths = [make_state(c, [0, 0], 0.3, 0.0, [0.3, 0.15]) for c in ([4.0, -2.0], [5.0, 0.0], [6.0, 3.0])]
     m = SemanticMap(cfg)
     for k in range(20):
-        m.step(k * DT, np.concatenate([detect(x, ORIGIN, None, rng, cfg.detection_sigma) for x in truths]),
-               robot_pose=ORIGIN)
+        m.step(
+            k * DT,
+            np.concatenate([detect(x, ORIGIN, None, rng, cfg.detection_sigma) for x in truths]),
+            robot_pose=ORIGIN,
+        )
     ids = m.ids.tolist()
     assert len(ids) == 3 and all(e.confirmed for e in m.elements)
     z = np.concatenate([detect(x, ORIGIN, None, rng, np.zeros(5)) for x in truths])
-    z[1, :2] += [0.05, 0.05]                             # a partial view near element 1
-    m._P[1, :2, :2] = np.eye(2) * 0.25                   # element 1 has coasted: a wide gate
+    z[1, :2] += [0.05, 0.05]  # a partial view near element 1
+    m._P[1, :2, :2] = np.eye(2) * 0.25  # element 1 has coasted: a wide gate
     far = detect(make_state([5.6, -1.4], [0, 0], 0.3, 0.0, [0.3, 0.15]), ORIGIN, None, rng, np.zeros(5))
-    z[2, 0] -= 0.2                                       # element 2's object seen badly: 7 sd in depth
+    z[2, 0] -= 0.2  # element 2's object seen badly: 7 sd in depth
     z = np.concatenate([z, far])
     r = m.step(20 * DT, z, robot_pose=ORIGIN, partial=[False, True, False, True])
     assert r.updated == [ids[0]] and r.occluded == [ids[1]] and r.missed == [ids[2]]
@@ -386,21 +406,26 @@ def test_detection_noise_polar_and_per_range():
     bearing; a table per range is interpolated at the detection's range."""
     from ellipsemap.mapping.element import detection_noise
 
-    cfg = MappingConfig(detection_sigma=[[0.02, 0.004, 0.3, 0.05, 0.02], [0.04, 0.01, 0.2, 0.03, 0.03]],
-                        detection_sigma_range=[2.0, 8.0], detection_frame="polar")
+    cfg = MappingConfig(
+        detection_sigma=[[0.02, 0.004, 0.3, 0.05, 0.02], [0.04, 0.01, 0.2, 0.03, 0.03]],
+        detection_sigma_range=[2.0, 8.0],
+        detection_frame="polar",
+    )
     b = np.deg2rad([0.0, 30.0, 90.0, -120.0])
     z = np.column_stack([5.0 * np.cos(b), 5.0 * np.sin(b), np.zeros(4), np.full(4, 0.4), np.full(4, 0.2)])
     R = detection_noise(z, cfg)
     los = np.column_stack([np.cos(b), np.sin(b)])
     along = np.einsum("ki,kij,kj->k", los, R[:, :2, :2], los)
-    across = np.einsum("ki,kij,kj->k", los @ np.array([[0, 1], [-1, 0]]), R[:, :2, :2], los @ np.array([[0, 1], [-1, 0]]))
-    np.testing.assert_allclose(np.sqrt(along), 0.03)       # halfway between 2 m and 8 m
+    across = np.einsum(
+        "ki,kij,kj->k", los @ np.array([[0, 1], [-1, 0]]), R[:, :2, :2], los @ np.array([[0, 1], [-1, 0]])
+    )
+    np.testing.assert_allclose(np.sqrt(along), 0.03)  # halfway between 2 m and 8 m
     np.testing.assert_allclose(np.sqrt(across), 0.007)
     np.testing.assert_allclose(np.sqrt(R[:, 3, 3]), 0.04)
-    near = detection_noise(np.array([[1.0, 0.0, 0.0, 0.4, 0.2]]), cfg)   # below the table: its first row
+    near = detection_noise(np.array([[1.0, 0.0, 0.0, 0.4, 0.2]]), cfg)  # below the table: its first row
     np.testing.assert_allclose(np.sqrt(near[0, 0, 0]), 0.02)
     sensor = detection_noise(z, MappingConfig(detection_sigma=[0.02, 0.004, 0.3, 0.05, 0.02]))
-    np.testing.assert_allclose(np.sqrt(sensor[:, 0, 0]), 0.02)          # the sensor frame: tx whatever the bearing
+    np.testing.assert_allclose(np.sqrt(sensor[:, 0, 0]), 0.02)  # the sensor frame: tx whatever the bearing
     with pytest.raises(ValueError, match="one such row per"):
         MappingConfig(detection_sigma=[[0.02] * 5], detection_sigma_range=[2.0, 8.0])
     with pytest.raises(ValueError, match="detection_frame"):
@@ -418,11 +443,11 @@ def test_an_object_turning_back_keeps_its_id(sigma_v, hidden, max_gap=1.0):
     barrel), when the prediction overshoots by ~0.5 m."""
     rng = np.random.default_rng(12)
     sd = np.array([0.01, 0.01, 0.02, 0.01, 0.01])
-    R = np.diag(sd ** 2)
+    R = np.diag(sd**2)
     cfg = MappingConfig(manoeuvre_sigma_v=sigma_v, manoeuvre_max_gap=max_gap)
     m = SemanticMap(cfg)
     pos, v = np.array([4.0, -1.0]), np.array([0.0, 0.8])
-    for k in range(80):                                    # 4 s: 2 s out, then straight back
+    for k in range(80):  # 4 s: 2 s out, then straight back
         if k == 40:
             v = -v
         pos = pos + v * DT
@@ -435,6 +460,6 @@ def test_an_object_turning_back_keeps_its_id(sigma_v, hidden, max_gap=1.0):
     assert len(near) == 1
     if sigma_v > 0:
         assert near[0].id == first[0] and m.stats["manoeuvres"] >= 1
-        assert near[0].v[1] < -0.6                           # the velocity turned with the object
+        assert near[0].v[1] < -0.6  # the velocity turned with the object
     else:
         assert near[0].id != first[0] and m.stats["manoeuvres"] == 0

@@ -2,8 +2,15 @@ import numpy as np
 import pytest
 import torch
 
-from ellipsemap.learn.models import (Normalizer, RadiusHead, build_model, count_parameters, macs_per_scan,
-                                     shape_to_ellipse, with_normalizer)
+from ellipsemap.learn.models import (
+    Normalizer,
+    RadiusHead,
+    build_model,
+    count_parameters,
+    macs_per_scan,
+    shape_to_ellipse,
+    with_normalizer,
+)
 
 PAPER_PARAMS = {"alexnet": 1_814_105, "vgg": 1_846_505}
 
@@ -65,8 +72,14 @@ def test_macs_per_scan():
     conv = sum(L * chans[i + 1] * chans[i] * 3 for i, L in enumerate(lengths))
     assert vgg.macs_per_scan == conv + 4250 * 250 + 250 * 250 + 250 * 5
     alex = build_model("alexnet")
-    conv = 1075 * 50 * 7 + 1069 * 50 * 50 * 7 + 528 * 100 * 50 * 7 + 522 * 100 * 100 * 7 \
-        + 255 * 100 * 100 * 7 + 249 * 100 * 100 * 7
+    conv = (
+        1075 * 50 * 7
+        + 1069 * 50 * 50 * 7
+        + 528 * 100 * 50 * 7
+        + 522 * 100 * 100 * 7
+        + 255 * 100 * 100 * 7
+        + 249 * 100 * 100 * 7
+    )
     assert alex.macs_per_scan == conv + 12400 * 125 + 125 * 5
     assert macs_per_scan(with_normalizer(alex, 0.0, 10.0)) == alex.macs_per_scan
 
@@ -81,8 +94,9 @@ def test_normalizer_matches_numpy(per_beam):
     out = Normalizer(lo, hi)(torch.from_numpy(x)).numpy()
     np.testing.assert_allclose(out, expected, rtol=1e-5, atol=1e-6)
     miss = np.isnan(x)
-    np.testing.assert_allclose(out[miss], np.broadcast_to((0.0 - lo) / (np.asarray(hi) - lo),
-                                                          x.shape)[miss], rtol=1e-6)
+    np.testing.assert_allclose(
+        out[miss], np.broadcast_to((0.0 - lo) / (np.asarray(hi) - lo), x.shape)[miss], rtol=1e-6
+    )
 
 
 def test_normalizer_zero_span_and_inf():
@@ -122,7 +136,9 @@ def test_log_shape_inverts_the_matrix_logarithm():
         assert got_r.numpy() == pytest.approx([rx, ry], rel=1e-9)
         assert got_psi.item() == pytest.approx(psi, abs=1e-9)
         R = np.array([[np.cos(psi), -np.sin(psi)], [np.sin(psi), np.cos(psi)]])
-        assert expm(2 * np.array([[u + a, b], [b, u - a]])) == pytest.approx(R @ np.diag([rx**2, ry**2]) @ R.T, rel=1e-9)
+        assert expm(2 * np.array([[u + a, b], [b, u - a]])) == pytest.approx(
+            R @ np.diag([rx**2, ry**2]) @ R.T, rel=1e-9
+        )
 
 
 def test_log_shape_follows_an_orientation_through_90_degrees_continuously():
@@ -132,8 +148,8 @@ def test_log_shape_follows_an_orientation_through_90_degrees_continuously():
     psis = np.radians(np.linspace(80, 100, 41))
     shapes = np.array([_log_shape(p, 0.35, 0.175) for p in psis])
     canonical = (psis + np.pi / 2) % np.pi - np.pi / 2
-    assert np.abs(np.diff(canonical)).max() > 3.0                      # the label jumps by ~pi
-    assert np.abs(np.diff(shapes, axis=0)).max() < 0.03                 # the shape does not
+    assert np.abs(np.diff(canonical)).max() > 3.0  # the label jumps by ~pi
+    assert np.abs(np.diff(shapes, axis=0)).max() < 0.03  # the shape does not
     got, radii = shape_to_ellipse(torch.tensor(shapes))
     err = (got.squeeze(-1).numpy() - psis + np.pi / 2) % np.pi - np.pi / 2
     assert np.abs(err).max() < 1e-9 and (radii[:, 0] > radii[:, 1]).all()

@@ -8,8 +8,14 @@ import pytest
 import yaml
 
 from ellipsemap.geometry import rot3
-from ellipsemap.perception import (AdaptiveBreakpointSegmenter, ArenaFilter, FrontEnd, FrontEndConfig,
-                                   HorizontalProjection, RangeLimiter)
+from ellipsemap.perception import (
+    AdaptiveBreakpointSegmenter,
+    ArenaFilter,
+    FrontEnd,
+    FrontEndConfig,
+    HorizontalProjection,
+    RangeLimiter,
+)
 from ellipsemap.sensor import LidarGeometry, ray_ellipse_range
 
 G = LidarGeometry()
@@ -31,22 +37,22 @@ def test_level_projection_is_the_identity():
 def test_projection_by_hand():
     roll, pitch = math.radians(5), math.radians(-4)
     scan = np.full(G.n_beams, np.nan)
-    scan[900], scan[540] = 2.0, 3.0          # beam 900 at +90 deg, beam 540 at 0 deg
+    scan[900], scan[540] = 2.0, 3.0  # beam 900 at +90 deg, beam 540 at 0 deg
     level = HorizontalProjection(G)(scan, roll, 0.0).ranges
-    assert level[900] == pytest.approx(2.0 * math.cos(roll))   # rolled: the beam at 90 deg dips
-    assert level[540] == pytest.approx(3.0)                      # the beam along the roll axis does not
+    assert level[900] == pytest.approx(2.0 * math.cos(roll))  # rolled: the beam at 90 deg dips
+    assert level[540] == pytest.approx(3.0)  # the beam along the roll axis does not
     level = HorizontalProjection(G)(scan, 0.0, pitch).ranges
     assert level[540] == pytest.approx(3.0 * math.cos(pitch))
 
 
 def test_projection_of_a_tilted_scan_of_a_vertical_cylinder_recovers_the_level_cut():
-    cyl = np.array([3.0, 0.4, 0.7, 0.45, 0.2])   # an elliptical cylinder, axis vertical
+    cyl = np.array([3.0, 0.4, 0.7, 0.45, 0.2])  # an elliptical cylinder, axis vertical
     roll, pitch = math.radians(6), math.radians(4)
     tilt = rot3(roll, pitch, 0.0)
     d = np.stack([np.cos(G.angles), np.sin(G.angles), np.zeros(G.n_beams)], 1) @ tilt.T
     horiz = np.hypot(d[:, 0], d[:, 1])
     bearing = np.arctan2(d[:, 1], d[:, 0])
-    tilted = ray_ellipse_range(bearing, cyl) / horiz      # 3D range along each tilted beam
+    tilted = ray_ellipse_range(bearing, cyl) / horiz  # 3D range along each tilted beam
     proj = HorizontalProjection(G)(tilted, roll, pitch)
     hit = np.isfinite(tilted)
     beam = np.rint((bearing[hit] - G.angle_min) / G.angle_increment).astype(int)
@@ -66,7 +72,7 @@ def test_arena_filter_drops_walls_and_floor():
     pts = np.array([[1.0, 0.0, 1.0], [5.0, 0.0, 1.0], [1.0, 0.0, -0.1], [np.nan, 0, 0]])
     keep = ArenaFilter(x=(-4.0, 4.0), z=(0.0, 3.0)).keep(pts)
     assert keep.tolist() == [True, False, False, False]
-    wall = np.array([[4.5, 0.0, 0.0, 0.02, 3.0]])            # a thin long wall at x = 4.5 m
+    wall = np.array([[4.5, 0.0, 0.0, 0.02, 3.0]])  # a thin long wall at x = 4.5 m
     obj = np.array([[2.0, 1.0, 0.0, 0.3, 0.2]])
     scan = G.cast(np.concatenate([wall, obj]))
     fe = FrontEnd(G, FrontEndConfig(arena_x=(-4.0, 4.0), max_extent=10.0))
@@ -104,8 +110,8 @@ def test_a_missing_beam_inside_an_object_does_not_split_it():
 
 def test_refusals_are_counted():
     wall = [4.0, 0.0, 0.0, 0.02, 2.5]
-    tiny = [4.85, -8.4, 0.0, 0.05, 0.05]                    # 2-3 beams at 9.7 m, -60 deg
-    edge = [-1.5, 1.6, 0.0, 0.4, 0.3]                       # at the +135 deg edge
+    tiny = [4.85, -8.4, 0.0, 0.05, 0.05]  # 2-3 beams at 9.7 m, -60 deg
+    edge = [-1.5, 1.6, 0.0, 0.4, 0.3]  # at the +135 deg edge
     seg = AdaptiveBreakpointSegmenter(G)(scan_of(wall, tiny, edge))
     assert seg.refused["oversize"] == 1 and seg.refused["few_hits"] == 1 and seg.refused["fov_edge"] == 1
     assert len(seg.segments) == 0
@@ -123,9 +129,10 @@ def test_config_file_matches_the_defaults():
 
 def test_projection_with_a_turned_and_tilted_mount_gives_the_sensors_level_frame():
     from ellipsemap.geometry import ellipse_to_child
+
     mount_yaw, roll, pitch = 0.3, math.radians(-3), math.radians(5)
     R_SR = rot3(0.0, 0.0, mount_yaw)
-    cyl_h = np.array([3.0, 1.4, 0.2, 0.4, 0.25])            # in the robot's level frame H
+    cyl_h = np.array([3.0, 1.4, 0.2, 0.4, 0.25])  # in the robot's level frame H
     tilt = rot3(roll, pitch, 0.0)
     d = np.stack([np.cos(G.angles), np.sin(G.angles), np.zeros(G.n_beams)], 1) @ (tilt @ R_SR).T
     horiz = np.hypot(d[:, 0], d[:, 1])
@@ -142,12 +149,12 @@ def test_projection_with_a_turned_and_tilted_mount_gives_the_sensors_level_frame
     c, s = math.cos(cyl_l[2]), math.sin(cyl_l[2])
     local = (pts - cyl_l[:2]) @ np.array([[c, -s], [s, c]])
     assert np.abs((local[:, 0] / cyl_l[3]) ** 2 + (local[:, 1] / cyl_l[4]) ** 2 - 1).max() < 0.05
-    flat = proj(G.cast(cyl_l[None]), 0.0, 0.0).ranges       # a level turned mount: identity
+    flat = proj(G.cast(cyl_l[None]), 0.0, 0.0).ranges  # a level turned mount: identity
     assert np.allclose(flat, G.cast(cyl_l[None]), atol=1e-9, equal_nan=True)
 
 
 def test_a_cluster_beside_a_nearer_one_is_flagged_occluded():
-    near, far = [2.0, 0.0, 0.0, 0.2, 0.2], [4.0, 0.5, 0.0, 0.4, 0.3]   # near hides the far one's right part
+    near, far = [2.0, 0.0, 0.0, 0.2, 0.2], [4.0, 0.5, 0.0, 0.4, 0.3]  # near hides the far one's right part
     seg = AdaptiveBreakpointSegmenter(G)(scan_of(near, far))
     by_range = sorted(seg.segments, key=lambda s: s.range)
     assert [s.occluded for s in by_range] == [False, True]

@@ -8,16 +8,21 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from conftest import REPO
 
 pytestmark = pytest.mark.slow
 
 
 def sh(*cmd, cwd, check=True):
-    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
-               GIT_AUTHOR_NAME="ci", GIT_AUTHOR_EMAIL="ci@example.invalid",
-               GIT_COMMITTER_NAME="ci", GIT_COMMITTER_EMAIL="ci@example.invalid", DVC_NO_ANALYTICS="1")
+    env = dict(
+        os.environ,
+        PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
+        GIT_AUTHOR_NAME="ci",
+        GIT_AUTHOR_EMAIL="ci@example.invalid",
+        GIT_COMMITTER_NAME="ci",
+        GIT_COMMITTER_EMAIL="ci@example.invalid",
+        DVC_NO_ANALYTICS="1",
+    )
     proc = subprocess.run(list(cmd), cwd=cwd, env=env, capture_output=True, text=True, timeout=900)
     if check and proc.returncode != 0:
         raise AssertionError(f"{' '.join(cmd)} failed:\n{proc.stdout}\n{proc.stderr}")
@@ -27,8 +32,13 @@ def sh(*cmd, cwd, check=True):
 @pytest.fixture()
 def repo_copy(tmp_path):
     """The working tree as git sees it (tracked and new files), committed in a fresh repository."""
-    files = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard", "-z"],
-                           cwd=REPO, capture_output=True, text=True, check=True).stdout.split("\0")
+    files = subprocess.run(
+        ["git", "ls-files", "--cached", "--others", "--exclude-standard", "-z"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split("\0")
     dest = tmp_path / "repo"
     for name in filter(None, files):
         src = REPO / name
@@ -87,4 +97,4 @@ def test_the_whole_smoke_pipeline_runs_every_stage(repo_copy):
     assert list((repo_copy / "reports/figures/sitl").glob("*.gif"))
     manifest = json.loads((repo_copy / "dist/MANIFEST.json").read_text())
     assert any(name.endswith(".whl") for name in json.dumps(manifest).split('"'))
-    assert "Running stage" not in sh("dvc", "repro", cwd=repo_copy).stdout     # all up to date
+    assert "Running stage" not in sh("dvc", "repro", cwd=repo_copy).stdout  # all up to date

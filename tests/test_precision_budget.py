@@ -13,8 +13,15 @@ SAPPHIRE_RAPIDS = AVX2_ONLY | {"avx512f", "avx512_bf16", "amx_bf16", "amx_tile"}
 ZEN4 = AVX2_ONLY | {"avx512f", "avx512_bf16"}
 
 
-@pytest.mark.parametrize("flags, expected", [(AVX2_ONLY, "32-true"), (AVX2_ONLY | {"avx512f"}, "32-true"),
-                                             (SAPPHIRE_RAPIDS, "bf16-mixed"), (ZEN4, "bf16-mixed")])
+@pytest.mark.parametrize(
+    "flags, expected",
+    [
+        (AVX2_ONLY, "32-true"),
+        (AVX2_ONLY | {"avx512f"}, "32-true"),
+        (SAPPHIRE_RAPIDS, "bf16-mixed"),
+        (ZEN4, "bf16-mixed"),
+    ],
+)
 def test_auto_on_a_cpu_picks_bf16_only_where_it_is_native(flags, expected):
     for accelerator in ("cpu", "auto"):
         choice = choose_precision("auto", accelerator, flags=flags, cuda=(False, False))
@@ -22,8 +29,9 @@ def test_auto_on_a_cpu_picks_bf16_only_where_it_is_native(flags, expected):
         assert choice.reason.startswith("auto")
 
 
-@pytest.mark.parametrize("cuda, expected", [((True, True), "bf16-mixed"), ((True, False), "16-mixed"),
-                                            ((False, False), "32-true")])
+@pytest.mark.parametrize(
+    "cuda, expected", [((True, True), "bf16-mixed"), ((True, False), "16-mixed"), ((False, False), "32-true")]
+)
 def test_auto_on_a_gpu(cuda, expected):
     assert choose_precision("auto", "gpu", flags=AVX2_ONLY, cuda=cuda).precision == expected
 
@@ -38,7 +46,9 @@ def test_cpu_flags_are_read_from_cpuinfo(tmp_path):
     info.write_text("processor\t: 0\nmodel name\t: X\nflags\t\t: fpu avx2 amx_bf16\n\nprocessor\t: 1\n")
     assert cpu_flags(info) == {"fpu", "avx2", "amx_bf16"}
     assert cpu_flags(tmp_path / "missing") == frozenset()
-    assert choose_precision("auto", "cpu", flags=cpu_flags(info), cuda=(False, False)).precision == "bf16-mixed"
+    assert (
+        choose_precision("auto", "cpu", flags=cpu_flags(info), cuda=(False, False)).precision == "bf16-mixed"
+    )
 
 
 def test_the_defaults_say_auto():
@@ -46,7 +56,10 @@ def test_the_defaults_say_auto():
 
     assert yaml.safe_load((conf_dir() / "train" / "default.yaml").read_text())["precision"] == "auto"
     for profile in ("laptop", "paper"):
-        assert yaml.safe_load((conf_dir() / "profile" / f"{profile}.yaml").read_text())["train"]["precision"] == "auto"
+        assert (
+            yaml.safe_load((conf_dir() / "profile" / f"{profile}.yaml").read_text())["train"]["precision"]
+            == "auto"
+        )
 
 
 def test_a_sample_budget_is_the_same_scans_on_any_number_of_ranks():
@@ -61,5 +74,5 @@ def test_expected_loss_interpolates_in_log_samples():
     assert expected_loss(1e5, ref) == pytest.approx(0.10)
     assert expected_loss(1e6, ref) == pytest.approx(0.06)
     assert expected_loss(math.sqrt(1e5 * 1e6), ref) == pytest.approx(0.08)
-    assert expected_loss(1e4, ref) == pytest.approx(0.14)             # extrapolated from the nearest pair
+    assert expected_loss(1e4, ref) == pytest.approx(0.14)  # extrapolated from the nearest pair
     assert expected_loss(1e5, None) is None and expected_loss(1e5, {"samples": [1], "loss": [1]}) is None

@@ -28,10 +28,12 @@ def good(tmp_path_factory):
     d = tmp_path_factory.mktemp("good")
     frames = synth.scans([(0.05 * k, 0.0, 0.0) for k in range(10)], WORLD)
     cframes = synth.scans([(0.05 * k, 0.0, 0.0) for k in range(10)], WORLD, geometry=carmen_geometry(180))
-    return {"bag": synth.write_ros1_bag(d / "good.bag", frames, pose="odometry"),
-            "ros2": synth.write_ros2_bag(d / "good_ros2", frames),
-            "log": synth.write_carmen_log(d / "good.log", cframes),
-            "gz": synth.write_carmen_log(d / "good.log.gz", cframes, gz=True)}
+    return {
+        "bag": synth.write_ros1_bag(d / "good.bag", frames, pose="odometry"),
+        "ros2": synth.write_ros2_bag(d / "good_ros2", frames),
+        "log": synth.write_carmen_log(d / "good.log", cframes),
+        "gz": synth.write_carmen_log(d / "good.log.gz", cframes, gz=True),
+    }
 
 
 def raises(path, match=None, **kw):
@@ -107,7 +109,7 @@ def test_corrupt(good, tmp_path):
     notbag.write_text("hello")
     raises(notbag, "not a ROS 1 bag")
     tail = tmp_path / "tail.bag"
-    tail.write_bytes(bytes(data[:-300]) + b"\xff" * 300)    # the index at the end: garbage
+    tail.write_bytes(bytes(data[:-300]) + b"\xff" * 300)  # the index at the end: garbage
     raises(tail)
     binary = tmp_path / "binary.log"
     binary.write_bytes(bytes(range(256)) * 20)
@@ -129,9 +131,16 @@ def test_corrupt(good, tmp_path):
 
 def test_missing_things(good, tmp_path):
     raises(tmp_path / "nope.bag", "no such file or directory")
-    raises(good["bag"], "no topic '/laser' (topics: /odom [nav_msgs/msg/Odometry], /scan [sensor_msgs/msg/LaserScan])",
-           topic="/laser")
-    raises(good["bag"], "topic '/odom' carries nav_msgs/msg/Odometry, not sensor_msgs/msg/LaserScan", topic="/odom")
+    raises(
+        good["bag"],
+        "no topic '/laser' (topics: /odom [nav_msgs/msg/Odometry], /scan [sensor_msgs/msg/LaserScan])",
+        topic="/laser",
+    )
+    raises(
+        good["bag"],
+        "topic '/odom' carries nav_msgs/msg/Odometry, not sensor_msgs/msg/LaserScan",
+        topic="/odom",
+    )
     raises(good["bag"], "no pose topic '/pose'", pose_topic="/pose")
     raises(good["bag"], "pose topic '/scan' carries sensor_msgs/msg/LaserScan", pose_topic="/scan")
     raises(good["bag"], "no tf topic", pose="tf")
@@ -142,7 +151,7 @@ def test_missing_things(good, tmp_path):
 
 def _inconsistent(frame):
     spec = frame_to_laser_scan_spec(frame)
-    spec["angle_max"] += math.radians(10)          # 10 deg past where the beams end
+    spec["angle_max"] += math.radians(10)  # 10 deg past where the beams end
     return spec
 
 
@@ -157,7 +166,10 @@ def test_inconsistent_laser_scan(tmp_path):
     def one_bad(frame):
         calls["n"] += 1
         return _inconsistent(frame) if calls["n"] == 3 else frame_to_laser_scan_spec(frame)
-    mixed = synth.write_ros2_bag(tmp_path / "mixed", synth.scans([(0.0, 0.0, 0.0)] * 6, WORLD), scan_spec=one_bad)
+
+    mixed = synth.write_ros2_bag(
+        tmp_path / "mixed", synth.scans([(0.0, 0.0, 0.0)] * 6, WORLD), scan_spec=one_bad
+    )
     s = replay(mixed, sa())
     assert s.scans_read == 6 and s.scans_processed == 5 and s.scans_skipped == {"inconsistent_scan": 1}
     assert s.consistent()
@@ -185,13 +197,25 @@ def test_bad_message_in_the_middle_is_skipped(tmp_path):
 def test_cli_errors_exit_2_one_line(good, tmp_path, capsys):
     empty = tmp_path / "empty.bag"
     empty.write_bytes(b"")
-    cases = [[str(empty)], [str(tmp_path / "missing.log")], [str(good["bag"]), "--topic", "/nope"],
-             [str(good["log"]), "--pose", "tf"], [str(good["bag"]), "--max-scans", "0"],
-             [str(good["bag"]), "--model", str(tmp_path / "no.onnx")],
-             [str(good["bag"]), "--classical", "no_such_fit"], [str(good["bag"]), "--set", "no_such_setting=1"]]
+    cases = [
+        [str(empty)],
+        [str(tmp_path / "missing.log")],
+        [str(good["bag"]), "--topic", "/nope"],
+        [str(good["log"]), "--pose", "tf"],
+        [str(good["bag"]), "--max-scans", "0"],
+        [str(good["bag"]), "--model", str(tmp_path / "no.onnx")],
+        [str(good["bag"]), "--classical", "no_such_fit"],
+        [str(good["bag"]), "--set", "no_such_setting=1"],
+    ]
     for argv in cases:
-        assert replay_main(argv + ["--classical", "direct"] if "--classical" not in argv and "--model" not in argv
-                           else argv) == 2, argv
+        assert (
+            replay_main(
+                argv + ["--classical", "direct"]
+                if "--classical" not in argv and "--model" not in argv
+                else argv
+            )
+            == 2
+        ), argv
         err = capsys.readouterr().err
         lines = [x for x in err.splitlines() if x.strip()]
         assert len(lines) == 1 and lines[0].startswith("error: "), err
@@ -200,8 +224,22 @@ def test_cli_errors_exit_2_one_line(good, tmp_path, capsys):
 
 def test_cli_runs_and_writes(good, tmp_path, capsys):
     out = tmp_path / "map.jsonl"
-    assert replay_main([str(good["bag"]), "--classical", "direct", "--out-jsonl", str(out),
-                        "--out-bag", str(tmp_path / "bag"), "--max-scans", "6"]) == 0
+    assert (
+        replay_main(
+            [
+                str(good["bag"]),
+                "--classical",
+                "direct",
+                "--out-jsonl",
+                str(out),
+                "--out-bag",
+                str(tmp_path / "bag"),
+                "--max-scans",
+                "6",
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "6 read, 6 processed" in text and out.exists() and (tmp_path / "bag" / "metadata.yaml").exists()
     assert replay_main([str(good["log"]), "--classical", "direct", "--json", "--set", "confirm_hits=2"]) == 0
@@ -209,7 +247,7 @@ def test_cli_runs_and_writes(good, tmp_path, capsys):
 
 
 def test_cli_default_model_notice(good, tmp_path, monkeypatch, capsys):
-    monkeypatch.chdir(tmp_path)             # no exports/vgg.onnx here
+    monkeypatch.chdir(tmp_path)  # no exports/vgg.onnx here
     assert replay_main([str(good["gz"]), "--max-scans", "3"]) == 0
     assert "classical 'sensor_aware' fit stands in" in capsys.readouterr().err
 
@@ -217,8 +255,13 @@ def test_cli_default_model_notice(good, tmp_path, monkeypatch, capsys):
 def test_cli_subprocess_no_traceback(tmp_path):
     bad = tmp_path / "corrupt.bag"
     bad.write_bytes(b"#ROSBAG V2.0\n" + b"\x00\xff" * 500)
-    proc = subprocess.run([sys.executable, "-m", "ellipsemap.runtime.replay.cli", str(bad)],
-                          capture_output=True, text=True, timeout=120, cwd=Path(__file__).parent)
+    proc = subprocess.run(
+        [sys.executable, "-m", "ellipsemap.runtime.replay.cli", str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=Path(__file__).parent,
+    )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and str(bad) in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr

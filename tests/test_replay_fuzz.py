@@ -15,8 +15,9 @@ from ellipsemap.runtime import SituationAwareness  # noqa: E402
 from ellipsemap.runtime.replay import ReplayError, carmen_geometry, replay, synth  # noqa: E402
 from ellipsemap.sensor import LidarGeometry  # noqa: E402
 
-SMALL = LidarGeometry(angle_min=-math.pi / 2, angle_increment=math.radians(4.5), n_beams=41,
-                      range_min=0.05, range_max=8.0)
+SMALL = LidarGeometry(
+    angle_min=-math.pi / 2, angle_increment=math.radians(4.5), n_beams=41, range_min=0.05, range_max=8.0
+)
 WORLD = [[2.0, 0.3, 0.2, 0.3, 0.2]]
 POSES = [(0.05 * k, 0.0, 0.0) for k in range(3)]
 
@@ -26,12 +27,16 @@ def seeds(tmp_path_factory):
     d = tmp_path_factory.mktemp("seeds")
     frames = synth.scans(POSES, WORLD, geometry=SMALL)
     cframes = synth.scans(POSES, WORLD, geometry=carmen_geometry(19))
-    return {"bag": synth.write_ros1_bag(d / "small.bag", frames, pose="odometry").read_bytes(),
-            "log": synth.write_carmen_log(d / "small.log", cframes).read_bytes(),
-            "log.gz": synth.write_carmen_log(d / "small.log.gz", cframes, gz=True).read_bytes()}
+    return {
+        "bag": synth.write_ros1_bag(d / "small.bag", frames, pose="odometry").read_bytes(),
+        "log": synth.write_carmen_log(d / "small.log", cframes).read_bytes(),
+        "log.gz": synth.write_carmen_log(d / "small.log.gz", cframes, gz=True).read_bytes(),
+    }
 
 
-mutations = st.lists(st.tuples(st.floats(0, 1, exclude_max=True), st.integers(0, 255)), min_size=1, max_size=8)
+mutations = st.lists(
+    st.tuples(st.floats(0, 1, exclude_max=True), st.integers(0, 255)), min_size=1, max_size=8
+)
 cuts = st.one_of(st.none(), st.floats(0, 1))
 
 
@@ -49,8 +54,12 @@ def run(data: bytes, suffix: str):
         path = Path(d) / f"fuzz.{suffix}"
         path.write_bytes(data)
         try:
-            s = replay(path, SituationAwareness.with_classical("direct"), max_scans=10,
-                       out_jsonl=Path(d) / "out.jsonl")
+            s = replay(
+                path,
+                SituationAwareness.with_classical("direct"),
+                max_scans=10,
+                out_jsonl=Path(d) / "out.jsonl",
+            )
         except ReplayError as err:
             assert str(err).startswith(str(path)) and "\n" not in str(err)
             return
@@ -58,8 +67,9 @@ def run(data: bytes, suffix: str):
         assert s.scans_read <= 10
 
 
-FUZZ = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture],
-                database=None)
+FUZZ = settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture], database=None
+)
 
 
 @FUZZ

@@ -12,27 +12,49 @@ import pytest
 pytest.importorskip("rosbags")
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
-from ellipsemap.runtime import MapElement, SituationAwareness  # noqa: E402
-from ellipsemap.runtime import ros  # noqa: E402
+from ellipsemap.runtime import (  # noqa: E402
+    MapElement,
+    SituationAwareness,
+    ros,  # noqa: E402
+)
 from ellipsemap.runtime.replay import synth  # noqa: E402
 
 TS = get_typestore(Stores.ROS2_HUMBLE)
 
 
-def laser_scan(ranges, angle_min=-1.0, inc=0.01, angle_max=None, stamp=(12, 500_000_000), frame="/laser", ts=TS):
+def laser_scan(
+    ranges, angle_min=-1.0, inc=0.01, angle_max=None, stamp=(12, 500_000_000), frame="/laser", ts=TS
+):
     n = len(ranges)
-    spec = {"header": {"stamp": {"sec": stamp[0], "nanosec": stamp[1]}, "frame_id": frame},
-            "angle_min": angle_min, "angle_max": angle_min + (n - 1) * inc if angle_max is None else angle_max,
-            "angle_increment": inc, "range_min": 0.05, "range_max": 20.0,
-            "ranges": np.asarray(ranges, np.float32)}
+    spec = {
+        "header": {"stamp": {"sec": stamp[0], "nanosec": stamp[1]}, "frame_id": frame},
+        "angle_min": angle_min,
+        "angle_max": angle_min + (n - 1) * inc if angle_max is None else angle_max,
+        "angle_increment": inc,
+        "range_min": 0.05,
+        "range_max": 20.0,
+        "ranges": np.asarray(ranges, np.float32),
+    }
     return ros.build_message(ts, "sensor_msgs/msg/LaserScan", spec)
 
 
 def element(ident=7, t=(1.0, 2.0), psi=0.3, r=(0.5, 0.2), confirmed=True):
     z2 = np.zeros((2, 2))
-    return MapElement(id=ident, t=np.array(t), v=np.array([0.1, 0.0]), psi=psi, w=0.0, r=np.array(r),
-                      confirmed=confirmed, cov_t=np.eye(2) * 0.01, cov_v=z2 + 0.0, var_psi=0.01, var_w=1.0,
-                      cov_r=np.eye(2) * 1e-4, last_update=12.5)
+    return MapElement(
+        id=ident,
+        t=np.array(t),
+        v=np.array([0.1, 0.0]),
+        psi=psi,
+        w=0.0,
+        r=np.array(r),
+        confirmed=confirmed,
+        cov_t=np.eye(2) * 0.01,
+        cov_v=z2 + 0.0,
+        var_psi=0.01,
+        var_w=1.0,
+        cov_r=np.eye(2) * 1e-4,
+        last_update=12.5,
+    )
 
 
 # --- LaserScan ---------------------------------------------------------------------------------
@@ -40,7 +62,12 @@ def test_laser_scan_to_frame():
     msg = laser_scan([1.0, np.inf, np.nan, 0.0, 2.5])
     f = ros.laser_scan_to_frame(msg)
     assert f.stamp == 12.5 and f.frame_id == "laser" and f.pose is None
-    assert f.ranges.dtype == np.float64 and f.ranges[0] == 1.0 and np.isinf(f.ranges[1]) and np.isnan(f.ranges[2])
+    assert (
+        f.ranges.dtype == np.float64
+        and f.ranges[0] == 1.0
+        and np.isinf(f.ranges[1])
+        and np.isnan(f.ranges[2])
+    )
     assert f.ranges[3] == 0.0
     g = f.geometry
     assert g.n_beams == 5 and g.angle_min == pytest.approx(-1.0) and g.angle_increment == pytest.approx(0.01)
@@ -69,8 +96,9 @@ def test_laser_scan_inconsistent(kw):
 def test_frame_round_trip_through_cdr():
     frame = synth.scans([(0.0, 0.0, 0.0)], [[2, 0, 0, 0.3, 0.3]])[0]
     msg = ros.build_message(TS, "sensor_msgs/msg/LaserScan", ros.frame_to_laser_scan_spec(frame))
-    back = ros.laser_scan_to_frame(TS.deserialize_cdr(TS.serialize_cdr(msg, "sensor_msgs/msg/LaserScan"),
-                                                      "sensor_msgs/msg/LaserScan"))
+    back = ros.laser_scan_to_frame(
+        TS.deserialize_cdr(TS.serialize_cdr(msg, "sensor_msgs/msg/LaserScan"), "sensor_msgs/msg/LaserScan")
+    )
     assert back.geometry.same_as(frame.geometry, tol=1e-6)
     np.testing.assert_allclose(back.ranges, frame.ranges, rtol=1e-6)
     assert back.stamp == pytest.approx(frame.stamp)
@@ -92,7 +120,7 @@ def test_map_to_marker_array():
     q = c.pose.orientation
     assert (q.x, q.y) == (0.0, 0.0) and 2 * math.atan2(q.z, q.w) == pytest.approx(0.3)
     assert (c.pose.position.x, c.pose.position.y) == (1.0, 2.0)
-    assert c.color.g > c.color.r and cyl[1].color.a < c.color.a          # tentative: orange, translucent
+    assert c.color.g > c.color.r and cyl[1].color.a < c.color.a  # tentative: orange, translucent
     raw = TS.serialize_cdr(msg, ros.MARKER_TYPE)
     back = TS.deserialize_cdr(raw, ros.MARKER_TYPE)
     assert [m.id for m in back.markers] == [m.id for m in msg.markers]
@@ -135,6 +163,7 @@ def _fake_msg_class(typename):
                 setattr(self, name, _fake_msg_class(desc)())
             else:
                 setattr(self, name, ros.messages._default(TS, nodetype, desc))
+
     return type(typename.rsplit("/", 1)[-1], (), {"__init__": init})
 
 
@@ -173,10 +202,14 @@ def fake_rclpy(monkeypatch):
         m.__dict__.update(attrs)
         monkeypatch.setitem(sys.modules, name, m)
         return m
-    msgs = {"std_msgs.msg": ["std_msgs/msg/String"], "sensor_msgs.msg": ["sensor_msgs/msg/LaserScan"],
-            "visualization_msgs.msg": ["visualization_msgs/msg/Marker", "visualization_msgs/msg/MarkerArray"],
-            "geometry_msgs.msg": ["geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped"],
-            "nav_msgs.msg": ["nav_msgs/msg/Odometry"]}
+
+    msgs = {
+        "std_msgs.msg": ["std_msgs/msg/String"],
+        "sensor_msgs.msg": ["sensor_msgs/msg/LaserScan"],
+        "visualization_msgs.msg": ["visualization_msgs/msg/Marker", "visualization_msgs/msg/MarkerArray"],
+        "geometry_msgs.msg": ["geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped"],
+        "nav_msgs.msg": ["nav_msgs/msg/Odometry"],
+    }
     for mod, names in msgs.items():
         module(mod.split(".")[0])
         module(mod, **{n.rsplit("/", 1)[-1]: _fake_msg_class(n) for n in names})
@@ -189,19 +222,29 @@ def fake_rclpy(monkeypatch):
 
 
 def test_node_end_to_end(fake_rclpy):
-    params = {"classical": "direct", "scan_topic": "/scan", "pose_topic": "/odom", "pose_type": "odometry",
-              "mapping.confirm_hits": 2, "input.calibration.yaw_deg": 0.0}
+    params = {
+        "classical": "direct",
+        "scan_topic": "/scan",
+        "pose_topic": "/odom",
+        "pose_type": "odometry",
+        "mapping.confirm_hits": 2,
+        "input.calibration.yaw_deg": 0.0,
+    }
     node = ros.SituationAwarenessNode(parameter_overrides=params)
-    assert node.sa.map_config.confirm_hits == 2                 # a ROS parameter reached the runtime
+    assert node.sa.map_config.confirm_hits == 2  # a ROS parameter reached the runtime
     assert "mapping.max_age" in node.node.params and "perception.min_hits" in node.node.params
     _, on_scan = node.node.subs["/scan"]
     _, on_pose = node.node.subs["/odom"]
     poses = [(0.05 * k, 0.0, 0.0) for k in range(6)]
     frames = synth.scans(poses, [[2.5, 0.4, 0.2, 0.3, 0.2]])
     for frame in frames:
-        odom = ros.build_message(TS, "nav_msgs/msg/Odometry", synth._pose_specs(frame, "odom", "laser", "odometry"))
+        odom = ros.build_message(
+            TS, "nav_msgs/msg/Odometry", synth._pose_specs(frame, "odom", "laser", "odometry")
+        )
         on_pose(odom)
-        assert on_scan(ros.build_message(TS, "sensor_msgs/msg/LaserScan", ros.frame_to_laser_scan_spec(frame)))
+        assert on_scan(
+            ros.build_message(TS, "sensor_msgs/msg/LaserScan", ros.frame_to_laser_scan_spec(frame))
+        )
     markers = node.node.pubs["ellipsemap/markers"].sent
     texts = node.node.pubs["ellipsemap/map_json"].sent
     assert len(markers) == len(texts) == 6
@@ -220,7 +263,9 @@ def test_node_static_scanner(fake_rclpy):
     assert node.sa is sa and "/odom" not in node.node.subs
     _, on_scan = node.node.subs["scan"]
     for frame in synth.scans([(0.0, 0.0, 0.0)] * 3, [[2.5, 0.4, 0.2, 0.3, 0.2]]):
-        assert on_scan(ros.build_message(TS, "sensor_msgs/msg/LaserScan", ros.frame_to_laser_scan_spec(frame)))
+        assert on_scan(
+            ros.build_message(TS, "sensor_msgs/msg/LaserScan", ros.frame_to_laser_scan_spec(frame))
+        )
     assert node.node.pubs["ellipsemap/markers"].sent[-1].markers[1].header.frame_id == "laser"
 
 

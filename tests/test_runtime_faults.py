@@ -21,7 +21,7 @@ from ellipsemap.sensor import LidarGeometry
 
 G = LidarGeometry()
 RATE = 20.0
-A = [3.0, 0.5, 0.3, 0.3, 0.2]          # one static object
+A = [3.0, 0.5, 0.3, 0.3, 0.2]  # one static object
 
 
 def scan(ellipses=(A,), rng=None):
@@ -45,12 +45,13 @@ def skips(sa):
 
 # --- 1. the clock -------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("glitch", [1.7e18, 2.0 + 1000.0])
 def test_a_glitched_stamp_is_refused_not_adopted(glitch):
     sa, t = mapped()
     assert not sa.process(glitch, scan(), (0, 0, 0))
     processed = sum(sa.process(t + k / RATE, scan(), (0, 0, 0)) for k in range(200))
-    assert processed == 200                                   # the old runtime: 0 of 200
+    assert processed == 200  # the old runtime: 0 of 200
     s = sa.stats()
     assert s.get("skipped_bad_stamp", 0) + s.get("skipped_clock_glitch", 0) == 1
     assert s.get("skipped_stale_stamp", 0) == 0 and s.get("clock_resets", 0) == 0
@@ -59,11 +60,11 @@ def test_a_glitched_stamp_is_refused_not_adopted(glitch):
 def test_a_looped_bag_resets_the_map_and_goes_on():
     sa, t = mapped()
     old_ids = {e.id for e in sa.map()}
-    processed = sum(sa.process(k / RATE, scan(), (0, 0, 0)) for k in range(40))   # time back to 0
+    processed = sum(sa.process(k / RATE, scan(), (0, 0, 0)) for k in range(40))  # time back to 0
     assert processed == 40
     assert sa.stats()["clock_resets"] == 1
     ids = {e.id for e in sa.map() if e.confirmed}
-    assert ids and not ids & old_ids                          # mapped again, ids never reused
+    assert ids and not ids & old_ids  # mapped again, ids never reused
 
 
 def test_time_back_can_be_refused_instead():
@@ -82,22 +83,24 @@ def test_a_real_forward_jump_is_adopted_after_confirm_scans():
     sa, t = mapped(clock_confirm_scans=5)
     jump = t + 3600.0
     results = [sa.process(jump + k / RATE, scan(), (0, 0, 0)) for k in range(10)]
-    assert results[:4] == [False] * 4 and all(results[4:])    # four refused, then the new time line
+    assert results[:4] == [False] * 4 and all(results[4:])  # four refused, then the new time line
     assert sa.stats()["skipped_clock_glitch"] == 4 and sa.stats()["clock_resets"] == 1
 
 
 # --- 2. deletion before association -------------------------------------------------------------
 
+
 def test_after_a_long_gap_an_old_id_is_not_handed_to_another_object():
     sa, t = mapped(n=40)
     old = {e.id for e in sa.map() if e.confirmed}
-    other = [3.2, 7.0, 1.0, 0.45, 0.1]                        # another shape, 6.5 m away
+    other = [3.2, 7.0, 1.0, 0.45, 0.1]  # another shape, 6.5 m away
     assert sa.process(t + 20.0, scan([other]), (0, 0, 0))
     assert not {e.id for e in sa.map()} & old
     assert sa.stats()["map_expired"] >= 1
 
 
 # --- 3, 4. the model card -----------------------------------------------------------------------
+
 
 def tiny_model(tmp_path, n_beams=1081, name="m"):
     """A real ONNX graph ``(N, n_beams) -> (N, 5)`` (a constant ellipse) and its card."""
@@ -107,9 +110,12 @@ def tiny_model(tmp_path, n_beams=1081, name="m"):
     w = numpy_helper.from_array(np.zeros((n_beams, 5), np.float32), "w")
     b = numpy_helper.from_array(np.array([3.0, 0.0, 0.0, 0.3, 0.2], np.float32), "b")
     graph = helper.make_graph(
-        [helper.make_node("Gemm", ["ranges", "w", "b"], ["ellipse"])], "tiny",
+        [helper.make_node("Gemm", ["ranges", "w", "b"], ["ellipse"])],
+        "tiny",
         [helper.make_tensor_value_info("ranges", TensorProto.FLOAT, ["N", n_beams])],
-        [helper.make_tensor_value_info("ellipse", TensorProto.FLOAT, ["N", 5])], [w, b])
+        [helper.make_tensor_value_info("ellipse", TensorProto.FLOAT, ["N", 5])],
+        [w, b],
+    )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 8
     path = tmp_path / f"{name}.onnx"
@@ -149,11 +155,12 @@ def test_a_card_of_another_geometry_is_refused(tmp_path):
 
 # --- 5. a dead sensor ---------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("dead", [0.0, -1.0, 1e308, -math.inf])
 def test_a_dead_sensor_leaves_the_map_as_it_was(dead):
     sa, t = mapped()
     before = [(e.id, e.confirmed) for e in sa.map()]
-    for k in range(40):                                       # 2 s: the old runtime emptied the map in 21 scans
+    for k in range(40):  # 2 s: the old runtime emptied the map in 21 scans
         assert not sa.process(t + k / RATE, np.full(G.n_beams, dead), (0, 0, 0))
     assert [(e.id, e.confirmed) for e in sa.map()] == before
     assert skips(sa) == {"skipped_no_valid_beams": 40}
@@ -163,37 +170,58 @@ def test_a_scan_of_misses_is_a_view_of_nothing():
     sa, t = mapped()
     for k in range(40):
         assert sa.process(t + k / RATE, np.full(G.n_beams, np.nan), (0, 0, 0))
-    assert not sa.map()                                       # nothing there for 2 s: deleted
+    assert not sa.map()  # nothing there for 2 s: deleted
     assert not skips(sa)
 
 
 # --- 6, 10. overflow, kinds, shapes ---------------------------------------------------------------
 
-@pytest.mark.parametrize("stamp, reason", [(10 ** 400, "bad_stamp"), (1e103, "bad_stamp"), (1.7e18, "bad_stamp"),
-                                           (True, "bad_stamp"), (np.datetime64("2026-01-01"), "bad_stamp"),
-                                           (1 + 2j, "bad_stamp")])
+
+@pytest.mark.parametrize(
+    "stamp, reason",
+    [
+        (10**400, "bad_stamp"),
+        (1e103, "bad_stamp"),
+        (1.7e18, "bad_stamp"),
+        (True, "bad_stamp"),
+        (np.datetime64("2026-01-01"), "bad_stamp"),
+        (1 + 2j, "bad_stamp"),
+    ],
+)
 def test_stamps_beyond_reason_are_bad_stamps(stamp, reason):
     sa, _ = mapped(n=5)
     assert not sa.process(stamp, scan(), (0, 0, 0))
     assert skips(sa) == {f"skipped_{reason}": 1}
 
 
-@pytest.mark.parametrize("pose", [(10 ** 400, 0, 0), (1e300, 0.0, 0.0), np.zeros((2, 3)), (0, 0, True),
-                                  np.array([1 + 0j, 0, 0]), ("0", "0", "0")])
+@pytest.mark.parametrize(
+    "pose",
+    [
+        (10**400, 0, 0),
+        (1e300, 0.0, 0.0),
+        np.zeros((2, 3)),
+        (0, 0, True),
+        np.array([1 + 0j, 0, 0]),
+        ("0", "0", "0"),
+    ],
+)
 def test_poses_beyond_reason_are_bad_poses(pose):
     sa, t = mapped(n=5)
     assert not sa.process(t, scan(), pose)
     assert skips(sa) == {"skipped_bad_pose": 1}
 
 
-@pytest.mark.parametrize("ranges", [
-    [10 ** 400] * G.n_beams,
-    np.full(G.n_beams, np.datetime64("2026-01-01")),
-    np.full(G.n_beams, 3.0 + 0j),
-    np.ones(G.n_beams, bool),
-    np.full((2, G.n_beams), 3.0),
-    ["3.0"] * G.n_beams,
-])
+@pytest.mark.parametrize(
+    "ranges",
+    [
+        [10**400] * G.n_beams,
+        np.full(G.n_beams, np.datetime64("2026-01-01")),
+        np.full(G.n_beams, 3.0 + 0j),
+        np.ones(G.n_beams, bool),
+        np.full((2, G.n_beams), 3.0),
+        ["3.0"] * G.n_beams,
+    ],
+)
 def test_scans_of_the_wrong_kind_are_bad_scans(ranges):
     sa, t = mapped(n=5)
     assert not sa.process(t, ranges, (0, 0, 0))
@@ -205,7 +233,7 @@ def test_a_python_int_scan_in_range_is_fine():
     assert sa.process(t, [int(v) if np.isfinite(v) else math.nan for v in scan()], (0, 0, 0))
 
 
-@pytest.mark.parametrize("stamp", [math.nan, math.inf, -math.inf, 1e103, 10 ** 400])
+@pytest.mark.parametrize("stamp", [math.nan, math.inf, -math.inf, 1e103, 10**400])
 def test_map_refuses_a_stamp_it_cannot_predict_to(stamp):
     sa, t = mapped()
     with pytest.raises(ValueError, match="stamp"):
@@ -215,14 +243,28 @@ def test_map_refuses_a_stamp_it_cannot_predict_to(stamp):
 
 # --- 7. threads ---------------------------------------------------------------------------------
 
+
 def test_two_threads_calling_process_and_map_leave_a_consistent_map():
     sa = SituationAwareness.with_classical("direct")
     rng = np.random.default_rng(0)
     # objects that jump about: elements are started and deleted all the time (the racy part)
-    scans = [scan(np.column_stack([rng.uniform(1.5, 6, 4), rng.uniform(-4, 4, 4), rng.uniform(-1.5, 1.5, 4),
-                                   np.full(4, 0.3), np.full(4, 0.2)]), rng) for _ in range(8)]
+    scans = [
+        scan(
+            np.column_stack(
+                [
+                    rng.uniform(1.5, 6, 4),
+                    rng.uniform(-4, 4, 4),
+                    rng.uniform(-1.5, 1.5, 4),
+                    np.full(4, 0.3),
+                    np.full(4, 0.2),
+                ]
+            ),
+            rng,
+        )
+        for _ in range(8)
+    ]
     errors = []
-    clock = itertools.count()           # one sensor's stamps, taken by whichever callback runs
+    clock = itertools.count()  # one sensor's stamps, taken by whichever callback runs
 
     def worker():
         try:
@@ -231,12 +273,12 @@ def test_two_threads_calling_process_and_map_leave_a_consistent_map():
                 sa.process(t, scans[k % 8], (0.0, 0.0, 0.0))
                 sa.map(t + 0.01)
                 sa.stats()
-        except Exception as err:   # map() / stats() must not raise either
+        except Exception as err:  # map() / stats() must not raise either
             errors.append(err)
 
     threads = [threading.Thread(target=worker) for _ in range(2)]
     interval = sys.getswitchinterval()
-    sys.setswitchinterval(1e-6)          # switch threads often: a race shows within the run
+    sys.setswitchinterval(1e-6)  # switch threads often: a race shows within the run
     try:
         for th in threads:
             th.start()
@@ -249,31 +291,42 @@ def test_two_threads_calling_process_and_map_leave_a_consistent_map():
     lengths = {name: len(getattr(m, name)) for name in m._BOOK}
     assert len(set(lengths.values())) == 1, lengths
     assert sa.stats().get("skipped_internal_error", 0) == 0
-    assert sa.stats()["scans_processed"] > 250                # a few may arrive out of order
-    assert sa.process(sa.last_stamp + 0.05, scans[0], (0, 0, 0))   # and it goes on afterwards
+    assert sa.stats()["scans_processed"] > 250  # a few may arrive out of order
+    assert sa.process(sa.last_stamp + 0.05, scans[0], (0, 0, 0))  # and it goes on afterwards
 
 
 # --- 9. the resampler cache -----------------------------------------------------------------------
 
+
 def test_the_resampler_cache_stays_bounded():
     sa = SituationAwareness.with_classical("direct", resampler_cache=4)
-    base = LidarGeometry(angle_min=math.radians(-120), angle_increment=math.radians(0.36), n_beams=667,
-                         range_max=5.6)
+    base = LidarGeometry(
+        angle_min=math.radians(-120), angle_increment=math.radians(0.36), n_beams=667, range_max=5.6
+    )
     rng = np.random.default_rng(0)
-    for k in range(300):                                     # a driver whose angle_min jitters in its last bits
-        g = LidarGeometry(angle_min=base.angle_min + rng.normal(0, 1e-12), angle_increment=base.angle_increment,
-                          n_beams=base.n_beams, range_max=base.range_max)
+    for k in range(300):  # a driver whose angle_min jitters in its last bits
+        g = LidarGeometry(
+            angle_min=base.angle_min + rng.normal(0, 1e-12),
+            angle_increment=base.angle_increment,
+            n_beams=base.n_beams,
+            range_max=base.range_max,
+        )
         sa.process(k / RATE, np.full(g.n_beams, 3.0), (0, 0, 0), geometry=g)
     assert len(sa._resamplers) == 1
-    for k in range(20):                                      # truly different geometries: the least recent go
-        g = LidarGeometry(angle_min=base.angle_min + 0.01 * k, angle_increment=base.angle_increment,
-                          n_beams=base.n_beams, range_max=base.range_max)
+    for k in range(20):  # truly different geometries: the least recent go
+        g = LidarGeometry(
+            angle_min=base.angle_min + 0.01 * k,
+            angle_increment=base.angle_increment,
+            n_beams=base.n_beams,
+            range_max=base.range_max,
+        )
         sa.process(20 + k / RATE, np.full(g.n_beams, 3.0), (0, 0, 0), geometry=g)
     assert len(sa._resamplers) == 4
     assert sa.stats()["scans_processed"] == 320
 
 
 # --- 11. a static object that stays partly hidden -------------------------------------------------
+
 
 def half_hidden_run(seconds=6.0, **overrides):
     from ellipsemap.sim.scenario import load_scenario
@@ -309,20 +362,22 @@ def test_without_recurring_partial_views_it_is_not():
 
 # --- 8. replay says so when nothing in the file was usable ----------------------------------------
 
+
 def test_replay_exits_non_zero_when_no_scan_was_used(tmp_path, capsys):
     pytest.importorskip("rosbags")
     from ellipsemap.runtime.replay import carmen_geometry, replay_main, synth
 
-    frames = synth.scans([(0.1 * k, 0.0, 0.0) for k in range(10)], [[2.5, 0.5, 0.2, 0.3, 0.2]],
-                         geometry=carmen_geometry(180))
+    frames = synth.scans(
+        [(0.1 * k, 0.0, 0.0) for k in range(10)], [[2.5, 0.5, 0.2, 0.3, 0.2]], geometry=carmen_geometry(180)
+    )
     good = synth.write_carmen_log(tmp_path / "good.log", frames)
     assert replay_main([str(good), "--classical", "direct"]) == 0
     lines = []
-    for line in good.read_text().splitlines():          # every FLASER pose (x y theta) infinite
+    for line in good.read_text().splitlines():  # every FLASER pose (x y theta) infinite
         tok = line.split()
         if tok and tok[0] == "FLASER":
             n = int(tok[1])
-            tok[2 + n:5 + n] = ["inf", "inf", "inf"]
+            tok[2 + n : 5 + n] = ["inf", "inf", "inf"]
         lines.append(" ".join(tok))
     bad = tmp_path / "bad.log"
     bad.write_text("\n".join(lines) + "\n")
@@ -339,8 +394,9 @@ def test_replay_refuses_a_model_whose_card_is_of_another_geometry(tmp_path, caps
     path, card = tiny_model(tmp_path)
     card["sensor"] = {**card["sensor"], "n_beams": 720}
     path.with_suffix(".json").write_text(json.dumps(card))
-    frames = synth.scans([(0.1 * k, 0.0, 0.0) for k in range(5)], [[2.5, 0.5, 0.2, 0.3, 0.2]],
-                         geometry=carmen_geometry(180))
+    frames = synth.scans(
+        [(0.1 * k, 0.0, 0.0) for k in range(5)], [[2.5, 0.5, 0.2, 0.3, 0.2]], geometry=carmen_geometry(180)
+    )
     log = synth.write_carmen_log(tmp_path / "good.log", frames)
     assert replay_main([str(log), "--model", str(path)]) == 2
     assert "720 beams" in capsys.readouterr().err
@@ -350,9 +406,19 @@ def test_the_input_config_defaults_equal_the_yaml():
     from ellipsemap.compose import conf_dir
     from ellipsemap.runtime.config import InputConfig
 
-    assert InputConfig.from_dict(yaml.safe_load((conf_dir() / "runtime" / "input.yaml").read_text())) == InputConfig(
-        calibration={k: 0.0 for k in ("x", "y", "z", "roll_deg", "pitch_deg", "yaw_deg")})
+    assert InputConfig.from_dict(
+        yaml.safe_load((conf_dir() / "runtime" / "input.yaml").read_text())
+    ) == InputConfig(calibration={k: 0.0 for k in ("x", "y", "z", "roll_deg", "pitch_deg", "yaw_deg")})
     with pytest.raises(ValueError, match="clock_backward"):
         SituationAwareness.with_classical("direct", clock_backward="ignore")
     with pytest.raises(KeyError, match="unknown input config keys"):
         InputConfig.from_dict({"max_stamp": 1.0})
+
+
+def test_a_missing_runtime_config_is_an_error_naming_the_fix(tmp_path):
+    """The code holds no runtime defaults: without the YAML the runtime says where it looked
+    and how to point it at a config, instead of running on values nobody chose."""
+    from ellipsemap.runtime.config import load_runtime_config
+
+    with pytest.raises(FileNotFoundError, match="ELLIPSEMAP_CONF"):
+        load_runtime_config(tmp_path / "absent")

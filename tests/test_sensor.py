@@ -69,28 +69,51 @@ def test_default_beam_layout_is_the_utm30lx():
 
 
 def test_from_config_and_from_laser_scan():
-    cfg = {"angle_min_deg": -135.0, "angle_increment_deg": 0.25, "n_beams": 1081,
-           "range_min": 0.1, "range_max": 10.0}
+    cfg = {
+        "angle_min_deg": -135.0,
+        "angle_increment_deg": 0.25,
+        "n_beams": 1081,
+        "range_min": 0.1,
+        "range_max": 10.0,
+    }
     assert LidarGeometry.from_config(cfg).same_as(G)
-    msg = SimpleNamespace(angle_min=G.angle_min, angle_max=G.angle_max, angle_increment=G.angle_increment,
-                          range_min=0.1, range_max=10.0, ranges=[0.0] * 1081)
+    msg = SimpleNamespace(
+        angle_min=G.angle_min,
+        angle_max=G.angle_max,
+        angle_increment=G.angle_increment,
+        range_min=0.1,
+        range_max=10.0,
+        ranges=[0.0] * 1081,
+    )
     assert LidarGeometry.from_laser_scan(msg).same_as(G)
-    fields = dict(angle_min=-math.pi / 2, angle_max=math.pi / 2, angle_increment=math.pi / 180,
-                  range_min=0.02, range_max=5.6)
+    fields = dict(
+        angle_min=-math.pi / 2,
+        angle_max=math.pi / 2,
+        angle_increment=math.pi / 180,
+        range_min=0.02,
+        range_max=5.6,
+    )
     assert LidarGeometry.from_laser_scan(**fields).n_beams == 181
 
 
 def test_inconsistent_laser_scan_is_refused_with_the_numbers():
-    msg = SimpleNamespace(angle_min=-1.0, angle_max=1.0, angle_increment=0.01, range_min=0.1,
-                          range_max=5.0, ranges=[1.0] * 150)
+    msg = SimpleNamespace(
+        angle_min=-1.0, angle_max=1.0, angle_increment=0.01, range_min=0.1, range_max=5.0, ranges=[1.0] * 150
+    )
     with pytest.raises(ValueError, match=r"inconsistent LaserScan: 150 beams .* angle_max=1\.0"):
         LidarGeometry.from_laser_scan(msg)
 
 
-@pytest.mark.parametrize("kw, key", [(dict(n_beams=0), "n_beams"), (dict(angle_increment=0.0), "angle_increment"),
-                                     (dict(range_min=5.0, range_max=5.0), "range_max"),
-                                     (dict(range_min=-1.0), "range_min"),
-                                     (dict(n_beams=2000), "more than 360")])
+@pytest.mark.parametrize(
+    "kw, key",
+    [
+        (dict(n_beams=0), "n_beams"),
+        (dict(angle_increment=0.0), "angle_increment"),
+        (dict(range_min=5.0, range_max=5.0), "range_max"),
+        (dict(range_min=-1.0), "range_min"),
+        (dict(n_beams=2000), "more than 360"),
+    ],
+)
 def test_impossible_geometry_names_the_field(kw, key):
     with pytest.raises(ValueError, match=key):
         LidarGeometry(**kw)
@@ -107,7 +130,7 @@ def test_caster_matches_brute_force_to_1e9_with_the_same_misses():
         both = sure & np.isfinite(ref)
         assert np.max(np.abs(fast[both] - ref[both]), initial=0.0) < 1e-9, ellipse
         compared += both.sum()
-    assert compared > 2000   # the check saw many hits, not just misses
+    assert compared > 2000  # the check saw many hits, not just misses
 
 
 def test_enclosing_ellipse_is_seen_from_inside():
@@ -126,7 +149,9 @@ def test_ellipse_touching_the_sensor():
     r = ray_ellipse_range(G.angles, touching)
     into = np.abs(G.angles) < math.pi / 2 - 1e-6
     assert np.allclose(r[into], 2 * np.cos(G.angles[into]), atol=1e-9)
-    assert np.all(np.isnan(r[np.abs(G.angles) > math.pi / 2 + 1e-6]) | (r[np.abs(G.angles) > math.pi / 2 + 1e-6] < 1e-9))
+    assert np.all(
+        np.isnan(r[np.abs(G.angles) > math.pi / 2 + 1e-6]) | (r[np.abs(G.angles) > math.pi / 2 + 1e-6] < 1e-9)
+    )
 
 
 def test_tangent_ray_hits_at_the_tangent_point():
@@ -134,7 +159,7 @@ def test_tangent_ray_hits_at_the_tangent_point():
     circle = np.array([5.0, 0.3, 0.0, 0.3, 0.3])
     r = G.cast(circle[None])
     assert r[540] == pytest.approx(5.0, abs=1e-6)
-    assert np.isnan(r[539])                      # the beam just right of it passes beside
+    assert np.isnan(r[539])  # the beam just right of it passes beside
     assert np.isfinite(r[541])
     # and an ellipse whose vertex touches the ray, rotated: tangent at P3
     e = np.array([4.0, 0.0, 0.7, 0.5, 0.2])

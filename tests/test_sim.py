@@ -8,9 +8,27 @@ import pytest
 
 from ellipsemap.geometry import ellipse_to_child
 from ellipsemap.sensor import LidarGeometry, angular_extent
-from ellipsemap.sim import (FLOOR, MISS, WALL, Circle, Linear, Recording, Robot, SensorMount, Simulation,
-                            SimObject, Sinusoid, Static, Wall, World, list_scenarios, list_sweeps,
-                            load_scenario, run, sweep)
+from ellipsemap.sim import (
+    FLOOR,
+    MISS,
+    WALL,
+    Circle,
+    Linear,
+    Recording,
+    Robot,
+    SensorMount,
+    SimObject,
+    Simulation,
+    Sinusoid,
+    Static,
+    Wall,
+    World,
+    list_scenarios,
+    list_sweeps,
+    load_scenario,
+    run,
+    sweep,
+)
 
 G = LidarGeometry()
 DEG = math.pi / 180
@@ -45,7 +63,7 @@ TRAJECTORIES = [
 @pytest.mark.parametrize("traj", TRAJECTORIES, ids=lambda t: type(t).__name__ + "/" + t.orientation)
 def test_velocity_and_turn_rate_are_the_derivatives(traj):
     t = np.linspace(0.05, 29.95, 200)
-    t = t[np.abs((t + 1.5) % 3.0 - 1.5) > 1e-3]            # away from a shuttle's turning points
+    t = t[np.abs((t + 1.5) % 3.0 - 1.5) > 1e-3]  # away from a shuttle's turning points
     h = 1e-6
     v_fd = (traj.position(t + h) - traj.position(t - h)) / (2 * h)
     w_fd = (traj.psi_at(t + h) - traj.psi_at(t - h)) / (2 * h)
@@ -66,12 +84,15 @@ def test_trajectory_specifics():
     assert np.allclose(np.cos(shuttle.psi_at([1.0, 7.0])), [-1, 1])
     path = Circle((0.0, 0.0), 2.0, 0.5, 0.0, orientation="path")
     v = path.velocity(np.linspace(0, 10, 7))
-    assert np.allclose(np.arctan2(v[:, 1], v[:, 0]), np.angle(np.exp(1j * path.psi_at(np.linspace(0, 10, 7)))))
+    assert np.allclose(
+        np.arctan2(v[:, 1], v[:, 0]), np.angle(np.exp(1j * path.psi_at(np.linspace(0, 10, 7))))
+    )
     assert np.allclose(path.turn_rate_at(1.0), 0.5)
     with pytest.raises(ValueError):
         Static((0, 0), orientation="path")
-    robot = Robot(Circle((0.0, 0.0), 1.0, 0.2), 1.0, Sinusoid(0.05, 3.0), Sinusoid(0.04, 3.7, 1.0),
-                  Sinusoid(0.3, 12.0))
+    robot = Robot(
+        Circle((0.0, 0.0), 1.0, 0.2), 1.0, Sinusoid(0.05, 3.0), Sinusoid(0.04, 3.7, 1.0), Sinusoid(0.3, 12.0)
+    )
     t, h = np.linspace(0.1, 20, 50), 1e-6
     fd = (robot.pose(t + h) - robot.pose(t - h)) / (2 * h)
     assert np.allclose(robot.twist(t), fd[:, [0, 1, 5]], atol=1e-7)
@@ -79,12 +100,18 @@ def test_trajectory_specifics():
 
 # --- casting ----------------------------------------------------------------------------------
 
+
 def test_level_scan_equals_the_sensor_ray_caster():
     """Level robot: the scan is LidarGeometry.cast of the objects in the sensor frame (1e-12)."""
-    objects = (SimObject(0, 0.35, 0.175, Circle((3.0, 0.5), 1.0, 0.31, 0.4, psi=0.8)),
-               SimObject(1, 0.5, 0.2, Linear((5.0, -2.0), (-0.2, 0.3), psi=-0.4, turn_rate=0.3)),
-               SimObject(2, 0.3, 0.3, Static((-2.0, 1.5))))
-    robots = [Robot(Static((0.5, -0.2), 0.3)), Robot(Linear((-1.0, 0.0), (0.3, 0.1), psi=-0.2, turn_rate=0.05))]
+    objects = (
+        SimObject(0, 0.35, 0.175, Circle((3.0, 0.5), 1.0, 0.31, 0.4, psi=0.8)),
+        SimObject(1, 0.5, 0.2, Linear((5.0, -2.0), (-0.2, 0.3), psi=-0.4, turn_rate=0.3)),
+        SimObject(2, 0.3, 0.3, Static((-2.0, 1.5))),
+    )
+    robots = [
+        Robot(Static((0.5, -0.2), 0.3)),
+        Robot(Linear((-1.0, 0.0), (0.3, 0.1), psi=-0.2, turn_rate=0.05)),
+    ]
     for robot in robots:
         world = World(objects, robot=robot)
         rec = Simulation(world, seed=0).run(6.0, 5.0)
@@ -103,8 +130,9 @@ def test_level_scan_equals_the_sensor_ray_caster():
 
 def test_level_scan_with_a_mounted_sensor():
     mount = SensorMount((0.2, -0.1, 0.15), yaw=0.4)
-    world = World((SimObject(0, 0.4, 0.2, Static((3.0, 1.0), 0.5)),), robot=Robot(Static((1.0, 2.0), -0.7)),
-                  mount=mount)
+    world = World(
+        (SimObject(0, 0.4, 0.2, Static((3.0, 1.0), 0.5)),), robot=Robot(Static((1.0, 2.0), -0.7)), mount=mount
+    )
     x, y, yaw = 1.0, 2.0, -0.7
     sx = x + math.cos(yaw) * 0.2 + math.sin(yaw) * 0.1
     sy = y + math.sin(yaw) * 0.2 - math.cos(yaw) * 0.1
@@ -149,9 +177,14 @@ def brute_force_3d(origin, direction, ellipses, s_max=12.0):
 
     def f(x):
         p = origin[:2] + x * direction[:2]
-        return min(((p[0] - tx) * math.cos(psi) + (p[1] - ty) * math.sin(psi)) ** 2 / rx ** 2
-                   + (-(p[0] - tx) * math.sin(psi) + (p[1] - ty) * math.cos(psi)) ** 2 / ry ** 2
-                   for tx, ty, psi, rx, ry in ellipses) - 1
+        return (
+            min(
+                ((p[0] - tx) * math.cos(psi) + (p[1] - ty) * math.sin(psi)) ** 2 / rx**2
+                + (-(p[0] - tx) * math.sin(psi) + (p[1] - ty) * math.cos(psi)) ** 2 / ry**2
+                for tx, ty, psi, rx, ry in ellipses
+            )
+            - 1
+        )
 
     for _ in range(60):
         mid = (lo + hi) / 2
@@ -161,8 +194,11 @@ def brute_force_3d(origin, direction, ellipses, s_max=12.0):
 
 def test_tilted_scan_against_a_3d_brute_force():
     rng = np.random.default_rng(3)
-    objects = (SimObject(0, 0.5, 0.25, Static((3.0, 0.5), 0.7)), SimObject(1, 0.4, 0.3, Static((-1.0, 2.5), -0.3)),
-               SimObject(2, 0.6, 0.2, Static((2.0, -2.5), 1.2)))
+    objects = (
+        SimObject(0, 0.5, 0.25, Static((3.0, 0.5), 0.7)),
+        SimObject(1, 0.4, 0.3, Static((-1.0, 2.5), -0.3)),
+        SimObject(2, 0.6, 0.2, Static((2.0, -2.5), 1.2)),
+    )
     robot = tilted_robot(roll=0.15, pitch=-0.2, yaw=0.4, xy=(0.2, -0.1))
     world = World(objects, robot=robot, mount=SensorMount((0.1, 0.05, -0.1), 0.05, 0.02, 0.3))
     r = world.cast([0.0])[0][0]
@@ -183,11 +219,18 @@ def test_culled_cast_equals_dense_cast():
     """The beam cull (bounding circles, searchsorted) changes nothing, for odd geometries too,
     and for a sensor inside an object (a beam from inside hits the far wall)."""
     room = SimObject(9, 12.0, 8.0, Static((1.0, 0.5), 0.2))
-    worlds = [load_scenario("multi_moving").world,
-              load_scenario("multi_moving", geometry=LidarGeometry(math.radians(100), math.radians(0.5), 720)).world,
-              load_scenario("multi", geometry=LidarGeometry(math.radians(-700), math.radians(1.0), 300)).world,
-              World((room, disc(1, 3.0, 0.0)), robot=Robot(Circle((0, 0), 1.0, 0.3), 1.0, Sinusoid(0.1, 2.0)),
-                    geometry=LidarGeometry(range_max=30.0))]
+    worlds = [
+        load_scenario("multi_moving").world,
+        load_scenario(
+            "multi_moving", geometry=LidarGeometry(math.radians(100), math.radians(0.5), 720)
+        ).world,
+        load_scenario("multi", geometry=LidarGeometry(math.radians(-700), math.radians(1.0), 300)).world,
+        World(
+            (room, disc(1, 3.0, 0.0)),
+            robot=Robot(Circle((0, 0), 1.0, 0.3), 1.0, Sinusoid(0.1, 2.0)),
+            geometry=LidarGeometry(range_max=30.0),
+        ),
+    ]
     t = np.linspace(0.0, 30.0, 40)
     for world in worlds:
         a, oa = world.cast(t)
@@ -238,6 +281,7 @@ def test_floor():
 
 # --- the simulation ---------------------------------------------------------------------------
 
+
 def test_frames_carry_truth_and_noise():
     rec = run("paper", 10.0)
     assert len(rec) == 200 and rec.ranges.shape == (200, G.n_beams) and rec.robot_pose.shape == (200, 6)
@@ -279,10 +323,24 @@ def test_recording_round_trip(tmp_path):
 
 
 def test_from_config():
-    cfg = {"seed": 3, "sensor": {"angle_min_deg": -135.0, "angle_increment_deg": 0.5, "n_beams": 541,
-                                 "range_min": 0.1, "range_max": 10.0},
-           "sim": {"scenario": "table8/ratio=4", "duration": 2.0, "rate_hz": 10.0, "noise_sd": 0.0,
-                   "seed": None, "batch": 8}}
+    cfg = {
+        "seed": 3,
+        "sensor": {
+            "angle_min_deg": -135.0,
+            "angle_increment_deg": 0.5,
+            "n_beams": 541,
+            "range_min": 0.1,
+            "range_max": 10.0,
+        },
+        "sim": {
+            "scenario": "table8/ratio=4",
+            "duration": 2.0,
+            "rate_hz": 10.0,
+            "noise_sd": 0.0,
+            "seed": None,
+            "batch": 8,
+        },
+    }
     sim = Simulation.from_config(cfg)
     rec = sim.run()
     assert sim.seed == 3 and len(rec) == 20 and rec.ranges.shape[1] == 541
@@ -307,8 +365,18 @@ PAPER = ["paper"] + [n for names in list_sweeps().values() for n in names]
 
 def test_scenario_names():
     names = list_scenarios()
-    for n in ("paper", "multi", "multi_moving", "room", "table6/psi=45", "table6/psi=-90", "table7/rx=0.1",
-              "table7/rx=0.35", "table8/ratio=5", "table9/trajectory=3"):
+    for n in (
+        "paper",
+        "multi",
+        "multi_moving",
+        "room",
+        "table6/psi=45",
+        "table6/psi=-90",
+        "table7/rx=0.1",
+        "table7/rx=0.35",
+        "table8/ratio=5",
+        "table9/trajectory=3",
+    ):
         assert n in names
     assert len(list_sweeps()["table6"]) == 9 and len(list_sweeps()["table7"]) == 6
     assert len(list_sweeps()["table8"]) == 5 and len(list_sweeps()["table9"]) == 3
@@ -317,8 +385,8 @@ def test_scenario_names():
     base = load_scenario("paper").world
     for name in ("table6/psi=45", "table7/rx=0.35", "table8/ratio=2", "table9/trajectory=1"):
         assert load_scenario(name).world == base
-    assert load_scenario("table7/rx=0.25").world.objects[0].ry == 0.125     # any value, not just the table's
-    alias = load_scenario("table6/psi:-60.0")                                # ':' for '=' (Hydra overrides)
+    assert load_scenario("table7/rx=0.25").world.objects[0].ry == 0.125  # any value, not just the table's
+    alias = load_scenario("table6/psi:-60.0")  # ':' for '=' (Hydra overrides)
     assert alias.name == "table6/psi=-60" and alias.world == load_scenario("table6/psi=-60").world
     assert load_scenario("paper", overrides={"noise_sd": 0.0}).world.noise_sd == 0.0
     with pytest.raises(KeyError):
@@ -382,16 +450,21 @@ def test_multi_object_scenes(name):
     assert np.all(np.hypot(local[..., 0], local[..., 1]) + local[..., 3] < w.geometry.range_max)
     _, owner = w.cast(t)
     full = (owner[:, None, :] == w.ids[None, :, None]).sum(-1)
-    alone = np.stack([(World((o,), robot=w.robot, geometry=w.geometry, mount=w.mount).cast(t)[1] == o.id).sum(-1)
-                      for o in w.objects], axis=1)
-    assert alone.min() >= 5                                   # each object alone is always seen
+    alone = np.stack(
+        [
+            (World((o,), robot=w.robot, geometry=w.geometry, mount=w.mount).cast(t)[1] == o.id).sum(-1)
+            for o in w.objects
+        ],
+        axis=1,
+    )
+    assert alone.min() >= 5  # each object alone is always seen
     occluded = (full < alone).any(axis=0)
-    if name == "half_hidden":                                  # occluders in front, the rest behind them
+    if name == "half_hidden":  # occluders in front, the rest behind them
         assert occluded.sum() == 4
         return
-    assert occluded.sum() >= len(w.objects) - 1                # all but the nearest walker get hidden
+    assert occluded.sum() >= len(w.objects) - 1  # all but the nearest walker get hidden
     if name != "room":
-        assert ((full == 0) & (alone > 0)).any(axis=0).sum() >= 3   # some wholly, for a while
+        assert ((full == 0) & (alone > 0)).any(axis=0).sum() >= 3  # some wholly, for a while
 
 
 def test_the_half_hidden_scene_hides_what_it_promises():
@@ -402,8 +475,11 @@ def test_the_half_hidden_scene_hides_what_it_promises():
     t = Simulation(sc).stamps()[::10]
     _, owner = w.cast(t)
     names = {o.name: o for o in w.objects}
-    for name, (lo, hi) in {"person_behind_barrel": (0.05, 0.15), "box_behind_pillar": (0.25, 0.4),
-                           "person_behind_crate": (0.4, 0.6)}.items():
+    for name, (lo, hi) in {
+        "person_behind_barrel": (0.05, 0.15),
+        "box_behind_pillar": (0.25, 0.4),
+        "person_behind_crate": (0.4, 0.6),
+    }.items():
         o = names[name]
         alone = (World((o,), robot=w.robot, geometry=w.geometry, mount=w.mount).cast(t)[1] == o.id).sum(-1)
         seen = (owner == o.id).sum(-1)
@@ -415,8 +491,13 @@ def test_the_half_hidden_scene_hides_what_it_promises():
 def test_extreme_tilt_falls_back_to_the_dense_cast():
     """Tilted near 90 deg a beam's horizontal bearing may turn by more than 90 deg: no cull, and
     the ranges still match the 3D brute force."""
-    objects = (SimObject(0, 0.5, 0.25, Static((1.0, 0.5), 0.7)), SimObject(1, 0.4, 0.3, Static((-1.0, 1.0), -0.3)))
-    world = World(objects, robot=tilted_robot(roll=1.3, pitch=1.2, yaw=0.2), mount=SensorMount(roll=0.3, pitch=-0.2))
+    objects = (
+        SimObject(0, 0.5, 0.25, Static((1.0, 0.5), 0.7)),
+        SimObject(1, 0.4, 0.3, Static((-1.0, 1.0), -0.3)),
+    )
+    world = World(
+        objects, robot=tilted_robot(roll=1.3, pitch=1.2, yaw=0.2), mount=SensorMount(roll=0.3, pitch=-0.2)
+    )
     beams = world.level_frames([0.0])
     assert not beams.upright.all()
     r = world.cast([0.0])[0][0]

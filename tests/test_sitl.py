@@ -36,12 +36,26 @@ def test_orientation_singularity_at_90_deg_is_gone():
 
 def orbit(period: float, duration: float):
     """One ellipse circling the sensor at 3 m: a quarter of each lap in the 90 deg blind zone."""
-    return scenario_from_dict({
-        "duration": duration, "rate_hz": 20.0, "noise_sd": 0.01,
-        "robot": {"trajectory": {"type": "static", "position": [0.0, 0.0]}, "yaw_deg": 0.0, "z": 1.0},
-        "objects": [{"id": 0, "name": "e", "rx": 0.3, "ratio": 1.5, "psi_deg": 0.0, "trajectory": 1}],
-        "trajectories": {1: {"type": "circle", "centre": [0.0, 0.0], "radius": 3.0, "period": period,
-                             "phase_deg": 0.0, "orientation": "fixed"}}}, "orbit")
+    return scenario_from_dict(
+        {
+            "duration": duration,
+            "rate_hz": 20.0,
+            "noise_sd": 0.01,
+            "robot": {"trajectory": {"type": "static", "position": [0.0, 0.0]}, "yaw_deg": 0.0, "z": 1.0},
+            "objects": [{"id": 0, "name": "e", "rx": 0.3, "ratio": 1.5, "psi_deg": 0.0, "trajectory": 1}],
+            "trajectories": {
+                1: {
+                    "type": "circle",
+                    "centre": [0.0, 0.0],
+                    "radius": 3.0,
+                    "period": period,
+                    "phase_deg": 0.0,
+                    "orientation": "fixed",
+                }
+            },
+        },
+        "orbit",
+    )
 
 
 def test_switches_record_how_long_the_object_was_hidden():
@@ -68,15 +82,17 @@ def test_campaign_results_do_not_depend_on_the_workers(tmp_path):
     from ellipsemap.sim.campaign import DetectorSpec, Job, run_campaign
 
     spec = DetectorSpec("direct", classical={"min_hits": 5})
-    jobs = [Job(spec, load_scenario("table6/psi=45"), scene=False, figure=str(tmp_path / "psi45.png")),
-            Job(spec, load_scenario("table7/rx=0.1"), scene=False),
-            Job(spec, load_scenario("multi"), scene=True, keep_frames=True)]
+    jobs = [
+        Job(spec, load_scenario("table6/psi=45"), scene=False, figure=str(tmp_path / "psi45.png")),
+        Job(spec, load_scenario("table7/rx=0.1"), scene=False),
+        Job(spec, load_scenario("multi"), scene=True, keep_frames=True),
+    ]
     kw = dict(duration=3.0)
     finished = []
     serial = run_campaign(jobs, kw, workers=1)
     parallel = run_campaign(jobs, kw, workers=2, on_done=finished.append)
     assert sorted(serial) == sorted(parallel) == [0, 1, 2]
-    assert len(finished) == 3 and finished[0].scene      # the long scene is started first
+    assert len(finished) == 3 and finished[0].scene  # the long scene is started first
     for i in range(3):
         (a, fa), (b, fb) = serial[i], parallel[i]
         a, b = dict(a), dict(b)

@@ -54,8 +54,8 @@ def track_of(k, stamps, record, after=1.0):
 def test_scripted_scene_keeps_one_id_and_recovers_each_object(scripted_run, k):
     sa, stamps, record = scripted_run
     rows = track_of(k, stamps, record)
-    assert len(rows) > 0.9 * np.sum(stamps >= 1.0)               # mapped nearly all the time
-    assert len({e.id for _, e, _, _ in rows}) == 1                # one id through the run
+    assert len(rows) > 0.9 * np.sum(stamps >= 1.0)  # mapped nearly all the time
+    assert len({e.id for _, e, _, _ in rows}) == 1  # one id through the run
     pos = [np.hypot(*(e.t - x[:2])) for _, e, x, _ in rows]
     radii = [np.abs(e.r - x[3:]).max() for _, e, x, _ in rows]
     vel = [np.hypot(*(e.v - v)) for _, e, _, v in rows]
@@ -70,9 +70,9 @@ def test_psi_stays_continuous_through_90_deg(scripted_run):
     rows = track_of(0, stamps, record)
     psi = np.array([e.psi for _, e, _, _ in rows])
     truth = np.array([x[2] for _, _, x, _ in rows])
-    assert truth.min() < math.pi / 2 < truth.max()               # the scene does cross 90 deg
-    assert np.abs(np.degrees(wrap_half(np.diff(psi)))).max() < 10.0   # modulo pi: no jump
-    assert np.ptp(psi) > math.pi / 2                             # the canonical output did wrap
+    assert truth.min() < math.pi / 2 < truth.max()  # the scene does cross 90 deg
+    assert np.abs(np.degrees(wrap_half(np.diff(psi)))).max() < 10.0  # modulo pi: no jump
+    assert np.ptp(psi) > math.pi / 2  # the canonical output did wrap
 
 
 def test_stats_count_what_happened(scripted_run):
@@ -89,11 +89,15 @@ def snapshot(sa):
 
 ranges_st = st.one_of(
     st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=0, max_size=20),
-    st.just("not a scan"), st.none(),
+    st.just("not a scan"),
+    st.none(),
     st.lists(st.sampled_from([np.nan, np.inf, -np.inf, 0.0, -1.0, 3.0, 1e9]), min_size=1081, max_size=1081),
 )
-pose_st = st.one_of(st.none(), st.just("pose"),
-                    st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=0, max_size=7))
+pose_st = st.one_of(
+    st.none(),
+    st.just("pose"),
+    st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=0, max_size=7),
+)
 stamp_st = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.none(), st.just("t"))
 
 
@@ -110,7 +114,10 @@ def warm_map():
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(stamp=stamp_st, ranges=ranges_st, pose=pose_st)
 def test_bad_input_never_raises_and_a_skipped_scan_leaves_the_map_alone(warm_map, stamp, ranges, pose):
-    before, skipped_before = snapshot(warm_map), sum(v for k, v in warm_map.stats().items() if k.startswith("skipped"))
+    before, skipped_before = (
+        snapshot(warm_map),
+        sum(v for k, v in warm_map.stats().items() if k.startswith("skipped")),
+    )
     used = warm_map.process(stamp, ranges, pose)
     after = warm_map.stats()
     if not used:
@@ -123,15 +130,15 @@ def test_each_kind_of_bad_input_is_counted_by_reason():
     sa = SituationAwareness.with_classical("direct")
     good = G.cast(np.array([[3.0, 0.5, 0.4, 0.4, 0.2]]))
     assert sa.process(1.0, good, (0, 0, 0))
-    assert not sa.process(1.0, good, (0, 0, 0))              # duplicate
-    assert not sa.process(0.5, good, (0, 0, 0))              # older
+    assert not sa.process(1.0, good, (0, 0, 0))  # duplicate
+    assert not sa.process(0.5, good, (0, 0, 0))  # older
     assert not sa.process(math.nan, good, (0, 0, 0))
-    assert not sa.process(2.0, good[:100], (0, 0, 0))        # wrong length
-    assert not sa.process(2.1, good, (0, math.nan, 0))       # NaN pose
-    assert not sa.process(2.2, good, None)                   # no pose, none buffered
+    assert not sa.process(2.0, good[:100], (0, 0, 0))  # wrong length
+    assert not sa.process(2.1, good, (0, math.nan, 0))  # NaN pose
+    assert not sa.process(2.2, good, None)  # no pose, none buffered
     bad = good.copy()
     bad[:10], bad[10:20], bad[20:30] = np.inf, -1.0, 0.0
-    assert sa.process(2.3, bad, (0, 0, 0))                   # bad beams are misses, the scan is used
+    assert sa.process(2.3, bad, (0, 0, 0))  # bad beams are misses, the scan is used
     s = sa.stats()
     for reason in ("duplicate_stamp", "stale_stamp", "bad_stamp", "bad_scan", "bad_pose"):
         assert s[f"skipped_{reason}"] >= 1, reason
@@ -144,7 +151,8 @@ def test_poses_may_come_separately_and_are_interpolated():
     sa.add_pose(0.1, (1.0, 0.0, 0.2))
     obj_world = np.array([4.0, 1.0, 0.3, 0.4, 0.2])
     from ellipsemap.geometry import ellipse_to_child
-    pose = (0.5, 0.0, 0.1)                                    # the interpolated pose at 0.05
+
+    pose = (0.5, 0.0, 0.1)  # the interpolated pose at 0.05
     scan = G.cast(ellipse_to_child(obj_world, pose)[None])
     assert sa.process(0.05, scan)
     (e,) = sa.map()
@@ -152,8 +160,9 @@ def test_poses_may_come_separately_and_are_interpolated():
 
 
 def test_other_lidar_is_resampled_or_refused():
-    other = LidarGeometry(angle_min=math.radians(-120), angle_increment=math.radians(0.36), n_beams=667,
-                          range_max=5.6)
+    other = LidarGeometry(
+        angle_min=math.radians(-120), angle_increment=math.radians(0.36), n_beams=667, range_max=5.6
+    )
     obj = np.array([[2.5, 0.3, 0.2, 0.4, 0.2]])
     scan = other.cast(obj)
     sa = SituationAwareness.with_classical("direct")

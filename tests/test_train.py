@@ -34,14 +34,17 @@ def dataset(smoke_dataset):  # conftest: the smoke profile's dataset, made by th
 
 
 def paths(dataset, out):
-    return [f"paths.data={dataset}", f"paths.models={out}/models",
-            f"paths.metrics={out}/metrics", f"paths.figures={out}/figures"]
+    return [
+        f"paths.data={dataset}",
+        f"paths.models={out}/models",
+        f"paths.metrics={out}/metrics",
+        f"paths.figures={out}/figures",
+    ]
 
 
 def make_cfg(dataset, out, *overrides):
     with initialize_config_dir(str(conf_dir()), version_base=None):
-        return compose(config_name="config",
-                       overrides=["profile=smoke", *paths(dataset, out), *overrides])
+        return compose(config_name="config", overrides=["profile=smoke", *paths(dataset, out), *overrides])
 
 
 @pytest.fixture(scope="module")
@@ -99,7 +102,9 @@ def test_miss_far_normalization_puts_misses_at_one(dataset, tmp_path):
     norm = dm.normalization
     ranges = load_split(dataset, "train")[0]
     hits = ranges[np.isfinite(ranges)]
-    assert norm["lo"] == pytest.approx(hits.min(), abs=1e-5) and norm["hi"] == pytest.approx(hits.max(), abs=1e-5)
+    assert norm["lo"] == pytest.approx(hits.min(), abs=1e-5) and norm["hi"] == pytest.approx(
+        hits.max(), abs=1e-5
+    )
     assert norm["miss"] == "far" and norm["miss_value"] == norm["hi"]
     x = Normalizer(norm["lo"], norm["hi"], norm["miss_value"])(torch.as_tensor(ranges[:4]))
     assert torch.all(x[torch.isnan(torch.as_tensor(ranges[:4]))] == 1.0)
@@ -139,14 +144,23 @@ def test_lr_override_changes_the_run_and_does_not_resume_a_stale_one(smoke_run, 
 
 
 def test_resume_after_sigkill(dataset, tmp_path):
-    args = [sys.executable, "-m", "ellipsemap.stages.train", "profile=smoke", *paths(dataset, tmp_path),
-            "train.batch_size=8", "train.epoch_scans=160", "train.max_epochs=2",
-            "train.checkpoint_every_steps=4", "train.n_val=32", "train.n_test=32",
-            "train.n_eval_train=32"]  # 2 epochs of 20 steps, last.ckpt every 4
+    args = [
+        sys.executable,
+        "-m",
+        "ellipsemap.stages.train",
+        "profile=smoke",
+        *paths(dataset, tmp_path),
+        "train.batch_size=8",
+        "train.epoch_scans=160",
+        "train.max_epochs=2",
+        "train.checkpoint_every_steps=4",
+        "train.n_val=32",
+        "train.n_test=32",
+        "train.n_eval_train=32",
+    ]  # 2 epochs of 20 steps, last.ckpt every 4
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     last = tmp_path / "models" / "vgg" / "last.ckpt"
-    first = subprocess.Popen(args, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
-                             stderr=subprocess.DEVNULL)
+    first = subprocess.Popen(args, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
     while not last.exists() and first.poll() is None and time.monotonic() < deadline:
         time.sleep(0.02)
@@ -170,22 +184,46 @@ def test_alexnet_runs(dataset, tmp_path):
 
 
 def test_config_errors(dataset, tmp_path):
-    for bad in ("train.loss=l2", "train.lr=0", "train.schedule.name=step", "train.batch_size=0",
-                "train.precision=fp8", "model.normalization=zscore", "model.head=sigmoid",
-                "model.miss=inf", "model.psi_frame=robot", "model.frame=polar",
-                "model.frame=sensor", "model.frame=segment", "model.normalization=relative",
-                "model.relative.span=0", "model.name=resnet",
-                "train.max_epochs=-1"):
+    for bad in (
+        "train.loss=l2",
+        "train.lr=0",
+        "train.schedule.name=step",
+        "train.batch_size=0",
+        "train.precision=fp8",
+        "model.normalization=zscore",
+        "model.head=sigmoid",
+        "model.miss=inf",
+        "model.psi_frame=robot",
+        "model.frame=polar",
+        "model.frame=sensor",
+        "model.frame=segment",
+        "model.normalization=relative",
+        "model.relative.span=0",
+        "model.name=resnet",
+        "train.max_epochs=-1",
+    ):
         with pytest.raises(ConfigError):
             validate_train(make_cfg(dataset, tmp_path, bad))
-    with pytest.raises(ConfigError, match="log_shape"):          # the default head needs the symmetric loss
+    with pytest.raises(ConfigError, match="log_shape"):  # the default head needs the symmetric loss
         validate_train(make_cfg(dataset, tmp_path, "train.loss=eq1"))
-    assert validate_train(make_cfg(dataset, tmp_path, "train.loss=eq1", "model.head=log_radii"))["loss"] == "eq1"
+    assert (
+        validate_train(make_cfg(dataset, tmp_path, "train.loss=eq1", "model.head=log_radii"))["loss"] == "eq1"
+    )
     cfg = make_cfg(dataset, tmp_path, "profile=laptop")
     assert validate_train(cfg)["max_time"] == OmegaConf.to_container(cfg.train.max_time)["vgg"]
-    proc = subprocess.run([sys.executable, "-m", "ellipsemap.stages.train", "profile=smoke",
-                           *paths(dataset, tmp_path), "train.loss=l2"],
-                          cwd=ROOT, capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ellipsemap.stages.train",
+            "profile=smoke",
+            *paths(dataset, tmp_path),
+            "train.loss=l2",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 2 and "train.loss='l2' must be one of" in proc.stdout + proc.stderr
     assert "Traceback" not in proc.stdout + proc.stderr
 
@@ -200,7 +238,9 @@ def test_model_name_picks_the_architecture():
     with initialize_config_dir(str(conf_dir()), version_base=None):
         assert compose("config").model.name == "vgg"
         for net, n_params in PAPER_PARAMS.items():
-            model = OmegaConf.to_container(compose("config", overrides=[f"model.name={net}"]).model, resolve=True)
+            model = OmegaConf.to_container(
+                compose("config", overrides=[f"model.name={net}"]).model, resolve=True
+            )
             built = build_net(model)
             assert built.name == net and count_parameters(built) == n_params
 
@@ -229,8 +269,11 @@ def test_train_keys_are_the_yaml_s_and_a_missing_one_is_named(dataset, tmp_path)
     from ellipsemap.learn.fit import TRAIN_KEYS
 
     y = yaml.safe_load((conf_dir() / "train" / "default.yaml").read_text())
-    assert sorted(TRAIN_KEYS) == sorted(f"{k}.{s}" if isinstance(v, dict) else k
-                                        for k, v in y.items() for s in (v if isinstance(v, dict) else [None]))
+    assert sorted(TRAIN_KEYS) == sorted(
+        f"{k}.{s}" if isinstance(v, dict) else k
+        for k, v in y.items()
+        for s in (v if isinstance(v, dict) else [None])
+    )
     for key in ("compile", "schedule.warmup"):
         cfg = make_cfg(dataset, tmp_path)
         with open_dict(cfg):
@@ -242,10 +285,12 @@ def test_train_keys_are_the_yaml_s_and_a_missing_one_is_named(dataset, tmp_path)
 
 # --- pieces -------------------------------------------------------------------------------------
 
+
 def test_canonical_matches_numpy():
     rng = np.random.default_rng(0)
-    p = np.column_stack([rng.normal(size=(500, 2)), rng.uniform(-7, 7, 500),
-                         rng.uniform(0.05, 0.5, (500, 2))])
+    p = np.column_stack(
+        [rng.normal(size=(500, 2)), rng.uniform(-7, 7, 500), rng.uniform(0.05, 0.5, (500, 2))]
+    )
     np.testing.assert_allclose(canonical(torch.tensor(p)).numpy(), canonical_np(p), atol=1e-12)
     m = ellipse_metrics(torch.tensor(p), torch.tensor(canonical_np(p)))
     assert float(m["loss"].max()) < 1e-9 and float(m["mse"].max()) < 1e-12
@@ -262,8 +307,12 @@ def test_sampler_walks_through_the_training_set():
     assert len(np.unique(seen)) == 900  # fresh scans each epoch within a pass
     s.set_epoch(1)
     np.testing.assert_array_equal(np.concatenate(list(s)), epochs[1])  # deterministic per epoch
-    ranks = [EpochBatchSampler(1000, 100, shuffle=True, epoch_scans=500, drop_last=True, seed=3,
-                               rank=r, world_size=2) for r in (0, 1)]
+    ranks = [
+        EpochBatchSampler(
+            1000, 100, shuffle=True, epoch_scans=500, drop_last=True, seed=3, rank=r, world_size=2
+        )
+        for r in (0, 1)
+    ]
     assert len(ranks[0]) == len(ranks[1]) == 2
     assert not set(np.concatenate(list(ranks[0]))) & set(np.concatenate(list(ranks[1])))
     ev = EpochBatchSampler(1050, 100, shuffle=False)
@@ -279,10 +328,13 @@ def test_onecycle_shape():
 def test_fig5_draws_both_nets_and_refuses_a_missing_curve(tmp_path):
     """python -m ellipsemap.stages.fig5 (DVC stage fig5): one PNG of every net's curve; a missing or empty
     curve is a clear error (exit 2), not a traceback."""
-    from ellipsemap.stages.fig5 import main
     from ellipsemap.learn.curves import write_csv
+    from ellipsemap.stages.fig5 import main
 
-    rows = [{"epoch": e, "step": 10 * e, "seconds": e, "train_loss": 0.3 / e, "val_loss": 0.35 / e} for e in (1, 2, 3)]
+    rows = [
+        {"epoch": e, "step": 10 * e, "seconds": e, "train_loss": 0.3 / e, "val_loss": 0.35 / e}
+        for e in (1, 2, 3)
+    ]
     a, b = tmp_path / "train_alexnet_curves.csv", tmp_path / "train_vgg_curves.csv"
     write_csv(a, rows)
     write_csv(b, rows[:2])

@@ -47,7 +47,9 @@ EXECUTABLE = {"install.sh", "ellipsemap-node.sh", "verify_manifest.py"}
 def source_root() -> Path:
     """The checkout this module runs from (pyproject.toml beside src/), else the working directory."""
     root = Path(__file__).resolve().parents[2]
-    return root if (root / "pyproject.toml").exists() and (root / "src" / "ellipsemap").is_dir() else Path.cwd()
+    return (
+        root if (root / "pyproject.toml").exists() and (root / "src" / "ellipsemap").is_dir() else Path.cwd()
+    )
 
 
 def sha256_file(path) -> str:
@@ -60,6 +62,7 @@ def sha256_file(path) -> str:
 
 # --- the wheel ---------------------------------------------------------------------------------
 
+
 def _git(root: Path, *args) -> str | None:
     try:
         out = subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=30)
@@ -71,8 +74,11 @@ def _git(root: Path, *args) -> str | None:
 def source_info(root: Path) -> dict:
     commit = _git(root, "rev-parse", "HEAD")
     status = _git(root, "status", "--porcelain", "--untracked-files=no")
-    return {"git_commit": commit, "dirty": bool(status) if status is not None else None,
-            "commit_time": int(_git(root, "log", "-1", "--format=%ct") or 0) or None}
+    return {
+        "git_commit": commit,
+        "dirty": bool(status) if status is not None else None,
+        "commit_time": int(_git(root, "log", "-1", "--format=%ct") or 0) or None,
+    }
 
 
 def build_wheel(root: Path, out_dir: Path, *, epoch: int | None = None) -> Path:
@@ -85,10 +91,13 @@ def build_wheel(root: Path, out_dir: Path, *, epoch: int | None = None) -> Path:
         for name in ("pyproject.toml", "README.md", "LICENSE", "LICENSE.txt", "setup.cfg", "MANIFEST.in"):
             if (root / name).exists():
                 shutil.copy2(root / name, src / name)
-        shutil.copytree(root / "src", src / "src",
-                        ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info", ".*"))
+        shutil.copytree(
+            root / "src",
+            src / "src",
+            ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info", ".*"),
+        )
         cmd = [sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "--wheel-dir", str(out_dir)]
-        try:   # build with this interpreter's setuptools (offline); else pip's isolated build env
+        try:  # build with this interpreter's setuptools (offline); else pip's isolated build env
             import setuptools  # noqa: F401
 
             cmd.append("--no-build-isolation")
@@ -97,10 +106,14 @@ def build_wheel(root: Path, out_dir: Path, *, epoch: int | None = None) -> Path:
         env = dict(os.environ, SOURCE_DATE_EPOCH=str(epoch or 315532800), PIP_NO_INPUT="1")
         proc = subprocess.run([*cmd, str(src)], capture_output=True, text=True, env=env, timeout=600)
         if proc.returncode != 0:
-            raise RuntimeError(f"pip wheel failed ({proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
+            raise RuntimeError(
+                f"pip wheel failed ({proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+            )
     wheels = sorted(out_dir.glob("ellipsemap-*.whl"))
     if len(wheels) != 1:
-        raise RuntimeError(f"pip wheel left {len(wheels)} ellipsemap wheels in {out_dir}: {[w.name for w in wheels]}")
+        raise RuntimeError(
+            f"pip wheel left {len(wheels)} ellipsemap wheels in {out_dir}: {[w.name for w in wheels]}"
+        )
     return wheels[0]
 
 
@@ -137,32 +150,49 @@ def check_runtime_requirements(reqs: dict, extras=("replay",)) -> None:
     pulled = list(reqs["core"]) + [r for e in extras for r in reqs["extras"].get(e, [])]
     bad = sorted({requirement_name(r) for r in pulled} & FORBIDDEN)
     if bad:
-        raise RuntimeError(f"the runtime's requirements (core + {list(extras)}) include {bad}: "
-                           "move them to the `train` extra in pyproject.toml")
+        raise RuntimeError(
+            f"the runtime's requirements (core + {list(extras)}) include {bad}: "
+            "move them to the `train` extra in pyproject.toml"
+        )
 
 
 # --- the bundle --------------------------------------------------------------------------------
 
+
 def _copy_model(exports: Path, net: str, dst: Path) -> dict:
     onnx, card_path = exports / f"{net}.onnx", exports / f"{net}.json"
     if not onnx.exists() or not card_path.exists():
-        raise ConfigError(f"package.nets lists {net!r}, but {onnx} or its card {card_path.name} is missing: "
-                          f"run `dvc repro export` (or python -m ellipsemap.stages.export export.nets=[{net}]) first")
+        raise ConfigError(
+            f"package.nets lists {net!r}, but {onnx} or its card {card_path.name} is missing: "
+            f"run `dvc repro export` (or python -m ellipsemap.stages.export export.nets=[{net}]) first"
+        )
     card = json.loads(card_path.read_text())
     digest = sha256_file(onnx)
     if card.get("sha256") and card["sha256"] != digest:
-        raise ConfigError(f"{onnx} does not match the sha256 in {card_path.name}: the model and its card "
-                          "come from different exports; re-run the export stage")
+        raise ConfigError(
+            f"{onnx} does not match the sha256 in {card_path.name}: the model and its card "
+            "come from different exports; re-run the export stage"
+        )
     if "parity" not in card:
-        log.warning("%s: the card has no parity check: not written by the export stage (an untrained or "
-                    "hand-made export?)", card_path)
+        log.warning(
+            "%s: the card has no parity check: not written by the export stage (an untrained or "
+            "hand-made export?)",
+            card_path,
+        )
     dst.mkdir(parents=True, exist_ok=True)
     shutil.copy2(onnx, dst / onnx.name)
     shutil.copy2(card_path, dst / card_path.name)
-    return {"onnx": f"models/{onnx.name}", "card": f"models/{card_path.name}", "sha256": digest,
-            "net": card.get("architecture", {}).get("net", net), "params": card.get("architecture", {}).get("params"),
-            "sensor": card.get("sensor"), "dataset_checksum": card.get("dataset_checksum"),
-            "test_loss": (card.get("check") or {}).get("loss"), "trained": "parity" in card}
+    return {
+        "onnx": f"models/{onnx.name}",
+        "card": f"models/{card_path.name}",
+        "sha256": digest,
+        "net": card.get("architecture", {}).get("net", net),
+        "params": card.get("architecture", {}).get("params"),
+        "sensor": card.get("sensor"),
+        "dataset_checksum": card.get("dataset_checksum"),
+        "test_loss": (card.get("check") or {}).get("loss"),
+        "trained": "parity" in card,
+    }
 
 
 def file_table(root: Path) -> dict:
@@ -191,8 +221,9 @@ def verify_manifest(root, manifest: dict | None = None, only=()) -> list[str]:
     return problems
 
 
-def build_bundle(out, *, exports, nets, runtime_config=None, deploy=None, root=None,
-                 default_net: str | None = None) -> dict:
+def build_bundle(
+    out, *, exports, nets, runtime_config=None, deploy=None, root=None, default_net: str | None = None
+) -> dict:
     """Write the bundle to ``out`` atomically; returns its manifest."""
     out = Path(out).resolve()
     root = Path(root) if root else source_root()
@@ -246,7 +277,7 @@ def build_bundle(out, *, exports, nets, runtime_config=None, deploy=None, root=N
         }
         (staging / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
         problems = verify_manifest(staging, manifest)
-        if problems:   # pragma: no cover - a file changed under us
+        if problems:  # pragma: no cover - a file changed under us
             raise RuntimeError("the bundle does not match its own manifest: " + "; ".join(problems))
         os.chmod(staging, 0o755)
         if out.exists():

@@ -10,12 +10,18 @@ from pathlib import Path
 
 # name -> (module whose main() is a Hydra stage, one-line help)
 STAGES = {
-    "generate": ("ellipsemap.stages.generate", "generate the synthetic dataset (Hydra overrides: key=value ...)"),
+    "generate": (
+        "ellipsemap.stages.generate",
+        "generate the synthetic dataset (Hydra overrides: key=value ...)",
+    ),
     "train": ("ellipsemap.stages.train", "train one CNN (model.name=alexnet|vgg, train.lr=..., profile=...)"),
     "export": ("ellipsemap.stages.export", "export both trained nets to ONNX with their model cards"),
     "evaluate": ("ellipsemap.stages.evaluate", "every detector on the same scans: Table V, figures"),
     "sitl": ("ellipsemap.stages.sitl", "simulation in the loop: Tables VI-IX, multi-object scenes"),
-    "package": ("ellipsemap.stages.package", "the deployable runtime bundle in dist/ (wheel, models, config, manifest)"),
+    "package": (
+        "ellipsemap.stages.package",
+        "the deployable runtime bundle in dist/ (wheel, models, config, manifest)",
+    ),
 }
 
 
@@ -55,19 +61,28 @@ def _card(args) -> int:
 
 # name -> (module, function(argv) -> exit code, one-line help): commands with their own parser
 TOOLS = {
-    "replay": ("ellipsemap.runtime.replay.cli", "replay_main",
-               "run the runtime over a ROS 1/2 bag or a CARMEN log; map as JSON lines and MarkerArray bag"),
-    "fig5": ("ellipsemap.stages.fig5", "main",
-             "the paper's Fig. 5 from the train stages' curves: reports/figures/loss_curves.png"),
-    "bench": ("ellipsemap.sim.throughput", "bench_main",
-              "end-to-end runtime benchmark (front end, detector, EKF) on simulated scans"),
+    "replay": (
+        "ellipsemap.runtime.replay.cli",
+        "replay_main",
+        "run the runtime over a ROS 1/2 bag or a CARMEN log; map as JSON lines and MarkerArray bag",
+    ),
+    "fig5": (
+        "ellipsemap.stages.fig5",
+        "main",
+        "the paper's Fig. 5 from the train stages' curves: reports/figures/loss_curves.png",
+    ),
+    "bench": (
+        "ellipsemap.sim.throughput",
+        "bench_main",
+        "end-to-end runtime benchmark (front end, detector, EKF) on simulated scans",
+    ),
 }
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="ellipsemap",
-        description="Semantic situation awareness of ellipse shapes from a 2D LIDAR.")
+        prog="ellipsemap", description="Semantic situation awareness of ellipse shapes from a 2D LIDAR."
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (_, help_) in STAGES.items():
         p = sub.add_parser(name, help=help_, add_help=False)

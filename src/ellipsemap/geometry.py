@@ -39,7 +39,7 @@ def characteristic_points(params):
     ``u = [cos psi, sin psi]`` is the ellipse's x axis and ``v = [-sin psi, cos psi]`` its y axis.
     """
     p = np.asarray(params, dtype=np.float64)
-    t = p[..., TX:TY + 1]
+    t = p[..., TX : TY + 1]
     c, s = np.cos(p[..., PSI]), np.sin(p[..., PSI])
     u = np.stack([c, s], axis=-1) * p[..., RX, None]
     v = np.stack([-s, c], axis=-1) * p[..., RY, None]
@@ -70,14 +70,17 @@ def rot3(roll, pitch, yaw):
     cr, sr = np.cos(roll), np.sin(roll)
     cp, sp = np.cos(pitch), np.sin(pitch)
     cy, sy = np.cos(yaw), np.sin(yaw)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
 
 
 # --- SO(2) as simplified unit quaternions q = [cos(psi/2), sin(psi/2)] (Sect. V) --------------
+
 
 def quat_from_angle(psi):
     psi = np.asarray(psi, dtype=np.float64)
@@ -93,8 +96,10 @@ def quat_to_angle(q):
 def quat_mul(p, q):
     """Product ``p (x) q`` of simplified quaternions: the rotation by ``angle(p) + angle(q)``."""
     p, q = np.asarray(p, dtype=np.float64), np.asarray(q, dtype=np.float64)
-    return np.stack([p[..., 0] * q[..., 0] - p[..., 1] * q[..., 1],
-                     p[..., 0] * q[..., 1] + p[..., 1] * q[..., 0]], axis=-1)
+    return np.stack(
+        [p[..., 0] * q[..., 0] - p[..., 1] * q[..., 1], p[..., 0] * q[..., 1] + p[..., 1] * q[..., 0]],
+        axis=-1,
+    )
 
 
 def quat_conj(q):
@@ -128,6 +133,7 @@ def quat_boxminus(q1, q0):
 
 
 # --- frames ------------------------------------------------------------------------------------
+
 
 def transform_points(points, pose):
     """Points ``(..., 2)`` from a frame with pose ``(x, y, yaw)`` in the parent to the parent."""

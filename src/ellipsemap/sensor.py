@@ -37,7 +37,9 @@ class LidarGeometry:
         if not (math.isfinite(self.range_max) and self.range_max > self.range_min):
             problems.append(f"range_max={self.range_max!r} must be finite and > range_min={self.range_min!r}")
         if not problems and (self.n_beams - 1) * self.angle_increment >= 2 * math.pi + 1e-9:
-            problems.append(f"n_beams={self.n_beams} x angle_increment={self.angle_increment} covers more than 360 deg")
+            problems.append(
+                f"n_beams={self.n_beams} x angle_increment={self.angle_increment} covers more than 360 deg"
+            )
         if problems:
             raise ValueError("invalid LIDAR geometry: " + "; ".join(problems))
 
@@ -45,14 +47,26 @@ class LidarGeometry:
     @classmethod
     def from_config(cls, cfg) -> "LidarGeometry":
         """From the ``sensor`` config group (angles in degrees there, radians here)."""
-        return cls(angle_min=math.radians(float(cfg["angle_min_deg"])),
-                   angle_increment=math.radians(float(cfg["angle_increment_deg"])),
-                   n_beams=int(cfg["n_beams"]), range_min=float(cfg["range_min"]),
-                   range_max=float(cfg["range_max"]))
+        return cls(
+            angle_min=math.radians(float(cfg["angle_min_deg"])),
+            angle_increment=math.radians(float(cfg["angle_increment_deg"])),
+            n_beams=int(cfg["n_beams"]),
+            range_min=float(cfg["range_min"]),
+            range_max=float(cfg["range_max"]),
+        )
 
     @classmethod
-    def from_laser_scan(cls, msg=None, *, angle_min=None, angle_max=None, angle_increment=None,
-                        range_min=None, range_max=None, n_beams=None) -> "LidarGeometry":
+    def from_laser_scan(
+        cls,
+        msg=None,
+        *,
+        angle_min=None,
+        angle_max=None,
+        angle_increment=None,
+        range_min=None,
+        range_max=None,
+        n_beams=None,
+    ) -> "LidarGeometry":
         """From a ``sensor_msgs/LaserScan`` (any object with its fields) or the fields themselves.
 
         ``n_beams`` is ``len(msg.ranges)``; ``angle_max`` must agree with it to half a beam.
@@ -64,13 +78,19 @@ class LidarGeometry:
             n_beams = len(msg.ranges)
         if n_beams is None:
             n_beams = int(round((angle_max - angle_min) / angle_increment)) + 1
-        geometry = cls(angle_min=float(angle_min), angle_increment=float(angle_increment),
-                       n_beams=int(n_beams), range_min=float(range_min), range_max=float(range_max))
+        geometry = cls(
+            angle_min=float(angle_min),
+            angle_increment=float(angle_increment),
+            n_beams=int(n_beams),
+            range_min=float(range_min),
+            range_max=float(range_max),
+        )
         if angle_max is not None and abs(geometry.angle_max - angle_max) > 0.5 * abs(angle_increment) + 1e-9:
             raise ValueError(
                 f"inconsistent LaserScan: {n_beams} beams from angle_min={angle_min:.6f} by "
                 f"angle_increment={angle_increment:.6g} end at {geometry.angle_max:.6f} rad, "
-                f"but angle_max={angle_max:.6f}")
+                f"but angle_max={angle_max:.6f}"
+            )
         return geometry
 
     # --- layout ------------------------------------------------------------------------------
@@ -85,8 +105,10 @@ class LidarGeometry:
         return angles
 
     def describe(self) -> str:
-        return (f"{self.n_beams} beams from {math.degrees(self.angle_min):.3f} deg by "
-                f"{math.degrees(self.angle_increment):.4f} deg, range [{self.range_min:g}, {self.range_max:g}] m")
+        return (
+            f"{self.n_beams} beams from {math.degrees(self.angle_min):.3f} deg by "
+            f"{math.degrees(self.angle_increment):.4f} deg, range [{self.range_min:g}, {self.range_max:g}] m"
+        )
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -151,14 +173,14 @@ def ray_ellipse_range(angles, ellipses):
     tangent = D >= -_TANGENT * B * B
     with np.errstate(invalid="ignore", divide="ignore"):
         sq = np.sqrt(np.maximum(D, 0.0))
-        near = C / (sq - B)                                   # entry root, from outside
-        far = np.where(B <= 0, (sq - B) / A, -C / (B + sq))   # exit root, from inside or on it
+        near = C / (sq - B)  # entry root, from outside
+        far = np.where(B <= 0, (sq - B) / A, -C / (B + sq))  # exit root, from inside or on it
         t = np.where(outside, np.where(tangent & (B < 0), near, np.nan), far)
     return t
 
 
-_ON_OUTLINE = 1e-12   # |C| below this: the sensor is on the outline
-_TANGENT = 1e-12      # D above -this * B^2: a grazing ray, counted as tangent
+_ON_OUTLINE = 1e-12  # |C| below this: the sensor is on the outline
+_TANGENT = 1e-12  # D above -this * B^2: a grazing ray, counted as tangent
 
 
 def angular_extent(ellipses):

@@ -30,26 +30,46 @@ class Probe(L.Callback):
 
     def on_before_optimizer_step(self, trainer, module, optimizer):
         if trainer.global_step == 0 and trainer.global_rank == 0:
-            torch.save({n: p.grad.detach().clone() for n, p in module.named_parameters()}, self.out / "grad0.pt")
+            torch.save(
+                {n: p.grad.detach().clone() for n, p in module.named_parameters()}, self.out / "grad0.pt"
+            )
 
 
 def main(data: str, out: str):
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     with initialize_config_dir(str(conf_dir()), version_base=None):
-        cfg = compose("config", overrides=["profile=smoke", "model.name=vgg", f"paths.data={data}",
-                                           "train.strategy=ddp", "train.devices=2", "train.accelerator=cpu",
-                                           "train.max_epochs=-1", "train.max_steps=1"])
+        cfg = compose(
+            "config",
+            overrides=[
+                "profile=smoke",
+                "model.name=vgg",
+                f"paths.data={data}",
+                "train.strategy=ddp",
+                "train.devices=2",
+                "train.accelerator=cpu",
+                "train.max_epochs=-1",
+                "train.max_steps=1",
+            ],
+        )
     t = validate_train(cfg)
     L.seed_everything(0)
     dm = build_datamodule(cfg, t)
     dm.setup("fit")
     from omegaconf import OmegaConf
 
-    module = EllipseModule(model=OmegaConf.to_container(cfg.model, resolve=True), train=t,
-                           normalization=dm.normalization)
-    trainer = build_trainer(t, out_dir, callbacks=[Probe(out_dir)], logger=False,
-                            enable_checkpointing=False, num_sanity_val_steps=0, limit_val_batches=0)
+    module = EllipseModule(
+        model=OmegaConf.to_container(cfg.model, resolve=True), train=t, normalization=dm.normalization
+    )
+    trainer = build_trainer(
+        t,
+        out_dir,
+        callbacks=[Probe(out_dir)],
+        logger=False,
+        enable_checkpointing=False,
+        num_sanity_val_steps=0,
+        limit_val_batches=0,
+    )
     trainer.fit(module, datamodule=dm)
 
 

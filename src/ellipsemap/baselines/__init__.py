@@ -76,7 +76,17 @@ def load_detector_config(name: str, conf_dir="conf/detector") -> dict:
 
 
 __all__ = [
-    "NoFit", "Detector", "extract_hits", "DETECTORS", "build_detector", "load_detector_config",
-    "LeastSquaresDetector", "RansacDetector", "DirectDetector", "SensorAwareDetector",
-    "fit_algebraic", "fit_conic_direct", "conic_to_ellipse",
+    "NoFit",
+    "Detector",
+    "extract_hits",
+    "DETECTORS",
+    "build_detector",
+    "load_detector_config",
+    "LeastSquaresDetector",
+    "RansacDetector",
+    "DirectDetector",
+    "SensorAwareDetector",
+    "fit_algebraic",
+    "fit_conic_direct",
+    "conic_to_ellipse",
 ]

@@ -21,8 +21,7 @@ class Hits(NamedTuple):
     points: np.ndarray
 
 
-def extract_hits(ranges, geometry: LidarGeometry, min_hits: int = 5,
-                 collinear_tol: float = 1e-6) -> Hits:
+def extract_hits(ranges, geometry: LidarGeometry, min_hits: int = 5, collinear_tol: float = 1e-6) -> Hits:
     """The hits (finite, positive ranges) of a full-length segmented scan, or ``NoFit``.
 
     Raises ``ValueError`` (not ``NoFit``) when the scan's length does not match the geometry:
@@ -32,8 +31,9 @@ def extract_hits(ranges, geometry: LidarGeometry, min_hits: int = 5,
     """
     r = np.asarray(ranges, dtype=np.float64)
     if r.shape != (geometry.n_beams,):
-        raise ValueError(f"a segmented scan must have shape ({geometry.n_beams},) for "
-                         f"{geometry.describe()}, got {r.shape}")
+        raise ValueError(
+            f"a segmented scan must have shape ({geometry.n_beams},) for {geometry.describe()}, got {r.shape}"
+        )
     with np.errstate(invalid="ignore"):
         index = np.flatnonzero(np.isfinite(r) & (r > 0))
     if len(index) < min_hits:
@@ -43,8 +43,9 @@ def extract_hits(ranges, geometry: LidarGeometry, min_hits: int = 5,
     points = np.stack([rr * np.cos(angles), rr * np.sin(angles)], axis=-1)
     sv = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)
     if not sv[0] > 0 or sv[1] <= collinear_tol * sv[0]:
-        raise NoFit(f"collinear points ({len(index)} hits on a line: singular values "
-                    f"{sv[0]:.3g}, {sv[1]:.3g})")
+        raise NoFit(
+            f"collinear points ({len(index)} hits on a line: singular values {sv[0]:.3g}, {sv[1]:.3g})"
+        )
     return Hits(index, angles, rr, points)
 
 
@@ -76,8 +77,7 @@ class Detector:
         hits = extract_hits(ranges, geometry, self.min_hits)
         return finish(self._fit(hits, geometry))
 
-    def fit_batch(self, segments, geometry: LidarGeometry | None = None, *,
-                  return_reasons: bool = False):
+    def fit_batch(self, segments, geometry: LidarGeometry | None = None, *, return_reasons: bool = False):
         """``(N, n_beams) -> (N, 5)``; a row is NaN where ``fit`` would raise ``NoFit``.
 
         With ``return_reasons`` also the list of ``NoFit`` messages (``None`` where it fitted).

@@ -27,14 +27,14 @@ def fit_conic_direct(points) -> np.ndarray:
     """
     pts = np.asarray(points, dtype=np.float64)
     x, y = pts[:, 0], pts[:, 1]
-    d1 = np.stack([x * x, x * y, y * y], axis=-1)      # quadratic part
-    d2 = np.stack([x, y, np.ones_like(x)], axis=-1)    # linear part
+    d1 = np.stack([x * x, x * y, y * y], axis=-1)  # quadratic part
+    d2 = np.stack([x, y, np.ones_like(x)], axis=-1)  # linear part
     s1, s2, s3 = d1.T @ d1, d1.T @ d2, d2.T @ d2
     try:
-        t = -np.linalg.solve(s3, s2.T)                 # a2 = t a1
+        t = -np.linalg.solve(s3, s2.T)  # a2 = t a1
     except np.linalg.LinAlgError as exc:
         raise NoFit(f"collinear points (singular linear scatter: {exc})") from exc
-    m = _C1_INV @ (s1 + s2 @ t)                         # reduced scatter, eigenproblem M a1 = l a1
+    m = _C1_INV @ (s1 + s2 @ t)  # reduced scatter, eigenproblem M a1 = l a1
     _, vecs = np.linalg.eig(m)
     vecs = np.real(vecs)
     cond = 4.0 * vecs[0] * vecs[2] - vecs[1] ** 2
@@ -54,7 +54,7 @@ def conic_to_ellipse(conic) -> np.ndarray:
     if not np.linalg.det(q) > 0:
         raise NoFit("not an ellipse: 4AC - B^2 <= 0")
     centre = np.linalg.solve(2.0 * q, [-d, -e])
-    fc = f + 0.5 * (d * centre[0] + e * centre[1])     # conic value at the centre
+    fc = f + 0.5 * (d * centre[0] + e * centre[1])  # conic value at the centre
     lam, vec = np.linalg.eigh(q)
     r2 = -fc / lam
     if not np.all(r2 > 0):

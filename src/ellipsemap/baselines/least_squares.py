@@ -41,12 +41,17 @@ def algebraic_jacobian(params, points):
     rx2, ry2 = p[geo.RX] ** 2, p[geo.RY] ** 2
     dx, dy = points[:, 0] - p[geo.TX], points[:, 1] - p[geo.TY]
     xe, ye = c * dx + s * dy, -s * dx + c * dy
-    gx, gy = 2.0 * xe / rx2, 2.0 * ye / ry2          # df/dx', df/dy'
-    return np.stack([-c * gx + s * gy,                # d/dtx
-                     -s * gx - c * gy,                # d/dty
-                     gx * ye - gy * xe,               # d/dpsi (dx'/dpsi = y', dy'/dpsi = -x')
-                     -gx * xe / p[geo.RX],            # d/drx = -2 x'^2 / rx^3
-                     -gy * ye / p[geo.RY]], axis=-1)  # d/dry
+    gx, gy = 2.0 * xe / rx2, 2.0 * ye / ry2  # df/dx', df/dy'
+    return np.stack(
+        [
+            -c * gx + s * gy,  # d/dtx
+            -s * gx - c * gy,  # d/dty
+            gx * ye - gy * xe,  # d/dpsi (dx'/dpsi = y', dy'/dpsi = -x')
+            -gx * xe / p[geo.RX],  # d/drx = -2 x'^2 / rx^3
+            -gy * ye / p[geo.RY],
+        ],
+        axis=-1,
+    )  # d/dry
 
 
 def initial_guess(points, radius_bounds):
@@ -61,17 +66,27 @@ def initial_guess(points, radius_bounds):
     return np.array([t[0], t[1], np.arctan2(major[1], major[0]), rx, ry])
 
 
-def fit_algebraic(points, x0, radius_bounds=(0.01, 0.5), method="dogbox", max_nfev=200,
-                  tol=1e-8) -> np.ndarray:
+def fit_algebraic(
+    points, x0, radius_bounds=(0.01, 0.5), method="dogbox", max_nfev=200, tol=1e-8
+) -> np.ndarray:
     """Bounded least squares of the algebraic residual from ``x0``; ``NoFit`` if it fails."""
     lo, hi = radius_bounds
     x0 = np.array(x0, dtype=np.float64)
     x0[3:] = np.clip(x0[3:], lo * (1 + 1e-9), hi * (1 - 1e-9))
     bounds = ([-np.inf, -np.inf, -np.inf, lo, lo], [np.inf, np.inf, np.inf, hi, hi])
     try:
-        res = least_squares(algebraic_residual, x0, jac=algebraic_jacobian, bounds=bounds,
-                            method=method, max_nfev=max_nfev, ftol=tol, xtol=tol, gtol=tol,
-                            args=(points,))
+        res = least_squares(
+            algebraic_residual,
+            x0,
+            jac=algebraic_jacobian,
+            bounds=bounds,
+            method=method,
+            max_nfev=max_nfev,
+            ftol=tol,
+            xtol=tol,
+            gtol=tol,
+            args=(points,),
+        )
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise NoFit(f"fit diverged: {exc}") from exc
     if res.status < 0 or not np.all(np.isfinite(res.x)):
@@ -86,7 +101,7 @@ class LeastSquaresDetector(Detector):
     name = "least_squares"
     radius_min: float = 0.01
     radius_max: float = 0.5
-    method: str = "dogbox"       # scipy's dogleg-in-a-box; "trf" also takes bounds
+    method: str = "dogbox"  # scipy's dogleg-in-a-box; "trf" also takes bounds
     max_nfev: int = 200
     tol: float = 1e-8
 

@@ -41,9 +41,9 @@ class RansacDetector(Detector):
 
     name = "ransac"
     n_iterations: int = 100
-    inlier_threshold: float = 0.03   # m; 3 sd of the dataset's range noise
+    inlier_threshold: float = 0.03  # m; 3 sd of the dataset's range noise
     seed: int = 0
-    radius_min: float = 0.01         # bounds of the candidates and of the refit
+    radius_min: float = 0.01  # bounds of the candidates and of the refit
     radius_max: float = 0.5
     method: str = "dogbox"
     max_nfev: int = 200
@@ -62,8 +62,10 @@ class RansacDetector(Detector):
         best_inliers = None
         start = None
         if len(circ):
-            dist = np.abs(np.hypot(pts[None, :, 0] - circ[:, None, 0],
-                                   pts[None, :, 1] - circ[:, None, 1]) - circ[:, None, 2])
+            dist = np.abs(
+                np.hypot(pts[None, :, 0] - circ[:, None, 0], pts[None, :, 1] - circ[:, None, 1])
+                - circ[:, None, 2]
+            )
             inl = dist < self.inlier_threshold
             count = inl.sum(axis=1)
             sse = np.where(inl, dist * dist, 0.0).sum(axis=1)
@@ -77,7 +79,8 @@ class RansacDetector(Detector):
             best_inliers = np.ones(m, dtype=bool)
             mid = pts.mean(axis=0)
             r = float(np.clip(np.std(pts, axis=0).max(), self.radius_min, self.radius_max))
-            cx, cy = mid + mid / max(np.linalg.norm(mid), 1e-12) * r   # behind the arc
+            cx, cy = mid + mid / max(np.linalg.norm(mid), 1e-12) * r  # behind the arc
             start = [cx, cy, np.arctan2(cy, cx) + np.pi / 2, r, 0.999 * r]
-        return fit_algebraic(pts[best_inliers], start, (self.radius_min, self.radius_max),
-                             self.method, self.max_nfev, self.tol)
+        return fit_algebraic(
+            pts[best_inliers], start, (self.radius_min, self.radius_max), self.method, self.max_nfev, self.tol
+        )

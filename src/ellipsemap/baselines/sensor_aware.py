@@ -58,7 +58,7 @@ def _ray(dx, dy, params):
     ``params (..., 5)`` broadcast against the beams' unit directions ``dx, dy (..., M)``;
     returns ``A, B, C, D, e, o`` and the radii.
     """
-    tx, ty, psi, rx, ry = (params[..., k:k + 1] for k in range(5))
+    tx, ty, psi, rx, ry = (params[..., k : k + 1] for k in range(5))
     c, s = np.cos(psi), np.sin(psi)
     ex, ey = (c * dx + s * dy) / rx, (c * dy - s * dx) / ry
     ox, oy = -(c * tx + s * ty) / rx, (s * tx - c * ty) / ry
@@ -70,27 +70,28 @@ def _ray(dx, dy, params):
 
 @dataclass(kw_only=True)
 class SensorAwareDetector(Detector):
-    """Range-space fit with free-beam and size priors, grid + multi-start LM (``conf/detector/sensor_aware.yaml``)."""
+    """Range-space fit with free-beam and size priors, grid + multi-start LM
+    (``conf/detector/sensor_aware.yaml``)."""
 
     name = "sensor_aware"
-    sigma: float = 0.01              # m, range noise sd (the dataset's)
-    radius_min: float = 0.05         # the dataset's size prior, as hard bounds
+    sigma: float = 0.01  # m, range noise sd (the dataset's)
+    radius_min: float = 0.05  # the dataset's size prior, as hard bounds
     radius_max: float = 0.5
-    radius_prior_mean: float = 0.2   # weak Gaussian prior on each radius (sd 0 disables it)
+    radius_prior_mean: float = 0.2  # weak Gaussian prior on each radius (sd 0 disables it)
     radius_prior_sd: float = 0.2
-    free_beams: int = 2              # free beams checked on each side of the segment
+    free_beams: int = 2  # free beams checked on each side of the segment
     free_weight: float = 1.0
-    grid_angles: int = 12            # orientations of the grid over 180 deg
-    grid_aspects: tuple = (0.1, 0.2, 0.35, 0.5, 0.7, 0.9)   # ry / rx of the grid
-    n_starts: int = 4                # orientation sectors, one LM start each
-    direct_start: bool = True        # the direct fit of the points as one more start
-    refine_scales: tuple = (1.05, 1.1, 1.2, 1.35, 1.5)   # valley restarts from the winner, grown by these
+    grid_angles: int = 12  # orientations of the grid over 180 deg
+    grid_aspects: tuple = (0.1, 0.2, 0.35, 0.5, 0.7, 0.9)  # ry / rx of the grid
+    n_starts: int = 4  # orientation sectors, one LM start each
+    direct_start: bool = True  # the direct fit of the points as one more start
+    refine_scales: tuple = (1.05, 1.1, 1.2, 1.35, 1.5)  # valley restarts from the winner, grown by these
     max_iterations: int = 15
     lm_lambda0: float = 1e-3
-    fd_step: float = 1e-7            # relative step of the finite-difference Jacobian
-    xtol: float = 1e-4               # a start stops when every step is below this (m, rad)
-    ftol: float = 1e-4               # ... or an accepted step lowers its cost by less than this, relative
-    batch_beams: int = 1024          # fit_batch solves scans together up to this many (padded) hits
+    fd_step: float = 1e-7  # relative step of the finite-difference Jacobian
+    xtol: float = 1e-4  # a start stops when every step is below this (m, rad)
+    ftol: float = 1e-4  # ... or an accepted step lowers its cost by less than this, relative
+    batch_beams: int = 1024  # fit_batch solves scans together up to this many (padded) hits
 
     _eye5 = np.eye(5)
 
@@ -118,17 +119,17 @@ class SensorAwareDetector(Detector):
             a, b, c, d, ex, ey, ox, oy, rx, ry = _ray(bx, by, params)
             sq = np.sqrt(np.maximum(d, 0.0))
             hit = (d > 0) & (b < 0) & (c > 0)
-            t_star = -b / a                                      # closest approach of the ray
-            r_pred = np.where(hit, c / (sq - b), t_star)         # near root, cancellation-free
+            t_star = -b / a  # closest approach of the ray
+            r_pred = np.where(hit, c / (sq - b), t_star)  # near root, cancellation-free
             nx, ny = ox + t_star * ex, oy + t_star * ey
             nn = np.hypot(nx, ny)
             # gap: from the closest approach to the ellipse, in metres (0 where the beam hits)
             gap = np.where(hit, 0.0, np.hypot(nx * rx, ny * ry) * np.maximum(1.0 - 1.0 / nn, 0.0))
-            chord = np.where(hit, sq / a, 0.0)                   # half the chord inside, metres
+            chord = np.where(hit, sq / a, 0.0)  # half the chord inside, metres
             out[..., :nb] = hm * (br - r_pred) + fm * chord
-            out[..., nb:2 * nb] = hm * gap
+            out[..., nb : 2 * nb] = hm * gap
             if prior:
-                out[..., 2 * nb:] = (params[..., 3:5] - self.radius_prior_mean) / self.radius_prior_sd
+                out[..., 2 * nb :] = (params[..., 3:5] - self.radius_prior_mean) / self.radius_prior_sd
         return np.where(np.isfinite(out), out, 1e6)
 
     def _residuals_jacobian(self, x, data):
@@ -155,12 +156,14 @@ class SensorAwareDetector(Detector):
         for i, h in enumerate(hits_list):
             k = len(h.index)
             lo, hi = h.index[0], h.index[-1]
-            free = np.concatenate([np.arange(lo - self.free_beams, lo), np.arange(hi + 1, hi + 1 + self.free_beams)])
+            free = np.concatenate(
+                [np.arange(lo - self.free_beams, lo), np.arange(hi + 1, hi + 1 + self.free_beams)]
+            )
             free = free[(free >= 0) & (free < geometry.n_beams)]
-            ang[i], rng[i] = h.angles[0], h.ranges[0]             # padding: a copy, weight 0
+            ang[i], rng[i] = h.angles[0], h.ranges[0]  # padding: a copy, weight 0
             ang[i, :k], rng[i, :k], hm[i, :k] = h.angles, h.ranges, 1.0 / self.sigma
-            ang[i, k:k + len(free)] = geometry.angles[free]
-            fm[i, k:k + len(free)] = self.free_weight / self.sigma
+            ang[i, k : k + len(free)] = geometry.angles[free]
+            fm[i, k : k + len(free)] = self.free_weight / self.sigma
             phi[i] = 0.5 * (h.angles[0] + h.angles[-1])
             alpha[i] = 0.5 * (h.angles[-1] - h.angles[0] + geometry.angle_increment)
             near[i] = h.ranges.min()
@@ -172,8 +175,8 @@ class SensorAwareDetector(Detector):
         rel = np.pi * np.arange(self.grid_angles) / self.grid_angles
         k = np.asarray(self.grid_aspects)
         rel_, k_ = rel[:, None], k[None, :]
-        s_perp = np.sqrt(np.sin(rel_) ** 2 + (k_ * np.cos(rel_)) ** 2)   # support across the bearing
-        s_par = np.sqrt(np.cos(rel_) ** 2 + (k_ * np.sin(rel_)) ** 2)    # support along it
+        s_perp = np.sqrt(np.sin(rel_) ** 2 + (k_ * np.cos(rel_)) ** 2)  # support across the bearing
+        s_par = np.sqrt(np.cos(rel_) ** 2 + (k_ * np.sin(rel_)) ** 2)  # support along it
         sa = np.sin(np.clip(alpha, 0.0, np.pi / 2))[:, None, None]
         # tangent from the sensor: support across = sin(alpha) * (near + support along)
         den = s_perp - s_par * sa
@@ -184,8 +187,9 @@ class SensorAwareDetector(Detector):
         dist = near[:, None, None] + s_par * rx
         ph = phi[:, None, None]
         shape = rx.shape
-        return np.stack([dist * np.cos(ph), dist * np.sin(ph), np.broadcast_to(ph + rel_, shape),
-                         rx, ry], axis=-1)
+        return np.stack(
+            [dist * np.cos(ph), dist * np.sin(ph), np.broadcast_to(ph + rel_, shape), rx, ry], axis=-1
+        )
 
     def starts(self, data, phi, alpha, near):
         """The best grid shape per orientation sector: ``(N, n_starts, 5)``."""
@@ -195,7 +199,7 @@ class SensorAwareDetector(Detector):
         hm = data[3]
         nb = hm.shape[-1]
         u = np.stack([np.cos(phi), np.sin(phi)], axis=-1)[:, None, :]
-        for _ in range(2):   # slide along the bearing by the mean range residual of the hits
+        for _ in range(2):  # slide along the bearing by the mean range residual of the hits
             r = self.residuals(g, data)[..., :nb]
             shift = np.sum(np.where(hm > 0, r, 0.0), axis=-1) / np.sum(hm, axis=-1)
             g[..., :2] += shift[..., None] * u
@@ -233,7 +237,7 @@ class SensorAwareDetector(Detector):
         r, jm = self._residuals_jacobian(x, rows)
         cost = np.sum(r * r, axis=-1)
         lam = np.full(len(x), self.lm_lambda0)
-        act = np.arange(len(x))                      # rows still iterating
+        act = np.arange(len(x))  # rows still iterating
         eye = np.eye(5)
         for _ in range(self.max_iterations):
             xa, la = x[act], lam[act]
@@ -282,8 +286,10 @@ class SensorAwareDetector(Detector):
     def _best(x, cost):
         """The lowest-cost start of each scan: ``x (N, 5)``, ``cost (N,)``."""
         best = np.argmin(np.where(np.isfinite(cost), cost, np.inf), axis=-1)
-        return (np.take_along_axis(x, best[:, None, None], axis=1)[:, 0],
-                np.take_along_axis(cost, best[:, None], axis=1)[:, 0])
+        return (
+            np.take_along_axis(x, best[:, None, None], axis=1)[:, 0],
+            np.take_along_axis(cost, best[:, None], axis=1)[:, 0],
+        )
 
     def _valley_starts(self, x, phi):
         """``(N, len(refine_scales), 5)``: ``x`` grown along the size / depth valley (docstring)."""

@@ -28,11 +28,11 @@ PAPER = {
 @dataclass
 class Scored:
     name: str
-    pred: dict            # split -> (N, 5)
-    target: dict          # split -> (N, 5)
+    pred: dict  # split -> (N, 5)
+    target: dict  # split -> (N, 5)
     ms_per_scan: float
     ms_batch10: float
-    no_fit: dict          # split -> fraction
+    no_fit: dict  # split -> fraction
 
 
 def fallback(segments: np.ndarray, geometry, mean_radii) -> np.ndarray:
@@ -77,8 +77,10 @@ def score(name, detect, splits: dict, geometry, mean_radii, repeats: int) -> Sco
 def to_json(scored: list[Scored], sizes: dict) -> dict:
     out = {}
     for s in scored:
-        entry = {split: {**errors.summarize(s.pred[split], s.target[split]), "no_fit": s.no_fit[split]}
-                 for split in s.pred}
+        entry = {
+            split: {**errors.summarize(s.pred[split], s.target[split]), "no_fit": s.no_fit[split]}
+            for split in s.pred
+        }
         entry["ms_per_scan"] = s.ms_per_scan
         entry["ms_per_10_segments"] = s.ms_batch10
         entry["scans_evaluated"] = sizes[s.name]
@@ -114,6 +116,15 @@ class ScanCache:
         """Every detector's test predictions cut to the scans all of them saw, and those scans."""
         n = min(len(s.target["test"]) for s in scored)
         segments = self("classical" if "classical" in self._data else "cnn")["test"][0][:n]
-        cut = [Scored(s.name, {"test": s.pred["test"][:n]}, {"test": s.target["test"][:n]},
-                      s.ms_per_scan, s.ms_batch10, s.no_fit) for s in scored]
+        cut = [
+            Scored(
+                s.name,
+                {"test": s.pred["test"][:n]},
+                {"test": s.target["test"][:n]},
+                s.ms_per_scan,
+                s.ms_batch10,
+                s.no_fit,
+            )
+            for s in scored
+        ]
         return cut, segments

@@ -26,18 +26,26 @@ def parameter_errors(pred, target, psi_modulo_pi: bool = True) -> np.ndarray:
 
 def per_scan(pred, target) -> dict:
     p = canonical(pred)
-    return {"loss": points_loss(p, target), "loss_symmetric": points_loss_symmetric(p, target),
-            "abs_error": np.abs(parameter_errors(p, target))}
+    return {
+        "loss": points_loss(p, target),
+        "loss_symmetric": points_loss_symmetric(p, target),
+        "abs_error": np.abs(parameter_errors(p, target)),
+    }
 
 
 def summarize(pred, target) -> dict:
     """``{"loss", "loss_symmetric", "mse", "mae", "mse_wrapped", "mae_wrapped", "n"}`` over the scans."""
     s = per_scan(pred, target)
     raw, wrapped = np.abs(parameter_errors(pred, target, psi_modulo_pi=False)), s["abs_error"]
-    return {"loss": float(s["loss"].mean()), "loss_symmetric": float(s["loss_symmetric"].mean()),
-            "mse": float((raw ** 2).mean()), "mae": float(raw.mean()),
-            "mse_wrapped": float((wrapped ** 2).mean()), "mae_wrapped": float(wrapped.mean()),
-            "n": int(len(raw))}
+    return {
+        "loss": float(s["loss"].mean()),
+        "loss_symmetric": float(s["loss_symmetric"].mean()),
+        "mse": float((raw**2).mean()),
+        "mae": float(raw.mean()),
+        "mse_wrapped": float((wrapped**2).mean()),
+        "mae_wrapped": float(wrapped.mean()),
+        "n": int(len(raw)),
+    }
 
 
 MAD_TO_SD = 1.482602218505602  # sd of a Gaussian = 1.4826 x its median absolute deviation
@@ -62,8 +70,9 @@ def detection_sigma(pred, target, min_anisotropy: float = 1.2) -> list[float]:
     return robust_sd(parameter_errors(pred, target), target[:, 3] >= min_anisotropy * target[:, 4])
 
 
-def detection_sigma_polar(pred, target, range_edges, min_count: int = 50,
-                          min_anisotropy: float = 1.2) -> dict:
+def detection_sigma_polar(
+    pred, target, range_edges, min_count: int = 50, min_anisotropy: float = 1.2
+) -> dict:
     """The detection noise R per range, with the centre's error split along and across the line of
     sight: ``{"range": [m per row], "sigma": [[s_range, s_cross, psi, rx, ry] per row], "n": [...]}``.
 
@@ -88,7 +97,7 @@ def detection_sigma_polar(pred, target, range_edges, min_count: int = 50,
         if k.sum() < min_count:
             continue
         sd = robust_sd(polar[k], elongated[k])
-        if (k & elongated).sum() < min_count:       # too few elongated shapes: psi of all ranges
+        if (k & elongated).sum() < min_count:  # too few elongated shapes: psi of all ranges
             sd[PSI] = psi_all
         rows["range"].append(float(np.median(d[k])))
         rows["sigma"].append(sd)

@@ -10,20 +10,31 @@ from ellipsemap.evaluation.compare import PAPER, Scored
 
 
 def markdown_table(results: dict, machine: str) -> str:
-    lines = ["# Detectors side by side (test split)", "",
-             f"eq. (1) loss in metres on canonical predictions; MSE / MAE over the five outputs "
-             f"(raw, as the paper; psi modulo pi in brackets). Timing on {machine}.", "",
-             "| detector | loss | loss (sym.) | MSE | MAE | no fit | ms / scan | ms / 10 segments | paper loss | scans |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "# Detectors side by side (test split)",
+        "",
+        f"eq. (1) loss in metres on canonical predictions; MSE / MAE over the five outputs "
+        f"(raw, as the paper; psi modulo pi in brackets). Timing on {machine}.",
+        "",
+        "| detector | loss | loss (sym.) | MSE | MAE | no fit | ms / scan | ms / 10 segments | "
+        "paper loss | scans |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for name, r in results.items():
         t = r["test"]
         paper = PAPER.get(name, {}).get("loss")
-        lines.append(f"| {name} | {t['loss']:.5f} | {t['loss_symmetric']:.5f} | {t['mse']:.5f} ({t['mse_wrapped']:.5f}) | "
-                     f"{t['mae']:.5f} ({t['mae_wrapped']:.5f}) | {t['no_fit']:.1%} | {r['ms_per_scan']:.2f} | "
-                     f"{r['ms_per_10_segments']:.2f} | {paper if paper is not None else '-'} | "
-                     f"{r['scans_evaluated']['test']} |")
-    lines += ["", "Paper, Table V (test loss): Least Squares 0.34349, RANSAC 0.37044, VGG 0.01408; "
-              "Table IV: AlexNet 0.01695 (MSE 0.00874, MAE 0.01528), VGG 0.01408 (MSE 0.00445, MAE 0.01214)."]
+        lines.append(
+            f"| {name} | {t['loss']:.5f} | {t['loss_symmetric']:.5f} | {t['mse']:.5f} "
+            f"({t['mse_wrapped']:.5f}) | "
+            f"{t['mae']:.5f} ({t['mae_wrapped']:.5f}) | {t['no_fit']:.1%} | {r['ms_per_scan']:.2f} | "
+            f"{r['ms_per_10_segments']:.2f} | {paper if paper is not None else '-'} | "
+            f"{r['scans_evaluated']['test']} |"
+        )
+    lines += [
+        "",
+        "Paper, Table V (test loss): Least Squares 0.34349, RANSAC 0.37044, VGG 0.01408; "
+        "Table IV: AlexNet 0.01695 (MSE 0.00874, MAE 0.01528), VGG 0.01408 (MSE 0.00445, MAE 0.01214).",
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -37,6 +48,7 @@ def _outline(params, n=100):
 def figure_examples(path, scored: list[Scored], segments, geometry, n=6):
     """The paper's Fig. 7: test scans with the true and every fitted ellipse."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -44,7 +56,16 @@ def figure_examples(path, scored: list[Scored], segments, geometry, n=6):
     dist = np.hypot(target[:, 0], target[:, 1])
     pick = np.argsort(dist)[np.linspace(0, len(dist) - 1, n).astype(int)]
     fig, axes = plt.subplots(2, (n + 1) // 2, figsize=(4 * ((n + 1) // 2), 8))
-    colours = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:cyan", "tab:olive", "tab:pink"]
+    colours = [
+        "tab:blue",
+        "tab:orange",
+        "tab:green",
+        "tab:red",
+        "tab:purple",
+        "tab:cyan",
+        "tab:olive",
+        "tab:pink",
+    ]
     for ax, i in zip(axes.flat, pick):
         pts = geometry.to_points(segments[i])
         ax.plot(pts[:, 0], pts[:, 1], ".", color="k", ms=4, label="scan")
@@ -65,14 +86,19 @@ def figure_examples(path, scored: list[Scored], segments, geometry, n=6):
 def figure_breakdown(path, scored: list[Scored], segments):
     """Median eq. (1) loss per detector by distance, size, axis ratio, psi and number of hits."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     target = scored[0].target["test"]
     hits = np.isfinite(segments).sum(1)
-    factors = {"distance (m)": np.hypot(target[:, 0], target[:, 1]), "rx (m)": target[:, 3],
-               "rx / ry": target[:, 3] / target[:, 4], "psi (deg)": np.degrees(target[:, 2]),
-               "hits": hits.astype(float)}
+    factors = {
+        "distance (m)": np.hypot(target[:, 0], target[:, 1]),
+        "rx (m)": target[:, 3],
+        "rx / ry": target[:, 3] / target[:, 4],
+        "psi (deg)": np.degrees(target[:, 2]),
+        "hits": hits.astype(float),
+    }
     fig, axes = plt.subplots(1, len(factors), figsize=(4 * len(factors), 3.6), sharey=True)
     for ax, (label, x) in zip(axes, factors.items()):
         edges = np.unique(np.quantile(x, np.linspace(0, 1, 9)))
@@ -90,5 +116,3 @@ def figure_breakdown(path, scored: list[Scored], segments):
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
-
-

@@ -25,7 +25,7 @@ def expected_loss(samples: float, reference: dict | None) -> float | None:
     if not reference or len(reference.get("samples", [])) < 2 or samples <= 0:
         return None
     pts = sorted(zip(reference["samples"], reference["loss"]))
-    i = min(max(sum(s <= samples for s, _ in pts) - 1, 0), len(pts) - 2)   # the bracketing pair
+    i = min(max(sum(s <= samples for s, _ in pts) - 1, 0), len(pts) - 2)  # the bracketing pair
     (s0, l0), (s1, l1) = pts[i], pts[i + 1]
     slope = (l1 - l0) / (math.log(s1) - math.log(s0))
     return l0 + slope * (math.log(samples) - math.log(s0))
@@ -42,8 +42,17 @@ class BudgetWatch(L.Callback):
     """Scans per second over training steps after ``warmup_steps``; the projection and warning
     after ``probe_steps`` more (``tuned_samples`` None: no warning)."""
 
-    def __init__(self, net: str, batch_size: int, max_minutes: float | None, tuned_samples: int | None,
-                 warn_fraction: float, reference: dict | None, warmup_steps: int = 5, probe_steps: int = 20):
+    def __init__(
+        self,
+        net: str,
+        batch_size: int,
+        max_minutes: float | None,
+        tuned_samples: int | None,
+        warn_fraction: float,
+        reference: dict | None,
+        warmup_steps: int = 5,
+        probe_steps: int = 20,
+    ):
         self.net, self.batch_size, self.max_minutes = net, batch_size, max_minutes
         self.tuned_samples, self.warn_fraction, self.reference = tuned_samples, warn_fraction, reference
         self.warmup_steps, self.probe_steps = warmup_steps, probe_steps
@@ -82,15 +91,25 @@ class BudgetWatch(L.Callback):
         projected = rate * self.max_minutes * 60.0
         if projected >= self.warn_fraction * self.tuned_samples:
             return
-        got, tuned = expected_loss(projected, self.reference), expected_loss(self.tuned_samples, self.reference)
-        cost = (f"; expected test eq. (1) about {got:.3f} m against {tuned:.3f} m at the tuned budget"
-                if got is not None and tuned is not None else "")
+        got, tuned = (
+            expected_loss(projected, self.reference),
+            expected_loss(self.tuned_samples, self.reference),
+        )
+        cost = (
+            f"; expected test eq. (1) about {got:.3f} m against {tuned:.3f} m at the tuned budget"
+            if got is not None and tuned is not None
+            else ""
+        )
         minutes = self.max_minutes * self.tuned_samples / projected
         self.warned = (
-            f"{self.net}: this machine trains at {rate:.0f} scans/s, so the {self.max_minutes:g}-min budget buys "
-            f"about {projected:,.0f} scans, {projected / self.tuned_samples:.0%} of the {self.tuned_samples:,} "
+            f"{self.net}: this machine trains at {rate:.0f} scans/s, so the "
+            f"{self.max_minutes:g}-min budget buys "
+            f"about {projected:,.0f} scans, {projected / self.tuned_samples:.0%} of the "
+            f"{self.tuned_samples:,} "
             f"the profile was tuned for{cost}. To train as tuned: train.max_samples={self.tuned_samples} "
-            f"train.max_time=null (about {minutes:.0f} min here), or train.max_time.{self.net}={minutes:.0f}; "
-            "check train.precision (auto picks fp32 where bf16 is not native)")
+            f"train.max_time=null (about {minutes:.0f} min here), or "
+            f"train.max_time.{self.net}={minutes:.0f}; "
+            "check train.precision (auto picks fp32 where bf16 is not native)"
+        )
         if trainer.is_global_zero:
             log.warning(self.warned)

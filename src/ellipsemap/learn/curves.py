@@ -21,8 +21,12 @@ from ellipsemap.data.store import atomic_write_bytes
 
 TRAIN_COLUMNS = ("loss", "loss_symmetric", "objective")
 VAL_COLUMNS = ("loss", "loss_symmetric", "objective", "mse", "mae")
-COLUMNS = (("epoch", "step", "seconds") + tuple(f"train_{c}" for c in TRAIN_COLUMNS)
-           + tuple(f"val_{c}" for c in VAL_COLUMNS) + ("lr",))
+COLUMNS = (
+    ("epoch", "step", "seconds")
+    + tuple(f"train_{c}" for c in TRAIN_COLUMNS)
+    + tuple(f"val_{c}" for c in VAL_COLUMNS)
+    + ("lr",)
+)
 
 
 def write_csv(path, rows) -> None:
@@ -37,8 +41,10 @@ def write_csv(path, rows) -> None:
 
 def read_csv(path) -> list[dict]:
     with open(path, newline="") as f:
-        return [{k: float(v) if v not in ("", None) else None for k, v in row.items()}
-                for row in csv.DictReader(f)]
+        return [
+            {k: float(v) if v not in ("", None) else None for k, v in row.items()}
+            for row in csv.DictReader(f)
+        ]
 
 
 class EpochCurves(L.Callback):
@@ -75,10 +81,16 @@ class EpochCurves(L.Callback):
             return
         m = trainer.callback_metrics
         per_epoch = trainer.num_training_batches
-        epoch = (trainer.global_step / per_epoch if per_epoch and math.isfinite(per_epoch)
-                 else trainer.current_epoch + 1)
-        row = {"epoch": round(float(epoch), 3), "step": trainer.global_step,
-               "seconds": round(self.seconds(), 2)}
+        epoch = (
+            trainer.global_step / per_epoch
+            if per_epoch and math.isfinite(per_epoch)
+            else trainer.current_epoch + 1
+        )
+        row = {
+            "epoch": round(float(epoch), 3),
+            "step": trainer.global_step,
+            "seconds": round(self.seconds(), 2),
+        }
         for k in TRAIN_COLUMNS:
             row[f"train_{k}"] = self._sums[k] / self._n if self._n else None
         for k in VAL_COLUMNS:
@@ -90,8 +102,7 @@ class EpochCurves(L.Callback):
             write_csv(self.path, self.rows)
 
     def state_dict(self):
-        return {"rows": list(self.rows), "sums": dict(self._sums), "n": self._n,
-                "seconds": self.seconds()}
+        return {"rows": list(self.rows), "sums": dict(self._sums), "n": self._n, "seconds": self.seconds()}
 
     def load_state_dict(self, state):
         self.rows = list(state.get("rows", []))
@@ -113,8 +124,14 @@ def plot_loss_curves(curves: dict, path, title: str = "Loss per epoch (Fig. 5)")
         epochs = [r["epoch"] for r in rows]
         for key, style, what in (("train_loss", "-", "train"), ("val_loss", "--", "val")):
             values = [math.nan if r.get(key) is None else r[key] for r in rows]
-            ax.plot(epochs, values, style, marker="." if len(rows) < 30 else None, color=color,
-                    label=f"{net} {what}")
+            ax.plot(
+                epochs,
+                values,
+                style,
+                marker="." if len(rows) < 30 else None,
+                color=color,
+                label=f"{net} {what}",
+            )
     ax.set_xlabel("epoch")
     ax.set_ylabel("eq. (1) loss (m)")
     ax.set_yscale("log")

@@ -55,8 +55,18 @@ class EpochBatchSampler(Sampler):
     ``n >= world_size``; one rank is the whole split.
     """
 
-    def __init__(self, n: int, batch_size: int, *, shuffle: bool, epoch_scans: int | None = None,
-                 drop_last: bool = False, seed: int = 0, rank: int = 0, world_size: int = 1):
+    def __init__(
+        self,
+        n: int,
+        batch_size: int,
+        *,
+        shuffle: bool,
+        epoch_scans: int | None = None,
+        drop_last: bool = False,
+        seed: int = 0,
+        rank: int = 0,
+        world_size: int = 1,
+    ):
         if n <= 0 or batch_size <= 0:
             raise ValueError(f"need n > 0 and batch_size > 0 (got n={n}, batch_size={batch_size})")
         self.n, self.batch_size, self.shuffle, self.drop_last = n, batch_size, shuffle, drop_last
@@ -97,12 +107,12 @@ class EpochBatchSampler(Sampler):
         if not self.shuffle:
             share = self._share()
             for b in range(0, len(share), self.batch_size):
-                yield share[b:b + self.batch_size]
+                yield share[b : b + self.batch_size]
             return
         order = self._order()
         n_total = self._n_batches_total()
         for b in range(self.rank, n_total, self.world_size):
-            yield order[b * self.batch_size:(b + 1) * self.batch_size]
+            yield order[b * self.batch_size : (b + 1) * self.batch_size]
 
 
 class ScanDataModule(L.LightningDataModule):
@@ -116,10 +126,23 @@ class ScanDataModule(L.LightningDataModule):
     training scans.
     """
 
-    def __init__(self, root, *, batch_size: int, eval_batch_size: int, n_train: int | None,
-                 epoch_scans: int | None, n_val: int | None, n_test: int | None,
-                 n_eval_train: int | None, normalization: str, miss: str, relative, num_workers: int,
-                 seed: int):
+    def __init__(
+        self,
+        root,
+        *,
+        batch_size: int,
+        eval_batch_size: int,
+        n_train: int | None,
+        epoch_scans: int | None,
+        n_val: int | None,
+        n_test: int | None,
+        n_eval_train: int | None,
+        normalization: str,
+        miss: str,
+        relative,
+        num_workers: int,
+        seed: int,
+    ):
         super().__init__()
         self.root = str(root)
         self.batch_size, self.eval_batch_size = int(batch_size), int(eval_batch_size)
@@ -139,7 +162,9 @@ class ScanDataModule(L.LightningDataModule):
             for name, split in self.splits.items():
                 if len(split) == 0:
                     raise ValueError(f"the {name} split of {self.root} is empty")
-            self.normalization = normalization.fit(self.splits["train"], self.normalization_kind, self.miss, self.relative)
+            self.normalization = normalization.fit(
+                self.splits["train"], self.normalization_kind, self.miss, self.relative
+            )
 
     @property
     def geometry(self):
@@ -153,12 +178,24 @@ class ScanDataModule(L.LightningDataModule):
     def _loader(self, split: SparseSplit, batch_size: int, *, shuffle: bool, limit=None):
         rank, world = self._rank()
         n = len(split) if limit is None else min(int(limit), len(split))
-        sampler = EpochBatchSampler(n, batch_size, shuffle=shuffle, drop_last=shuffle,
-                                    epoch_scans=self.epoch_scans if shuffle else None,
-                                    seed=self.seed, rank=rank, world_size=world)
-        return DataLoader(BatchGather(split), sampler=sampler, batch_size=None,
-                          num_workers=self.num_workers, persistent_workers=self.num_workers > 0,
-                          pin_memory=torch.cuda.is_available())
+        sampler = EpochBatchSampler(
+            n,
+            batch_size,
+            shuffle=shuffle,
+            drop_last=shuffle,
+            epoch_scans=self.epoch_scans if shuffle else None,
+            seed=self.seed,
+            rank=rank,
+            world_size=world,
+        )
+        return DataLoader(
+            BatchGather(split),
+            sampler=sampler,
+            batch_size=None,
+            num_workers=self.num_workers,
+            persistent_workers=self.num_workers > 0,
+            pin_memory=torch.cuda.is_available(),
+        )
 
     def train_dataloader(self):
         return self._loader(self.splits["train"], self.batch_size, shuffle=True)
@@ -168,13 +205,17 @@ class ScanDataModule(L.LightningDataModule):
 
     def test_dataloader(self):
         """The final evaluation: ``[train subsample, val, test]`` (order :data:`EVAL_SPLITS`)."""
-        return [self._loader(self.splits["train"], self.eval_batch_size, shuffle=False,
-                             limit=self.n_eval_train),
-                self._loader(self.splits["val"], self.eval_batch_size, shuffle=False),
-                self._loader(self.splits["test"], self.eval_batch_size, shuffle=False)]
+        return [
+            self._loader(self.splits["train"], self.eval_batch_size, shuffle=False, limit=self.n_eval_train),
+            self._loader(self.splits["val"], self.eval_batch_size, shuffle=False),
+            self._loader(self.splits["test"], self.eval_batch_size, shuffle=False),
+        ]
 
     def eval_sizes(self) -> dict:
         self.setup()
         n_train = len(self.splits["train"])
-        return {"train": n_train if self.n_eval_train is None else min(self.n_eval_train, n_train),
-                "val": len(self.splits["val"]), "test": len(self.splits["test"])}
+        return {
+            "train": n_train if self.n_eval_train is None else min(self.n_eval_train, n_train),
+            "val": len(self.splits["val"]),
+            "test": len(self.splits["test"]),
+        }

@@ -9,7 +9,6 @@ geometry it was trained for, the dataset checksum, metrics, opset and the file's
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 from pathlib import Path
 
@@ -24,9 +23,20 @@ from ellipsemap.sensor import LidarGeometry
 INPUT, OUTPUT = "ranges", "ellipse"
 
 
-def export_onnx(net: torch.nn.Module, lo, hi, path, geometry: LidarGeometry, *, name: str,
-                opset: int = 17, extra: dict | None = None, miss: float = 0.0,
-                relative: bool = False, scaled: bool = False) -> dict:
+def export_onnx(
+    net: torch.nn.Module,
+    lo,
+    hi,
+    path,
+    geometry: LidarGeometry,
+    *,
+    name: str,
+    opset: int = 17,
+    extra: dict | None = None,
+    miss: float = 0.0,
+    relative: bool = False,
+    scaled: bool = False,
+) -> dict:
     """Write ``path`` (ONNX) and ``path.with_suffix('.json')`` (card) atomically; returns the card."""
     import onnx
 
@@ -36,9 +46,16 @@ def export_onnx(net: torch.nn.Module, lo, hi, path, geometry: LidarGeometry, *, 
     dummy = torch.zeros(2, geometry.n_beams)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
-        torch.onnx.export(model, (dummy,), str(tmp), input_names=[INPUT], output_names=[OUTPUT],
-                          dynamic_axes={INPUT: {0: "batch"}, OUTPUT: {0: "batch"}},
-                          opset_version=opset, dynamo=False)
+        torch.onnx.export(
+            model,
+            (dummy,),
+            str(tmp),
+            input_names=[INPUT],
+            output_names=[OUTPUT],
+            dynamic_axes={INPUT: {0: "batch"}, OUTPUT: {0: "batch"}},
+            opset_version=opset,
+            dynamo=False,
+        )
         onnx.checker.check_model(onnx.load(str(tmp)))
         os.replace(tmp, path)
     finally:
@@ -47,16 +64,33 @@ def export_onnx(net: torch.nn.Module, lo, hi, path, geometry: LidarGeometry, *, 
         "name": name,
         "format": "onnx",
         "opset": opset,
-        "input": {"name": INPUT, "shape": ["batch", geometry.n_beams], "dtype": "float32",
-                  "meaning": "ranges in metres, NaN = miss; normalisation is inside the graph"},
-        "output": {"name": OUTPUT, "shape": ["batch", 5], "meaning": "[tx, ty, psi, rx, ry] in the sensor frame"},
-        "architecture": {"net": getattr(net, "name", name), "head": getattr(getattr(net, "head", None), "mode", None),
-                         "psi_frame": getattr(getattr(net, "head", None), "psi_frame", None),
-                         "frame": getattr(net, "frame", None),
-                         "params": count_parameters(net), "macs_per_scan": macs_per_scan(net)},
+        "input": {
+            "name": INPUT,
+            "shape": ["batch", geometry.n_beams],
+            "dtype": "float32",
+            "meaning": "ranges in metres, NaN = miss; normalisation is inside the graph",
+        },
+        "output": {
+            "name": OUTPUT,
+            "shape": ["batch", 5],
+            "meaning": "[tx, ty, psi, rx, ry] in the sensor frame",
+        },
+        "architecture": {
+            "net": getattr(net, "name", name),
+            "head": getattr(getattr(net, "head", None), "mode", None),
+            "psi_frame": getattr(getattr(net, "head", None), "psi_frame", None),
+            "frame": getattr(net, "frame", None),
+            "params": count_parameters(net),
+            "macs_per_scan": macs_per_scan(net),
+        },
         "sensor": geometry.as_dict(),
-        "normalization": {"lo": np.asarray(lo).tolist(), "hi": np.asarray(hi).tolist(), "miss": float(miss),
-                          "relative": bool(relative), "scaled": bool(scaled)},
+        "normalization": {
+            "lo": np.asarray(lo).tolist(),
+            "hi": np.asarray(hi).tolist(),
+            "miss": float(miss),
+            "relative": bool(relative),
+            "scaled": bool(scaled),
+        },
         "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
         "ellipsemap_version": __version__,
         "torch_version": torch.__version__,
@@ -77,8 +111,16 @@ def ellipse_difference(a, b) -> np.ndarray:
     return d
 
 
-def parity(net: torch.nn.Module, lo, hi, onnx_path, scans: np.ndarray, miss: float = 0.0,
-           relative: bool = False, scaled: bool = False) -> float:
+def parity(
+    net: torch.nn.Module,
+    lo,
+    hi,
+    onnx_path,
+    scans: np.ndarray,
+    miss: float = 0.0,
+    relative: bool = False,
+    scaled: bool = False,
+) -> float:
     """Max abs difference (m, :func:`ellipse_difference`) between ONNX Runtime and a float64
     torch run of the same model."""
     import onnxruntime as ort

@@ -37,9 +37,21 @@ log = logging.getLogger("ellipsemap.train")
 LAST, BEST = "last.ckpt", "best.ckpt"
 PRECISIONS = ("auto", "32-true", "32", "bf16-mixed", "16-mixed", "bf16-true", "64-true")
 # Keys of cfg.train that change how a run is executed or reported, not what it learns.
-RUNTIME_KEYS = ("num_workers", "progress_bar", "log_every_steps", "resume", "eval_batch_size",
-                "n_eval_train", "n_test", "checkpoint_every_steps", "threads", "tuned_samples",
-                "budget_warning", "reference_loss", "compile")
+RUNTIME_KEYS = (
+    "num_workers",
+    "progress_bar",
+    "log_every_steps",
+    "resume",
+    "eval_batch_size",
+    "n_eval_train",
+    "n_test",
+    "checkpoint_every_steps",
+    "threads",
+    "tuned_samples",
+    "budget_warning",
+    "reference_loss",
+    "compile",
+)
 
 
 # --- config -------------------------------------------------------------------------------------
@@ -47,12 +59,44 @@ RUNTIME_KEYS = ("num_workers", "progress_bar", "log_every_steps", "resume", "eva
 MODEL_FILE, TRAIN_FILE = "conf/model/cnn.yaml", "conf/train/default.yaml"
 # Every key of conf/train/default.yaml (nested ones dotted): validate_train reads them as they are,
 # the code holds no default for any (a test checks that this list is the YAML's).
-TRAIN_KEYS = ("batch_size", "lr", "weight_decay", "schedule.name", "schedule.warmup", "schedule.div_start",
-              "schedule.div_final", "loss", "aux.radii", "aux.orientation", "precision", "max_epochs",
-              "max_steps", "max_time", "max_samples", "tuned_samples", "budget_warning", "reference_loss",
-              "n_train", "epoch_scans", "n_val", "n_test", "n_eval_train", "eval_batch_size", "num_workers",
-              "accelerator", "devices", "strategy", "num_nodes", "threads", "compile", "monitor",
-              "checkpoint_every_steps", "resume", "log_every_steps", "progress_bar")
+TRAIN_KEYS = (
+    "batch_size",
+    "lr",
+    "weight_decay",
+    "schedule.name",
+    "schedule.warmup",
+    "schedule.div_start",
+    "schedule.div_final",
+    "loss",
+    "aux.radii",
+    "aux.orientation",
+    "precision",
+    "max_epochs",
+    "max_steps",
+    "max_time",
+    "max_samples",
+    "tuned_samples",
+    "budget_warning",
+    "reference_loss",
+    "n_train",
+    "epoch_scans",
+    "n_val",
+    "n_test",
+    "n_eval_train",
+    "eval_batch_size",
+    "num_workers",
+    "accelerator",
+    "devices",
+    "strategy",
+    "num_nodes",
+    "threads",
+    "compile",
+    "monitor",
+    "checkpoint_every_steps",
+    "resume",
+    "log_every_steps",
+    "progress_bar",
+)
 
 
 @dataclass(frozen=True)
@@ -80,21 +124,34 @@ class ModelConfig:
         from ellipsemap.learn.models import FRAMES, HEADS, INITS, MODEL_NAMES, NORMS, PSI_FRAMES
         from ellipsemap.learn.normalization import KINDS, MISSES
 
-        for key, allowed in (("name", MODEL_NAMES), ("head", HEADS), ("init", INITS), ("norm", NORMS),
-                             ("psi_frame", PSI_FRAMES), ("frame", FRAMES), ("normalization", KINDS),
-                             ("miss", MISSES)):
+        for key, allowed in (
+            ("name", MODEL_NAMES),
+            ("head", HEADS),
+            ("init", INITS),
+            ("norm", NORMS),
+            ("psi_frame", PSI_FRAMES),
+            ("frame", FRAMES),
+            ("normalization", KINDS),
+            ("miss", MISSES),
+        ):
             if getattr(self, key) not in allowed:
                 raise ConfigError(f"model.{key}={getattr(self, key)!r} must be one of: {', '.join(allowed)}")
         frame, kind = self.frame, self.normalization
         if kind == "relative" and frame not in ("segment", "centred"):
-            raise ConfigError(f"model.normalization=relative drops the absolute range: use it with model.frame=segment "
-                              f"or centred, whose anchor gives the position back (got model.frame={frame})")
+            raise ConfigError(
+                f"model.normalization=relative drops the absolute range: use it with model.frame=segment "
+                f"or centred, whose anchor gives the position back (got model.frame={frame})"
+            )
         if (kind == "scaled") != (frame == "scaled"):
-            raise ConfigError(f"model.frame=scaled and model.normalization=scaled go together (lengths in units of "
-                              f"the nearest range, in and out): got model.frame={frame}, model.normalization={kind}")
+            raise ConfigError(
+                f"model.frame=scaled and model.normalization=scaled go together (lengths in units of "
+                f"the nearest range, in and out): got model.frame={frame}, model.normalization={kind}"
+            )
         if frame != "sensor" and self.psi_frame != "world":
-            raise ConfigError(f"model.frame={frame} already measures psi from the segment's bearing: "
-                              "use it with model.psi_frame=world")
+            raise ConfigError(
+                f"model.frame={frame} already measures psi from the segment's bearing: "
+                "use it with model.psi_frame=world"
+            )
 
     @classmethod
     def from_dict(cls, d) -> "ModelConfig":
@@ -104,18 +161,27 @@ class ModelConfig:
         names = [f.name for f in fields(cls)]
         missing = [k for k in names if k not in values]
         if missing:
-            raise ConfigError(f"{', '.join('model.' + k for k in missing)} missing: the key(s) belong in "
-                              f"{MODEL_FILE} (the code holds no default for them)")
+            raise ConfigError(
+                f"{', '.join('model.' + k for k in missing)} missing: the key(s) belong in "
+                f"{MODEL_FILE} (the code holds no default for them)"
+            )
         unknown = sorted(set(values) - set(names))
         if unknown:
-            raise ConfigError(f"unknown model key(s) {', '.join('model.' + k for k in unknown)}: "
-                              f"{MODEL_FILE} has {', '.join(names)}")
+            raise ConfigError(
+                f"unknown model key(s) {', '.join('model.' + k for k in unknown)}: "
+                f"{MODEL_FILE} has {', '.join(names)}"
+            )
         rel = values["relative"]
-        if (not isinstance(rel, dict) or set(rel) != {"offset", "span"}
-                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in rel.values())
-                or not rel["span"] > 0):
-            raise ConfigError(f"model.relative={rel!r} must be {{offset: number, span: number > 0}} (m, or tenths "
-                              "of the nearest range when scaled)")
+        if (
+            not isinstance(rel, dict)
+            or set(rel) != {"offset", "span"}
+            or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in rel.values())
+            or not rel["span"] > 0
+        ):
+            raise ConfigError(
+                f"model.relative={rel!r} must be {{offset: number, span: number > 0}} (m, or tenths "
+                "of the nearest range when scaled)"
+            )
         values["relative"] = (float(rel["offset"]), float(rel["span"]))
         return cls(**values)
 
@@ -145,7 +211,9 @@ def _positive_or_null(t, key, *, integer=True):
         return
     ok = isinstance(v, int) if integer else isinstance(v, (int, float))
     if isinstance(v, bool) or not ok or v <= 0:
-        raise ConfigError(f"train.{key}={v!r} must be null or a positive {'integer' if integer else 'number'}")
+        raise ConfigError(
+            f"train.{key}={v!r} must be null or a positive {'integer' if integer else 'number'}"
+        )
 
 
 def validate_train(cfg) -> dict:
@@ -156,16 +224,21 @@ def validate_train(cfg) -> dict:
 
     if "model" not in cfg or "train" not in cfg:
         raise ConfigError("the config has no `model` or `train` node (conf/config.yaml defaults)")
-    m = ModelConfig.from_dict(cfg.model)   # the model's own checks; what follows is the recipe's
+    m = ModelConfig.from_dict(cfg.model)  # the model's own checks; what follows is the recipe's
     t = OmegaConf.to_container(cfg.train, resolve=True)
     missing = _missing(t, TRAIN_KEYS)
     if missing:
-        raise ConfigError(f"{', '.join('train.' + k for k in missing)} missing: the key(s) belong in "
-                          f"{TRAIN_FILE} (the code holds no default for them)")
+        raise ConfigError(
+            f"{', '.join('train.' + k for k in missing)} missing: the key(s) belong in "
+            f"{TRAIN_FILE} (the code holds no default for them)"
+        )
     if m.head == "log_shape" and t["loss"] == "eq1":
-        raise ConfigError(f"model.head=log_shape gives psi in a half turn of its own (about the segment's bearing "
-                          f"in the segment frames), not the labels' canonical range: train it with train.loss=symmetric (got train.loss="
-                          f"{t['loss']}), or eq. (1)'s jump at +-90 deg comes back")
+        raise ConfigError(
+            f"model.head=log_shape gives psi in a half turn of its own (about the segment's bearing "
+            "in the segment frames), not the labels' canonical range: train it with "
+            "train.loss=symmetric (got train.loss="
+            f"{t['loss']}), or eq. (1)'s jump at +-90 deg comes back"
+        )
     net = m.name
     t["max_time"] = per_net(t["max_time"], net, "train.max_time")
     t["batch_size"] = per_net(t["batch_size"], net, "train.batch_size")
@@ -176,13 +249,26 @@ def validate_train(cfg) -> dict:
     t["tuned_samples"] = per_net(t["tuned_samples"], net, "train.tuned_samples")
     t["compile"] = per_net(t["compile"], net, "train.compile")
     if not isinstance(t["compile"], bool):
-        raise ConfigError(f"train.compile={t['compile']!r} must be true or false (or one per net: "
-                          "{alexnet: false, vgg: true})")
+        raise ConfigError(
+            f"train.compile={t['compile']!r} must be true or false (or one per net: "
+            "{alexnet: false, vgg: true})"
+        )
     t["max_samples"] = per_net(t["max_samples"], net, "train.max_samples")
     ref = t["reference_loss"]
-    t["reference_loss"] = ref if ref is None or "samples" in ref else per_net(ref, net, "train.reference_loss")
-    for key in ("n_train", "epoch_scans", "n_val", "n_test", "n_eval_train",
-                "checkpoint_every_steps", "threads", "max_samples", "tuned_samples"):
+    t["reference_loss"] = (
+        ref if ref is None or "samples" in ref else per_net(ref, net, "train.reference_loss")
+    )
+    for key in (
+        "n_train",
+        "epoch_scans",
+        "n_val",
+        "n_test",
+        "n_eval_train",
+        "checkpoint_every_steps",
+        "threads",
+        "max_samples",
+        "tuned_samples",
+    ):
         _positive_or_null(t, key)
     _positive_or_null(t, "max_time", integer=False)
     lr = t["lr"] = per_net(t["lr"], net, "train.lr")
@@ -206,18 +292,25 @@ def validate_train(cfg) -> dict:
     if str(t["precision"]) not in PRECISIONS:
         raise ConfigError(f"train.precision={t['precision']!r} must be one of: {', '.join(PRECISIONS)}")
     if not 0.0 <= float(t["budget_warning"]) <= 1.0:
-        raise ConfigError(f"train.budget_warning={t['budget_warning']!r} must be in [0, 1] (the share of "
-                          "train.tuned_samples below which a time-budgeted run warns; 0 = never)")
-    unlimited_steps = (t["max_epochs"] in (-1, None) and t["max_steps"] in (-1, None)
-                       and not t["max_samples"])
+        raise ConfigError(
+            f"train.budget_warning={t['budget_warning']!r} must be in [0, 1] (the share of "
+            "train.tuned_samples below which a time-budgeted run warns; 0 = never)"
+        )
+    unlimited_steps = t["max_epochs"] in (-1, None) and t["max_steps"] in (-1, None) and not t["max_samples"]
     if unlimited_steps and t["max_time"] is None:
-        raise ConfigError("train.max_epochs, train.max_steps, train.max_samples and train.max_time are all "
-                          "unlimited: set at least one (the lr schedule spans the budget)")
+        raise ConfigError(
+            "train.max_epochs, train.max_steps, train.max_samples and train.max_time are all "
+            "unlimited: set at least one (the lr schedule spans the budget)"
+        )
     if t["epoch_scans"] is not None and t["epoch_scans"] < t["batch_size"]:
-        raise ConfigError(f"train.epoch_scans={t['epoch_scans']} must be >= train.batch_size={t['batch_size']}")
+        raise ConfigError(
+            f"train.epoch_scans={t['epoch_scans']} must be >= train.batch_size={t['batch_size']}"
+        )
     pb = t["progress_bar"]
     if not isinstance(pb, int) or pb < 0:
-        raise ConfigError(f"train.progress_bar={pb!r} must be an integer >= 0 (refresh every n steps, 0 = off)")
+        raise ConfigError(
+            f"train.progress_bar={pb!r} must be an integer >= 0 (refresh every n steps, 0 = off)"
+        )
     if not isinstance(t["num_workers"], int) or t["num_workers"] < 0:
         raise ConfigError(f"train.num_workers={t['num_workers']!r} must be an integer >= 0")
     return t
@@ -226,12 +319,14 @@ def validate_train(cfg) -> dict:
 def fingerprint(model: dict, train: dict, seed: int, dataset_checksum: str) -> str:
     """The identity of a run: what it learns from and how (not how it is run or reported)."""
     recipe = {k: v for k, v in train.items() if k not in RUNTIME_KEYS}
-    blob = json.dumps({"model": model, "train": recipe, "seed": seed, "data": dataset_checksum},
-                      sort_keys=True, default=str)
+    blob = json.dumps(
+        {"model": model, "train": recipe, "seed": seed, "data": dataset_checksum}, sort_keys=True, default=str
+    )
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
 # --- resume -------------------------------------------------------------------------------------
+
 
 def checkpoint_info(path) -> tuple[str | None, int | None]:
     """``(fingerprint, global_step)`` of a checkpoint; ``(None, None)`` when it cannot be read."""
@@ -254,8 +349,13 @@ def clean_run(out_dir: Path, extra=()) -> None:
         Path(path).unlink(missing_ok=True)
 
 
-def resume_point(out_dir: Path, fp: str, resume: bool, extra=(), clean: bool = True,
-                 ) -> tuple[str | None, int | None]:
+def resume_point(
+    out_dir: Path,
+    fp: str,
+    resume: bool,
+    extra=(),
+    clean: bool = True,
+) -> tuple[str | None, int | None]:
     """``(last.ckpt, its global step)`` to continue from, or ``(None, None)`` after cleaning up
     (``clean``: on global rank 0 only; DDP re-runs the script on the other ranks)."""
     last = out_dir / LAST
@@ -263,8 +363,9 @@ def resume_point(out_dir: Path, fp: str, resume: bool, extra=(), clean: bool = T
         found, step = checkpoint_info(last)
         if found == fp:
             return str(last), step
-        log.warning("%s is from another config (fingerprint %s, this run %s): starting afresh",
-                    last, found, fp)
+        log.warning(
+            "%s is from another config (fingerprint %s, this run %s): starting afresh", last, found, fp
+        )
     elif last.exists():
         log.info("train.resume=false: starting afresh")
     if clean:
@@ -274,17 +375,27 @@ def resume_point(out_dir: Path, fp: str, resume: bool, extra=(), clean: bool = T
 
 # --- the run ------------------------------------------------------------------------------------
 
+
 def build_datamodule(cfg, t: dict):
     """The data of a run: ``t`` the :func:`validate_train` dict, the input choices ``cfg.model``'s."""
     from ellipsemap.learn.datamodule import ScanDataModule
 
     m = ModelConfig.from_dict(cfg.model)
-    return ScanDataModule(cfg.paths.data, batch_size=t["batch_size"],
-                          eval_batch_size=t["eval_batch_size"], n_train=t["n_train"],
-                          epoch_scans=t["epoch_scans"], n_val=t["n_val"], n_test=t["n_test"],
-                          n_eval_train=t["n_eval_train"], normalization=m.normalization,
-                          miss=m.miss, relative=m.relative,
-                          num_workers=t["num_workers"], seed=int(cfg.seed))
+    return ScanDataModule(
+        cfg.paths.data,
+        batch_size=t["batch_size"],
+        eval_batch_size=t["eval_batch_size"],
+        n_train=t["n_train"],
+        epoch_scans=t["epoch_scans"],
+        n_val=t["n_val"],
+        n_test=t["n_test"],
+        n_eval_train=t["n_eval_train"],
+        normalization=m.normalization,
+        miss=m.miss,
+        relative=m.relative,
+        num_workers=t["num_workers"],
+        seed=int(cfg.seed),
+    )
 
 
 def build_trainer(t: dict, out_dir: Path | None, callbacks=(), logger=True, **overrides):
@@ -299,19 +410,27 @@ def build_trainer(t: dict, out_dir: Path | None, callbacks=(), logger=True, **ov
 
         callbacks = [*callbacks, TQDMProgressBar(refresh_rate=int(t["progress_bar"]))]
     if logger is True:
-        logger = TensorBoardLogger(save_dir=str(out_dir), name="tb", version="",
-                                   default_hp_metric=False)
-    kwargs = dict(accelerator=t["accelerator"], devices=t["devices"], strategy=t["strategy"],
-                  num_nodes=int(t["num_nodes"]),
-                  precision=t["precision"], max_epochs=t["max_epochs"], max_steps=t["max_steps"],
-                  max_time=timedelta(minutes=t["max_time"]) if t["max_time"] else None,
-                  logger=logger, callbacks=list(callbacks), log_every_n_steps=t["log_every_steps"],
-                  enable_progress_bar=bool(t["progress_bar"]), use_distributed_sampler=False,
-                  default_root_dir=str(out_dir) if out_dir else None)
+        logger = TensorBoardLogger(save_dir=str(out_dir), name="tb", version="", default_hp_metric=False)
+    kwargs = dict(
+        accelerator=t["accelerator"],
+        devices=t["devices"],
+        strategy=t["strategy"],
+        num_nodes=int(t["num_nodes"]),
+        precision=t["precision"],
+        max_epochs=t["max_epochs"],
+        max_steps=t["max_steps"],
+        max_time=timedelta(minutes=t["max_time"]) if t["max_time"] else None,
+        logger=logger,
+        callbacks=list(callbacks),
+        log_every_n_steps=t["log_every_steps"],
+        enable_progress_bar=bool(t["progress_bar"]),
+        use_distributed_sampler=False,
+        default_root_dir=str(out_dir) if out_dir else None,
+    )
     kwargs.update(overrides)
     trainer = L.Trainer(**kwargs)
     cap = max_steps_for(t["max_samples"], t["batch_size"], trainer.world_size)
-    if cap is not None and "max_steps" not in overrides:   # the sample budget: same scans on any machine
+    if cap is not None and "max_steps" not in overrides:  # the sample budget: same scans on any machine
         limit = trainer.fit_loop.epoch_loop.max_steps
         trainer.fit_loop.epoch_loop.max_steps = cap if limit in (-1, None) else min(limit, cap)
     return trainer
@@ -335,9 +454,13 @@ def quiet_lightning() -> None:
         light.propagate = True
     for name in ("lightning.pytorch.utilities.rank_zero", "lightning.fabric.utilities.rank_zero"):
         logging.getLogger(name).addFilter(_DropTips())
-    for message in (".*does not have many workers.*", ".*log_every_n_steps.*",
-                    ".*Checkpoint directory .* exists and is not empty.*",
-                    ".*isinstance.treespec, LeafSpec.*", ".*not supported by the model summary.*"):
+    for message in (
+        ".*does not have many workers.*",
+        ".*log_every_n_steps.*",
+        ".*Checkpoint directory .* exists and is not empty.*",
+        ".*isinstance.treespec, LeafSpec.*",
+        ".*not supported by the model summary.*",
+    ):
         warnings.filterwarnings("ignore", message=message)
 
 
@@ -347,7 +470,7 @@ def fit(cfg) -> dict:
     model = OmegaConf.to_container(cfg.model, resolve=True)
     net = model["name"]
     choice = choose_precision(t["precision"], t["accelerator"])
-    t["precision"] = choice.precision    # resolved before the fingerprint: the run is what it ran as
+    t["precision"] = choice.precision  # resolved before the fingerprint: the run is what it ran as
 
     import lightning as L
     import torch
@@ -368,8 +491,9 @@ def fit(cfg) -> dict:
         raise ConfigError(str(err)) from None
     n_beams_data = card["sensor"]["geometry"]["n_beams"]
     if model["n_beams"] != n_beams_data:
-        raise ConfigError(f"model.n_beams={model['n_beams']} but the dataset at {cfg.paths.data} "
-                          f"has {n_beams_data} beams")
+        raise ConfigError(
+            f"model.n_beams={model['n_beams']} but the dataset at {cfg.paths.data} has {n_beams_data} beams"
+        )
 
     out_dir = Path(cfg.paths.models) / net
     metrics_path = Path(cfg.paths.metrics) / f"train_{net}.json"
@@ -380,8 +504,9 @@ def fit(cfg) -> dict:
     from lightning.pytorch.utilities import rank_zero_only
 
     zero = rank_zero_only.rank == 0  # from the launcher's environment, before the Trainer exists
-    ckpt_path, resumed_from = resume_point(out_dir, fp, bool(t["resume"]), clean=zero,
-                                           extra=(metrics_path, curves_path, figure_path))
+    ckpt_path, resumed_from = resume_point(
+        out_dir, fp, bool(t["resume"]), clean=zero, extra=(metrics_path, curves_path, figure_path)
+    )
 
     L.seed_everything(int(cfg.seed), workers=True)
     dm = build_datamodule(cfg, t)
@@ -397,20 +522,48 @@ def fit(cfg) -> dict:
     elif zero:
         write_csv(curves_path, [])
 
-    best = ModelCheckpoint(dirpath=out_dir, filename="best", monitor=t["monitor"], mode="min",
-                           save_top_k=1, save_last=False, enable_version_counter=False,
-                           auto_insert_metric_name=False)
-    last = ModelCheckpoint(dirpath=out_dir, filename="last", save_top_k=0, save_last=True,
-                           enable_version_counter=False,
-                           every_n_train_steps=t["checkpoint_every_steps"])
+    best = ModelCheckpoint(
+        dirpath=out_dir,
+        filename="best",
+        monitor=t["monitor"],
+        mode="min",
+        save_top_k=1,
+        save_last=False,
+        enable_version_counter=False,
+        auto_insert_metric_name=False,
+    )
+    last = ModelCheckpoint(
+        dirpath=out_dir,
+        filename="last",
+        save_top_k=0,
+        save_last=True,
+        enable_version_counter=False,
+        every_n_train_steps=t["checkpoint_every_steps"],
+    )
     curves = EpochCurves(curves_path)
-    watch = BudgetWatch(net, t["batch_size"], t["max_time"], t["tuned_samples"], float(t["budget_warning"]),
-                        t["reference_loss"])
+    watch = BudgetWatch(
+        net,
+        t["batch_size"],
+        t["max_time"],
+        t["tuned_samples"],
+        float(t["budget_warning"]),
+        t["reference_loss"],
+    )
     trainer = build_trainer(t, out_dir, callbacks=[best, last, curves, watch])
-    log.info("training %s (%d parameters) on %d scans of %s; %s (%s), batch %d, lr %g (%s), loss %s; "
-             "budget: %s", net, module.n_params, len(dm.splits["train"]), cfg.paths.data,
-             t["precision"], choice.reason, t["batch_size"], t["lr"], t["schedule"]["name"], t["loss"],
-             _budget(t))
+    log.info(
+        "training %s (%d parameters) on %d scans of %s; %s (%s), batch %d, lr %g (%s), loss %s; budget: %s",
+        net,
+        module.n_params,
+        len(dm.splits["train"]),
+        cfg.paths.data,
+        t["precision"],
+        choice.reason,
+        t["batch_size"],
+        t["lr"],
+        t["schedule"]["name"],
+        t["loss"],
+        _budget(t),
+    )
     trainer.fit(module, datamodule=dm, ckpt_path=ckpt_path)
 
     best_path = best.best_model_path if best.best_model_path and Path(best.best_model_path).exists() else None
@@ -418,22 +571,29 @@ def fit(cfg) -> dict:
     out = {"params": module.n_params, **_final_metrics(results)}
     sizes = dm.eval_sizes()
     per_epoch = len(dm.train_dataloader())  # batches per epoch on this rank
-    out.update({
-        "n_scans": sizes,
-        "train_subsample": f"train metrics on the first {sizes['train']} of the "
-                           f"{len(dm.splits['train'])} training scans",
-        "checkpoint": "best.ckpt" if best_path else "last weights (no validation yet)",
-        "net": net, "steps": int(trainer.global_step),
-        "epochs": round(trainer.global_step / per_epoch, 3),
-        "train_seconds": round(curves.seconds(), 1),
-        "samples_seen": int(trainer.global_step) * t["batch_size"] * int(trainer.world_size),
-        "samples_per_s": _rate(watch, trainer.global_step * t["batch_size"] * int(trainer.world_size),
-                               curves.seconds()),
-        "precision": choice.precision, "precision_reason": choice.reason,
-        "compiled": module.compiled,
-        "world_size": int(trainer.world_size), "budget_warning": watch.warned,
-        "resumed_from_step": resumed_from, "fingerprint": fp,
-    })
+    out.update(
+        {
+            "n_scans": sizes,
+            "train_subsample": f"train metrics on the first {sizes['train']} of the "
+            f"{len(dm.splits['train'])} training scans",
+            "checkpoint": "best.ckpt" if best_path else "last weights (no validation yet)",
+            "net": net,
+            "steps": int(trainer.global_step),
+            "epochs": round(trainer.global_step / per_epoch, 3),
+            "train_seconds": round(curves.seconds(), 1),
+            "samples_seen": int(trainer.global_step) * t["batch_size"] * int(trainer.world_size),
+            "samples_per_s": _rate(
+                watch, trainer.global_step * t["batch_size"] * int(trainer.world_size), curves.seconds()
+            ),
+            "precision": choice.precision,
+            "precision_reason": choice.reason,
+            "compiled": module.compiled,
+            "world_size": int(trainer.world_size),
+            "budget_warning": watch.warned,
+            "resumed_from_step": resumed_from,
+            "fingerprint": fp,
+        }
+    )
     if trainer.is_global_zero:
         metrics_path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_json(metrics_path, out)
@@ -476,19 +636,28 @@ def _summary(out: dict, metrics_path: Path, out_dir: Path) -> None:
     from rich.table import Table
 
     rate = f", {out['samples_per_s']:.0f} scans/s" if out.get("samples_per_s") else ""
-    table = Table(title=f"{out['net']}: {out['params']:,} parameters, {out['epochs']:g} epochs, "
-                        f"{out['steps']} steps, {out['samples_seen']:,} scans seen{rate}, "
-                        f"{out['train_seconds']:.0f} s, {out['precision']} ({out['checkpoint']})")
+    table = Table(
+        title=f"{out['net']}: {out['params']:,} parameters, {out['epochs']:g} epochs, "
+        f"{out['steps']} steps, {out['samples_seen']:,} scans seen{rate}, "
+        f"{out['train_seconds']:.0f} s, {out['precision']} ({out['checkpoint']})"
+    )
     for col in ("split", "scans", "eq. (1) loss (m)", "symmetric (m)", "MSE", "MAE"):
         table.add_column(col, justify="right")
     for split in ("train", "val", "test"):
         m = out[split]
-        table.add_row(split, f"{out['n_scans'][split]:,}", f"{m['loss']:.5f}",
-                      f"{m['loss_symmetric']:.5f}", f"{m['mse']:.5f}", f"{m['mae']:.5f}")
+        table.add_row(
+            split,
+            f"{out['n_scans'][split]:,}",
+            f"{m['loss']:.5f}",
+            f"{m['loss_symmetric']:.5f}",
+            f"{m['mse']:.5f}",
+            f"{m['mae']:.5f}",
+        )
     console = Console(stderr=True)
     console.print(table)
     console.print(f"precision: {out['precision_reason']}")
     if out.get("budget_warning"):
         console.print(f"[yellow]warning:[/] {out['budget_warning']}", highlight=False, soft_wrap=True)
-    console.print(f"metrics: {metrics_path}   model: {out_dir}/   "
-                  f"resumed from step: {out['resumed_from_step']}")
+    console.print(
+        f"metrics: {metrics_path}   model: {out_dir}/   resumed from step: {out['resumed_from_step']}"
+    )

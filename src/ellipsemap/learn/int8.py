@@ -27,13 +27,19 @@ def latency_ms(session_run, x, repeats=50) -> float:
 def quantize_int8(src: Path, dst: Path, calibration: np.ndarray, batch: int = 64) -> None:
     """Static int8 quantisation (QDQ, per-channel int8 weights, uint8 activations) calibrated on
     ``calibration`` scans: the integer kernels of ONNX Runtime on x86 (VNNI)."""
-    from onnxruntime.quantization import (CalibrationDataReader, QuantFormat, QuantType,
-                                          quant_pre_process, quantize_static)
+    from onnxruntime.quantization import (
+        CalibrationDataReader,
+        QuantFormat,
+        QuantType,
+        quant_pre_process,
+        quantize_static,
+    )
 
     class Reader(CalibrationDataReader):
         def __init__(self):
-            self.batches = iter([calibration[i:i + batch].astype(np.float32)
-                                 for i in range(0, len(calibration), batch)])
+            self.batches = iter(
+                [calibration[i : i + batch].astype(np.float32) for i in range(0, len(calibration), batch)]
+            )
 
         def get_next(self):
             x = next(self.batches, None)
@@ -43,9 +49,16 @@ def quantize_int8(src: Path, dst: Path, calibration: np.ndarray, batch: int = 64
     tmp = dst.with_name(f".{dst.name}.tmp")
     try:
         quant_pre_process(str(src), str(pre), skip_symbolic_shape=True)
-        quantize_static(str(pre), str(tmp), Reader(), quant_format=QuantFormat.QDQ, per_channel=True,
-                        op_types_to_quantize=["Conv", "Gemm", "MatMul"],
-                        activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8)
+        quantize_static(
+            str(pre),
+            str(tmp),
+            Reader(),
+            quant_format=QuantFormat.QDQ,
+            per_channel=True,
+            op_types_to_quantize=["Conv", "Gemm", "MatMul"],
+            activation_type=QuantType.QUInt8,
+            weight_type=QuantType.QInt8,
+        )
         tmp.replace(dst)
     finally:
         pre.unlink(missing_ok=True)
@@ -54,7 +67,17 @@ def quantize_int8(src: Path, dst: Path, calibration: np.ndarray, batch: int = 64
 
 INT8 = ("qat", "static", "none")
 # conf/export/default.yaml's export.qat keys: read as they are, the code holds no default for any
-QAT_KEYS = ("minutes", "lr", "batch_size", "freeze_after", "weight_bits", "loss", "n_train", "seed", "threads")
+QAT_KEYS = (
+    "minutes",
+    "lr",
+    "batch_size",
+    "freeze_after",
+    "weight_bits",
+    "loss",
+    "n_train",
+    "seed",
+    "threads",
+)
 
 
 def int8_mode(value) -> str:
@@ -82,20 +105,35 @@ def quantize_aware(ckpt: Path, dst: Path, cfg, n_beams: int, check_scans: np.nda
     q = cfg.export.qat
     missing = [k for k in QAT_KEYS if k not in q]
     if missing:
-        raise ConfigError(f"{', '.join('export.qat.' + k for k in missing)} missing: the key(s) belong in "
-                          "conf/export/default.yaml (the code holds no default for them)")
+        raise ConfigError(
+            f"{', '.join('export.qat.' + k for k in missing)} missing: the key(s) belong in "
+            "conf/export/default.yaml (the code holds no default for them)"
+        )
     if q.loss not in ("eq1", "symmetric"):
         raise ConfigError(f"export.qat.loss={q.loss!r} must be eq1 or symmetric")
-    loss_fn = losses.characteristic_points_loss if q.loss == "eq1" else losses.characteristic_points_loss_symmetric
+    loss_fn = (
+        losses.characteristic_points_loss if q.loss == "eq1" else losses.characteristic_points_loss_symmetric
+    )
     train = SparseSplit.open(cfg.paths.data, "train", limit=q.n_train)
     torch.manual_seed(int(q.seed))
     trained = load_detector(ckpt)
     if q.loss == "eq1" and trained[1].head.mode == "log_shape":
-        raise ConfigError(f"export.qat.loss=eq1 with {ckpt}'s log-shape head brings back eq. (1)'s psi jump at "
-                          "+-90 deg: use export.qat.loss=symmetric (the default follows train.loss)")
+        raise ConfigError(
+            f"export.qat.loss=eq1 with {ckpt}'s log-shape head brings back eq. (1)'s psi jump at "
+            "+-90 deg: use export.qat.loss=symmetric (the default follows train.loss)"
+        )
     detector = qat.prepare(trained, int(q.weight_bits))
-    run = qat.finetune(detector, train, loss_fn, float(q.minutes), float(q.lr), int(q.batch_size),
-                       int(q.freeze_after), seed=int(q.seed), threads=q.threads)
+    run = qat.finetune(
+        detector,
+        train,
+        loss_fn,
+        float(q.minutes),
+        float(q.lr),
+        int(q.batch_size),
+        int(q.freeze_after),
+        seed=int(q.seed),
+        threads=q.threads,
+    )
     tmp = dst.with_name(f".{dst.name}.tmp")
     try:
         qat.export_qdq(detector, tmp, n_beams, opset=int(cfg.export.opset))
@@ -103,8 +141,10 @@ def quantize_aware(ckpt: Path, dst: Path, cfg, n_beams: int, check_scans: np.nda
             ref = detector(torch.as_tensor(check_scans, dtype=torch.float32)).numpy()
         feed = {"ranges": check_scans.astype(np.float32)}
         plain = ort.SessionOptions()
-        plain.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL   # QDQ run in float
-        simulated = ort.InferenceSession(str(tmp), plain, providers=["CPUExecutionProvider"]).run(None, feed)[0]
+        plain.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL  # QDQ run in float
+        simulated = ort.InferenceSession(str(tmp), plain, providers=["CPUExecutionProvider"]).run(None, feed)[
+            0
+        ]
         integer = ort.InferenceSession(str(tmp), providers=["CPUExecutionProvider"]).run(None, feed)[0]
         tmp.replace(dst)
     finally:
@@ -114,6 +154,10 @@ def quantize_aware(ckpt: Path, dst: Path, cfg, n_beams: int, check_scans: np.nda
     # the accuracy of what runs
     run["qdq_vs_fake_quant_max_abs"] = float(ellipse_difference(simulated, ref).max())
     run["integer_vs_fake_quant_median_abs"] = np.median(ellipse_difference(integer, ref), axis=0).tolist()
-    log.info("qat: %d steps in %.0f s; QDQ graph vs fake-quant torch %.2g", run["steps"], run["seconds"],
-             run["qdq_vs_fake_quant_max_abs"])
+    log.info(
+        "qat: %d steps in %.0f s; QDQ graph vs fake-quant torch %.2g",
+        run["steps"],
+        run["seconds"],
+        run["qdq_vs_fake_quant_max_abs"],
+    )
     return run

@@ -43,8 +43,9 @@ def safe_norm(d, dim=-1):
     """Euclidean norm over ``dim``, exact, with gradient 0 (not NaN) where the norm is 0."""
     sq = (d * d).sum(dim=dim)
     positive = sq > 0
-    return torch.where(positive, torch.sqrt(torch.where(positive, sq, torch.ones_like(sq))),
-                       torch.zeros_like(sq))
+    return torch.where(
+        positive, torch.sqrt(torch.where(positive, sq, torch.ones_like(sq))), torch.zeros_like(sq)
+    )
 
 
 def characteristic_points(params):
@@ -103,6 +104,7 @@ LOSSES = {
 
 # --- canonical form and the training objective ------------------------------------------------
 
+
 def canonical(params):
     """Torch twin of :func:`ellipsemap.geometry.canonical`: swap the radii where ``ry > rx``
     (turning psi by pi/2), then wrap psi to ``[-pi/2, pi/2)``. Differentiable almost everywhere."""
@@ -135,8 +137,7 @@ def orientation_loss(pred, target, reduction: str = "mean"):
 OBJECTIVES = {"eq1": characteristic_points_loss, "symmetric": characteristic_points_loss_symmetric}
 
 
-def objective(pred, target, loss: str = "symmetric", aux_radii: float = 0.0,
-              aux_orientation: float = 0.0):
+def objective(pred, target, loss: str = "symmetric", aux_radii: float = 0.0, aux_orientation: float = 0.0):
     """The training loss: eq. (1) (``"eq1"``) or its psi + pi symmetric form (``"symmetric"``),
     plus ``aux_radii`` x :func:`radii_loss` and ``aux_orientation`` x :func:`orientation_loss`
     (both in metres, like eq. 1). Returns ``(total, {name: term})``."""
@@ -162,7 +163,9 @@ def ellipse_metrics(pred, target):
     with _no_autocast(pred):
         pred, target = _prepare(pred, target)
         pred = canonical(pred)
-        return {"loss": characteristic_points_loss(pred, target, reduction="none"),
-                "loss_symmetric": characteristic_points_loss_symmetric(pred, target, reduction="none"),
-                "mse": mse(pred, target, reduction="none"),
-                "mae": mae(pred, target, reduction="none")}
+        return {
+            "loss": characteristic_points_loss(pred, target, reduction="none"),
+            "loss_symmetric": characteristic_points_loss_symmetric(pred, target, reduction="none"),
+            "mse": mse(pred, target, reduction="none"),
+            "mae": mae(pred, target, reduction="none"),
+        }

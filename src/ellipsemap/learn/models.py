@@ -74,9 +74,17 @@ INITS = ("default", "kaiming", "glorot")
 NORMS = ("none", "batch")
 
 # Paper recipes: (out_channels, kernel, stride, padding) per conv; "pool" = MaxPool1d(2).
-ALEXNET_FEATURES = [(50, 7, 1, 0), (50, 7, 1, 0), "pool",
-                    (100, 7, 1, 0), (100, 7, 1, 0), "pool",
-                    (100, 7, 1, 0), (100, 7, 1, 0), "pool"]
+ALEXNET_FEATURES = [
+    (50, 7, 1, 0),
+    (50, 7, 1, 0),
+    "pool",
+    (100, 7, 1, 0),
+    (100, 7, 1, 0),
+    "pool",
+    (100, 7, 1, 0),
+    (100, 7, 1, 0),
+    "pool",
+]
 ALEXNET_HIDDEN = (125,)
 VGG_FILTERS = (25, 25, 50, 50, 100, 100, 150, 150, 200, 200, 250, 250)
 VGG_FEATURES = [(c, 3, 1 if i % 2 == 0 else 2, 1) for i, c in enumerate(VGG_FILTERS)]
@@ -150,11 +158,11 @@ def shape_to_ellipse(shape):
     """``(psi, [rx, ry])`` of the ``"log_shape"`` head's ``(u, a, b)`` ``(..., 3)`` (module docstring):
     ``psi = atan2(b, a) / 2`` in ``(-pi/2, pi/2]``, ``rx, ry = exp(u +- |(a, b)|)``."""
     if shape.dtype not in (torch.float32, torch.float64):
-        shape = shape.float()                 # under bf16 autocast: atan, sqrt and exp in float32 (the
-                                              # inputs keep their bf16 rounding)
+        shape = shape.float()  # under bf16 autocast: atan, sqrt and exp in float32 (the
+        # inputs keep their bf16 rounding)
     u, a, b = shape.unbind(-1)
-    d = torch.sqrt(a * a + b * b + 1e-12)     # the epsilon keeps d's gradient finite at a circle (psi's
-                                              # grows as 1 / d there: no clipping yet)
+    d = torch.sqrt(a * a + b * b + 1e-12)  # the epsilon keeps d's gradient finite at a circle (psi's
+    # grows as 1 / d there: no clipping yet)
     psi = 0.5 * bearing(b, a)
     log_r = torch.stack([u + d, u - d], dim=-1)
     return psi.unsqueeze(-1), torch.exp(torch.clamp(log_r, max=LOG_RADIUS_MAX))
@@ -162,7 +170,8 @@ def shape_to_ellipse(shape):
 
 class RadiusHead(nn.Module):
     """``[tx, ty, psi]`` linear, ``[rx, ry]`` through ReLU (``"paper"``) or exp (``"log_radii"``),
-    or ``psi, rx, ry`` from the log shape (``"log_shape"``, :func:`shape_to_ellipse`); psi as is (``psi_frame="world"``) or relative to the centre's bearing (``"bearing"``)."""
+    or ``psi, rx, ry`` from the log shape (``"log_shape"``, :func:`shape_to_ellipse`); psi as is
+    (``psi_frame="world"``) or relative to the centre's bearing (``"bearing"``)."""
 
     def __init__(self, mode: str = "paper", psi_frame: str = "world"):
         super().__init__()
@@ -180,7 +189,7 @@ class RadiusHead(nn.Module):
             psi, radii = shape_to_ellipse(z[..., 2:5])
         if scale is not None:
             t = t * scale
-        if anchor is not None:                     # the segment frame: offsets from (rho, phi)
+        if anchor is not None:  # the segment frame: offsets from (rho, phi)
             rho, phi = anchor
             c, s = torch.cos(phi), torch.sin(phi)
             depth, lateral = rho + t[..., 0:1], t[..., 1:2]
@@ -208,15 +217,25 @@ class EllipseNet(nn.Module):
     <= 0 for misses), needed by the ``"segment"`` and ``"centred"`` frames for their anchor.
     """
 
-    def __init__(self, name: str, features: nn.Sequential, regressor: nn.Sequential,
-                 head: RadiusHead, n_beams: int, flatten_size: int, frame: str = "sensor",
-                 angles=None):
+    def __init__(
+        self,
+        name: str,
+        features: nn.Sequential,
+        regressor: nn.Sequential,
+        head: RadiusHead,
+        n_beams: int,
+        flatten_size: int,
+        frame: str = "sensor",
+        angles=None,
+    ):
         super().__init__()
         if frame not in FRAMES:
             raise ValueError(f"frame must be one of {FRAMES}, got {frame!r}")
         if frame != "sensor" and head.psi_frame != "world":
-            raise ValueError(f"frame={frame!r} already measures psi from the segment's bearing: "
-                             "use psi_frame='world' with it")
+            raise ValueError(
+                f"frame={frame!r} already measures psi from the segment's bearing: "
+                "use psi_frame='world' with it"
+            )
         self.name = name
         self.n_beams = n_beams
         self.flatten_size = flatten_size
@@ -252,8 +271,10 @@ class EllipseNet(nn.Module):
         anchor = None
         if self.frame != "sensor":
             if ranges is None:
-                raise ValueError(f"the {self.frame} frame needs the raw ranges: run the net behind its "
-                                 "normaliser (with_normalizer), which passes them")
+                raise ValueError(
+                    f"the {self.frame} frame needs the raw ranges: run the net behind its "
+                    "normaliser (with_normalizer), which passes them"
+                )
             anchor = self.anchor(ranges)
             if self.frame == "centred":
                 x, phi = self.centre(x, anchor[1])
@@ -290,7 +311,7 @@ def fold_batchnorm(model: nn.Module) -> nn.Module:
             continue
         kept = []
         for m in items:
-            if isinstance(m, nn.BatchNorm1d):      # _conv_stack puts one right after each conv (with a bias)
+            if isinstance(m, nn.BatchNorm1d):  # _conv_stack puts one right after each conv (with a bias)
                 conv = kept[-1]
                 with torch.no_grad():
                     scale = m.weight / torch.sqrt(m.running_var + m.eps)
@@ -344,9 +365,17 @@ def init_weights(model: nn.Module, init: str = "default") -> nn.Module:
     return model
 
 
-def build_model(name: str, n_beams: int = 1081, head: str = "paper", init: str = "default",
-                psi_frame: str = "world", frame: str = "sensor", angle_min_deg: float = -135.0,
-                angle_increment_deg: float = 0.25, norm: str = "none") -> EllipseNet:
+def build_model(
+    name: str,
+    n_beams: int = 1081,
+    head: str = "paper",
+    init: str = "default",
+    psi_frame: str = "world",
+    frame: str = "sensor",
+    angle_min_deg: float = -135.0,
+    angle_increment_deg: float = 0.25,
+    norm: str = "none",
+) -> EllipseNet:
     """One of the paper's nets (``"alexnet"`` or ``"vgg"``) for scans of ``n_beams`` beams.
 
     The input must already be normalised (see :class:`Normalizer` and :func:`with_normalizer`).
@@ -364,8 +393,16 @@ def build_model(name: str, n_beams: int = 1081, head: str = "paper", init: str =
     channels = [item[0] for item in recipe if item != "pool"][-1]
     flatten_size = channels * _output_length(recipe, n_beams)
     angles = np.radians(angle_min_deg + angle_increment_deg * np.arange(n_beams))
-    net = EllipseNet(name, _conv_stack(recipe, norm=norm), _fc_stack(flatten_size, hidden),
-                     RadiusHead(head, psi_frame), n_beams, flatten_size, frame, angles)
+    net = EllipseNet(
+        name,
+        _conv_stack(recipe, norm=norm),
+        _fc_stack(flatten_size, hidden),
+        RadiusHead(head, psi_frame),
+        n_beams,
+        flatten_size,
+        frame,
+        angles,
+    )
     return init_weights(net, init)
 
 
@@ -377,8 +414,9 @@ class ScanDetector(nn.Sequential):
         return self[1](self[0](ranges), ranges)
 
 
-def with_normalizer(net: nn.Module, lo, hi, miss=MISS, relative: bool = False,
-                    scaled: bool = False) -> nn.Sequential:
+def with_normalizer(
+    net: nn.Module, lo, hi, miss=MISS, relative: bool = False, scaled: bool = False
+) -> nn.Sequential:
     """``ScanDetector(Normalizer(lo, hi, miss, relative, scaled), net)``: raw ranges (NaN for misses)
     in, ellipse out."""
     return ScanDetector(Normalizer(lo, hi, miss, relative, scaled), net)
@@ -400,10 +438,11 @@ def count_macs(model: nn.Module, n_beams: int) -> int:
         else:
             macs.append(m.in_features * m.out_features)
 
-    handles = [m.register_forward_hook(hook) for m in model.modules()
-               if isinstance(m, (nn.Conv1d, nn.Linear))]
+    handles = [
+        m.register_forward_hook(hook) for m in model.modules() if isinstance(m, (nn.Conv1d, nn.Linear))
+    ]
     modes = [(m, m.training) for m in model.modules()]
-    model.eval()                     # a dummy scan must not move batch norm's running statistics
+    model.eval()  # a dummy scan must not move batch norm's running statistics
     try:
         with torch.no_grad():
             p = next(model.parameters())
@@ -422,4 +461,3 @@ def macs_per_scan(model: nn.Module) -> int:
         if isinstance(m, EllipseNet):
             return m.macs_per_scan
     raise TypeError("not an EllipseNet")
-

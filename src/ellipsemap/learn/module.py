@@ -36,8 +36,9 @@ def build_net(model: dict) -> EllipseNet:
     """The net of a ``model`` config (``conf/model/cnn.yaml``: ``name`` picks it) through
     ``hydra.utils.instantiate``, less the input keys (``normalization.MODEL_KEYS``): those are the
     normaliser's, built from the fitted normalisation."""
-    return hydra.utils.instantiate({k: v for k, v in dict(model).items() if k not in MODEL_KEYS},
-                                   _convert_="all")
+    return hydra.utils.instantiate(
+        {k: v for k, v in dict(model).items() if k not in MODEL_KEYS}, _convert_="all"
+    )
 
 
 class EllipseModule(L.LightningModule):
@@ -48,13 +49,18 @@ class EllipseModule(L.LightningModule):
     def __init__(self, model: dict, train: dict, normalization: dict, fingerprint: str = ""):
         super().__init__()
         self.save_hyperparameters()
-        self.net = with_normalizer(build_net(model), normalization["lo"], normalization["hi"],
-                                   normalization.get("miss_value", 0.0), normalization["kind"] in RELATIVE,
-                                   normalization["kind"] == "scaled")
+        self.net = with_normalizer(
+            build_net(model),
+            normalization["lo"],
+            normalization["hi"],
+            normalization.get("miss_value", 0.0),
+            normalization["kind"] in RELATIVE,
+            normalization["kind"] == "scaled",
+        )
         self.loss_name = train["loss"]
         self.aux_radii = float(train["aux"]["radii"])
         self.aux_orientation = float(train["aux"]["orientation"])
-        self.__dict__["_compiled_net"] = None   # kept out of the submodules: checkpoints hold self.net
+        self.__dict__["_compiled_net"] = None  # kept out of the submodules: checkpoints hold self.net
         self._compile_pending = False
 
     # --- torch.compile ------------------------------------------------------------------------
@@ -76,11 +82,14 @@ class EllipseModule(L.LightningModule):
             return self.net(x)
         if not self._compile_pending:
             return fast(x)
-        try:   # the first call compiles: a failure here leaves nothing half-done (no backward yet)
+        try:  # the first call compiles: a failure here leaves nothing half-done (no backward yet)
             pred = fast(x)
         except Exception as err:  # noqa: BLE001  (Inductor raises many kinds; any of them means eager)
-            log.warning("torch.compile failed (%s: %s); training eagerly (train.compile=false "
-                        "silences this)", type(err).__name__, str(err).splitlines()[0][:200])
+            log.warning(
+                "torch.compile failed (%s: %s); training eagerly (train.compile=false silences this)",
+                type(err).__name__,
+                str(err).splitlines()[0][:200],
+            )
             self.__dict__["_compiled_net"] = None
             pred = self.net(x)
         self._compile_pending = False
@@ -93,8 +102,13 @@ class EllipseModule(L.LightningModule):
     @property
     def n_params(self) -> int:
         """Parameters of the net as shipped (batch norm folded into the convolutions)."""
-        folded = sum(p.numel() for m in self.net.modules() if isinstance(m, nn.BatchNorm1d)
-                     for p in m.parameters() if p.requires_grad)
+        folded = sum(
+            p.numel()
+            for m in self.net.modules()
+            if isinstance(m, nn.BatchNorm1d)
+            for p in m.parameters()
+            if p.requires_grad
+        )
         return count_parameters(self.net) - folded
 
     def forward(self, ranges):
@@ -107,24 +121,40 @@ class EllipseModule(L.LightningModule):
         total, terms = objective(pred, y, self.loss_name, self.aux_radii, self.aux_orientation)
         with torch.no_grad():
             m = ellipse_metrics(pred.detach(), y)
-        logged = {"train/objective": total.detach(), "train/loss": m["loss"].mean(),
-                  "train/loss_symmetric": m["loss_symmetric"].mean()}
+        logged = {
+            "train/objective": total.detach(),
+            "train/loss": m["loss"].mean(),
+            "train/loss_symmetric": m["loss_symmetric"].mean(),
+        }
         logged.update({f"train/{k}": v.detach() for k, v in terms.items()})
         self.log_dict(logged, on_step=True, on_epoch=True, batch_size=len(x))
-        self.log("lr", self.optimizers().param_groups[0]["lr"], on_step=True, on_epoch=False,
-                 batch_size=len(x))
-        self.log("loss", m["loss"].mean(), on_step=True, on_epoch=False, prog_bar=True,
-                 logger=False, batch_size=len(x))
-        return {"loss": total, "metrics": {k.split("/", 1)[1]: v for k, v in logged.items()},
-                "n": len(x)}
+        self.log(
+            "lr", self.optimizers().param_groups[0]["lr"], on_step=True, on_epoch=False, batch_size=len(x)
+        )
+        self.log(
+            "loss",
+            m["loss"].mean(),
+            on_step=True,
+            on_epoch=False,
+            prog_bar=True,
+            logger=False,
+            batch_size=len(x),
+        )
+        return {"loss": total, "metrics": {k.split("/", 1)[1]: v for k, v in logged.items()}, "n": len(x)}
 
     def configure_optimizers(self):
         t = self.hparams.train
-        opt = torch.optim.Adam(self.net.parameters(), lr=float(t["lr"]),
-                               weight_decay=float(t["weight_decay"]))
+        opt = torch.optim.Adam(
+            self.net.parameters(), lr=float(t["lr"]), weight_decay=float(t["weight_decay"])
+        )
         s = t["schedule"]
-        factor = lambda _: lr_factor(budget_progress(self.trainer), s["name"], s["warmup"],  # noqa: E731
-                                     s["div_start"], s["div_final"])
+
+        def factor(_step):
+            # the schedule follows the budget's progress (steps, samples or time), not the step count
+            return lr_factor(
+                budget_progress(self.trainer), s["name"], s["warmup"], s["div_start"], s["div_final"]
+            )
+
         sched = torch.optim.lr_scheduler.LambdaLR(opt, factor)
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
 
@@ -134,16 +164,26 @@ class EllipseModule(L.LightningModule):
         pred = self.net(x)
         metrics = {f"{prefix}/{k}": v.mean() for k, v in ellipse_metrics(pred, y).items()}
         if with_objective:
-            metrics[f"{prefix}/objective"], _ = objective(pred, y, self.loss_name, self.aux_radii,
-                                                          self.aux_orientation)
-        self.log_dict(metrics, on_step=False, on_epoch=True, batch_size=len(x), sync_dist=True,
-                      add_dataloader_idx=False)
+            metrics[f"{prefix}/objective"], _ = objective(
+                pred, y, self.loss_name, self.aux_radii, self.aux_orientation
+            )
+        self.log_dict(
+            metrics, on_step=False, on_epoch=True, batch_size=len(x), sync_dist=True, add_dataloader_idx=False
+        )
         return metrics
 
     def validation_step(self, batch, batch_idx):
         metrics = self._evaluate(batch, "val", with_objective=True)
-        self.log("val_loss", metrics["val/loss"], on_step=False, on_epoch=True, prog_bar=True,
-                 logger=False, batch_size=len(batch[0]), sync_dist=True)
+        self.log(
+            "val_loss",
+            metrics["val/loss"],
+            on_step=False,
+            on_epoch=True,
+            prog_bar=True,
+            logger=False,
+            batch_size=len(batch[0]),
+            sync_dist=True,
+        )
 
     def test_step(self, batch, batch_idx, dataloader_idx=0):
         """The final evaluation: dataloader ``i`` is split ``EVAL_SPLITS[i]``."""

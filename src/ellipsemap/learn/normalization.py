@@ -14,8 +14,8 @@ Two kinds (``model.normalization``):
 
 - ``relative``: nothing to fit: the depth behind the scan's nearest return, ``lo = -offset``,
   ``hi = span - offset`` (``model.relative``), so the nearest return is ``offset / span`` and a
-  miss 0 (see :class:`ellipsemap.learn.models.Normalizer`). Only with ``model.frame=segment`` (or ``centred``),
-  whose anchor gives the position back.
+  miss 0 (see :class:`ellipsemap.learn.models.Normalizer`). Only with ``model.frame=segment``
+  (or ``centred``), whose anchor gives the position back.
 - ``scaled``: the same, with the depth in units of a tenth of the nearest range,
   ``(r - rho) / (0.1 rho)`` (``models.SCALED_UNIT``); only with ``model.frame=scaled``, whose
   outputs are in the same unit.
@@ -58,9 +58,17 @@ def fit(split: SparseSplit, kind: str, miss: str, relative) -> dict:
         if not span > 0:
             raise ValueError(f"the {kind} normalisation needs a span > 0, got {span!r}")
         depth = "(r - rho) / (0.1 rho)" if kind == "scaled" else "r - rho"
-        return {"kind": kind, "lo": -offset, "hi": span - offset, "miss": "zero", "miss_value": 0.0,
-                "n_beams": split.geometry.n_beams, "fitted_on": "train", "n_scans": len(split),
-                "formula": f"x = ({depth} - lo) / (hi - lo) for a return, rho the scan's nearest; a miss 0"}
+        return {
+            "kind": kind,
+            "lo": -offset,
+            "hi": span - offset,
+            "miss": "zero",
+            "miss_value": 0.0,
+            "n_beams": split.geometry.n_beams,
+            "fitted_on": "train",
+            "n_scans": len(split),
+            "formula": f"x = ({depth} - lo) / (hi - lo) for a return, rho the scan's nearest; a miss 0",
+        }
     if miss not in MISSES:
         raise ValueError(f"miss must be one of {MISSES}, got {miss!r}")
     if len(split) == 0:
@@ -93,9 +101,17 @@ def fit(split: SparseSplit, kind: str, miss: str, relative) -> dict:
             lo_b = np.where(hits_per_beam > 0, lo_b, 0.0)
         lo, hi = lo_b.tolist(), hi_b.tolist()
     miss_value = 0.0 if miss == "zero" else float(np.max(hi))
-    return {"kind": kind, "lo": lo, "hi": hi, "miss": miss, "miss_value": miss_value,
-            "n_beams": n_beams, "fitted_on": "train",
-            "n_scans": len(split), "formula": FORMULA}
+    return {
+        "kind": kind,
+        "lo": lo,
+        "hi": hi,
+        "miss": miss,
+        "miss_value": miss_value,
+        "n_beams": n_beams,
+        "fitted_on": "train",
+        "n_scans": len(split),
+        "formula": FORMULA,
+    }
 
 
 def save(norm: dict, directory) -> Path:

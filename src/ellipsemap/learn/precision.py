@@ -17,8 +17,8 @@ NATIVE_BF16_FLAGS = ("amx_bf16", "avx512_bf16")
 
 @dataclass(frozen=True)
 class PrecisionChoice:
-    precision: str      # Lightning's precision string
-    reason: str         # one line for the log, the metrics and the model card
+    precision: str  # Lightning's precision string
+    reason: str  # one line for the log, the metrics and the model card
 
 
 def cpu_flags(cpuinfo: str | Path = "/proc/cpuinfo") -> frozenset[str]:
@@ -43,8 +43,12 @@ def _cuda_state() -> tuple[bool, bool]:
     return True, bool(torch.cuda.is_bf16_supported())
 
 
-def choose_precision(requested: str, accelerator: str = "auto", flags: frozenset[str] | None = None,
-                     cuda: tuple[bool, bool] | None = None) -> PrecisionChoice:
+def choose_precision(
+    requested: str,
+    accelerator: str = "auto",
+    flags: frozenset[str] | None = None,
+    cuda: tuple[bool, bool] | None = None,
+) -> PrecisionChoice:
     """``requested`` unless it is ``auto``; then bf16-mixed where bf16 is native, else fp32 on a
     CPU and 16-mixed on a GPU. ``flags`` and ``cuda`` stand in for the machine's (tests)."""
     requested = str(requested)
@@ -55,13 +59,19 @@ def choose_precision(requested: str, accelerator: str = "auto", flags: frozenset
     if accelerator == "auto" or on_gpu:
         available, bf16 = cuda if cuda is not None else _cuda_state()
         if available:
-            return (PrecisionChoice("bf16-mixed", "auto: the GPU computes bf16 natively") if bf16 else
-                    PrecisionChoice("16-mixed", "auto: the GPU has no bf16, fp16 with loss scaling"))
+            return (
+                PrecisionChoice("bf16-mixed", "auto: the GPU computes bf16 natively")
+                if bf16
+                else PrecisionChoice("16-mixed", "auto: the GPU has no bf16, fp16 with loss scaling")
+            )
         if on_gpu:
             return PrecisionChoice("32-true", "auto: no CUDA device found, fp32")
     flags = cpu_flags() if flags is None else flags
     native = [f for f in NATIVE_BF16_FLAGS if f in flags]
     if native:
         return PrecisionChoice("bf16-mixed", f"auto: the CPU has native bf16 ({', '.join(native)})")
-    return PrecisionChoice("32-true", "auto: the CPU has no native bf16 (no AMX / AVX512_BF16), where bf16 "
-                                      "autocast is emulated and many times slower: fp32")
+    return PrecisionChoice(
+        "32-true",
+        "auto: the CPU has no native bf16 (no AMX / AVX512_BF16), where bf16 "
+        "autocast is emulated and many times slower: fp32",
+    )

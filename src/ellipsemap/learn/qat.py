@@ -45,11 +45,22 @@ def qconfig():
     import torch.ao.quantization as tq
 
     return tq.QConfig(
-        activation=tq.FakeQuantize.with_args(observer=tq.MovingAverageMinMaxObserver, quant_min=0,
-                                             quant_max=255, dtype=torch.quint8, reduce_range=False),
-        weight=tq.FakeQuantize.with_args(observer=tq.PerChannelMinMaxObserver, quant_min=-128,
-                                         quant_max=127, dtype=torch.qint8, qscheme=torch.per_channel_symmetric,
-                                         ch_axis=0))
+        activation=tq.FakeQuantize.with_args(
+            observer=tq.MovingAverageMinMaxObserver,
+            quant_min=0,
+            quant_max=255,
+            dtype=torch.quint8,
+            reduce_range=False,
+        ),
+        weight=tq.FakeQuantize.with_args(
+            observer=tq.PerChannelMinMaxObserver,
+            quant_min=-128,
+            quant_max=127,
+            dtype=torch.qint8,
+            qscheme=torch.per_channel_symmetric,
+            ch_axis=0,
+        ),
+    )
 
 
 def narrow_weights(module: nn.Module, weight_bits: int) -> int:
@@ -121,8 +132,11 @@ def qat_modules() -> dict:
 def _fused(seq: nn.Sequential) -> nn.Sequential:
     import torch.ao.quantization as tq
 
-    pairs = [[str(i), str(i + 1)] for i in range(len(seq) - 1)
-             if isinstance(seq[i], (nn.Conv1d, nn.Linear)) and isinstance(seq[i + 1], nn.ReLU)]
+    pairs = [
+        [str(i), str(i + 1)]
+        for i in range(len(seq) - 1)
+        if isinstance(seq[i], (nn.Conv1d, nn.Linear)) and isinstance(seq[i + 1], nn.ReLU)
+    ]
     return tq.fuse_modules_qat(seq, pairs)
 
 
@@ -141,10 +155,21 @@ def prepare(detector: nn.Sequential, weight_bits: int = 7) -> nn.Sequential:
     return detector
 
 
-def finetune(detector: nn.Sequential, split, loss_fn, minutes: float, lr: float, batch_size: int,
-             freeze_after: int, seed: int = 0, threads: int | None = None, max_steps: int | None = None) -> dict:
+def finetune(
+    detector: nn.Sequential,
+    split,
+    loss_fn,
+    minutes: float,
+    lr: float,
+    batch_size: int,
+    freeze_after: int,
+    seed: int = 0,
+    threads: int | None = None,
+    max_steps: int | None = None,
+) -> dict:
     """Fine-tune a :func:`prepare`-d detector on ``split`` (a ``SparseSplit``) for ``minutes`` of
-    wall clock (or ``max_steps`` steps, whichever comes first) with Adam at ``lr``; the activation ranges are frozen after ``freeze_after`` steps
+    wall clock (or ``max_steps`` steps, whichever comes first) with Adam at ``lr``; the activation
+    ranges are frozen after ``freeze_after`` steps
     (the weights' ranges follow the weights to the end). Returns ``{"steps", "seconds", "loss_last"}``."""
     if threads:
         torch.set_num_threads(int(threads))
@@ -154,7 +179,9 @@ def finetune(detector: nn.Sequential, split, loss_fn, minutes: float, lr: float,
     t0, step, recent = time.perf_counter(), 0, []
     while time.perf_counter() - t0 < 60.0 * minutes and (max_steps is None or step < max_steps):
         x, y = split.gather(rng.integers(0, len(split), batch_size), fill=np.nan)
-        loss = loss_fn(detector(torch.as_tensor(x, dtype=torch.float32)), torch.as_tensor(y, dtype=torch.float32))
+        loss = loss_fn(
+            detector(torch.as_tensor(x, dtype=torch.float32)), torch.as_tensor(y, dtype=torch.float32)
+        )
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -166,7 +193,11 @@ def finetune(detector: nn.Sequential, split, loss_fn, minutes: float, lr: float,
             log.info("qat step %d, %.0f s, loss %.4f m", step, time.perf_counter() - t0, np.mean(recent))
     freeze(detector)
     detector.eval()
-    return {"steps": step, "seconds": time.perf_counter() - t0, "loss_last": float(np.mean(recent)) if recent else None}
+    return {
+        "steps": step,
+        "seconds": time.perf_counter() - t0,
+        "loss_last": float(np.mean(recent)) if recent else None,
+    }
 
 
 def export_qdq(detector: nn.Sequential, path, n_beams: int, opset: int = 17) -> None:
@@ -177,14 +208,21 @@ def export_qdq(detector: nn.Sequential, path, n_beams: int, opset: int = 17) -> 
     ONNX Runtime infers (its ``MergeShapeInfo`` warnings), and the runtime needs none of them."""
     import onnx
 
-    freeze(detector)                 # int8's clamp: ONNX allows no narrower signed range
+    freeze(detector)  # int8's clamp: ONNX allows no narrower signed range
     detector.eval()
     x = torch.full((2, n_beams), float("nan"))
-    x[:, n_beams // 2 - 10:n_beams // 2 + 10] = 4.0
+    x[:, n_beams // 2 - 10 : n_beams // 2 + 10] = 4.0
     with torch.no_grad():
-        torch.onnx.export(detector, (x,), str(path), input_names=["ranges"], output_names=["ellipse"],
-                          dynamic_axes={"ranges": {0: "batch"}, "ellipse": {0: "batch"}}, opset_version=opset,
-                          dynamo=False)
+        torch.onnx.export(
+            detector,
+            (x,),
+            str(path),
+            input_names=["ranges"],
+            output_names=["ellipse"],
+            dynamic_axes={"ranges": {0: "batch"}, "ellipse": {0: "batch"}},
+            opset_version=opset,
+            dynamo=False,
+        )
     model = onnx.load(str(path))
     del model.graph.value_info[:]
     onnx.save(model, str(path))

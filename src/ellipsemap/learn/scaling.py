@@ -17,10 +17,10 @@ import numpy as np
 
 @dataclass(frozen=True)
 class PowerLaw:
-    a: float          # loss at one scan seen (the intercept; not meaningful on its own)
-    b: float          # exponent: the loss falls as n ** b
+    a: float  # loss at one scan seen (the intercept; not meaningful on its own)
+    b: float  # exponent: the loss falls as n ** b
     n_points: int
-    rms_log: float    # root-mean-square residual of log loss (0.1 = about 10 % scatter)
+    rms_log: float  # root-mean-square residual of log loss (0.1 = about 10 % scatter)
 
     def loss(self, n):
         return self.a * np.asarray(n, dtype=np.float64) ** self.b

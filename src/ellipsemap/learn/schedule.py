@@ -20,8 +20,13 @@ import math
 SCHEDULES = ("constant", "onecycle", "cosine")
 
 
-def lr_factor(progress: float, schedule: str = "constant", warmup: float = 0.0,
-              div_start: float = 25.0, div_final: float = 1e4) -> float:
+def lr_factor(
+    progress: float,
+    schedule: str = "constant",
+    warmup: float = 0.0,
+    div_start: float = 25.0,
+    div_final: float = 1e4,
+) -> float:
     """The factor of the peak lr at ``progress`` (clipped to ``[0, 1]``)."""
     if schedule not in SCHEDULES:
         raise ValueError(f"schedule must be one of {SCHEDULES}, got {schedule!r}")

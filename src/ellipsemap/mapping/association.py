@@ -91,10 +91,10 @@ def gated_pairs(zhat, HPHt, zs, Rs, gate):
     ii, jj = candidate_pairs(zhat, HPHt, zs[0], Rs[0], gate)
     if ii.size == 0:
         return ii, jj, np.zeros(0), np.zeros(0, dtype=np.intp)
-    y = residual_z(zs[:, jj], zhat[ii])                    # (h, m, 5)
+    y = residual_z(zs[:, jj], zhat[ii])  # (h, m, 5)
     # turning by pi leaves R alone: one S per pair of hypotheses (h = 2 g + turned), 2 right sides
-    S = HPHt[ii] + Rs[::2, jj]                             # (g, m, 5, 5)
-    Y = y.reshape(-1, 2, *y.shape[1:]).transpose(0, 2, 3, 1)           # (g, m, 5, 2)
+    S = HPHt[ii] + Rs[::2, jj]  # (g, m, 5, 5)
+    Y = y.reshape(-1, 2, *y.shape[1:]).transpose(0, 2, 3, 1)  # (g, m, 5, 2)
     d2_h = np.einsum("gmit,gmit->gtm", Y, np.linalg.solve(S, Y)).reshape(y.shape[:2])
     hyp = np.argmin(d2_h, axis=0)
     d2 = d2_h[hyp, np.arange(ii.size)]
@@ -157,15 +157,15 @@ def assign(d2):
 class Association:
     """What :func:`associate` found. Indices are into the element and detection arrays."""
 
-    elements: np.ndarray              # (m,) matched element indices, increasing
-    detections: np.ndarray            # (m,) their detection indices
-    z: np.ndarray                     # (m, 5) the detections as matched (turned by pi, swapped)
-    R: np.ndarray                     # (m, 5, 5) their noise, permuted alike
-    d2: np.ndarray                    # (m,) Mahalanobis distances
-    hypothesis: np.ndarray            # (m,) 0 as given, 1 turned by pi, 2-3 axes swapped
+    elements: np.ndarray  # (m,) matched element indices, increasing
+    detections: np.ndarray  # (m,) their detection indices
+    z: np.ndarray  # (m, 5) the detections as matched (turned by pi, swapped)
+    R: np.ndarray  # (m, 5, 5) their noise, permuted alike
+    d2: np.ndarray  # (m,) Mahalanobis distances
+    hypothesis: np.ndarray  # (m,) 0 as given, 1 turned by pi, 2-3 axes swapped
     unmatched_detections: np.ndarray  # (k,)
-    unmatched_elements: np.ndarray    # (e,)
-    out_of_reach: int = 0             # partial-view pairs inside the gate dropped as out of reach
+    unmatched_elements: np.ndarray  # (e,)
+    out_of_reach: int = 0  # partial-view pairs inside the gate dropped as out of reach
 
     @property
     def flipped(self) -> np.ndarray:
@@ -204,14 +204,16 @@ def associate(zhat, HPHt, z, R, gate_probability, axis_swap, cost, partial=None,
         d2 = np.zeros(0)
     out_of_reach = 0
     if partial is not None and reach is not None and ii.size:
-        far = np.asarray(partial, bool)[jj] & (np.hypot(*(z[jj, :2] - zhat[ii, :2]).T) > np.asarray(reach)[ii])
+        far = np.asarray(partial, bool)[jj] & (
+            np.hypot(*(z[jj, :2] - zhat[ii, :2]).T) > np.asarray(reach)[ii]
+        )
         out_of_reach = int(far.sum())
         ii, jj, d2, hyp = ii[~far], jj[~far], d2[~far], hyp[~far]
     lone = lone_pairs(ii, jj, n, K)
     busy = np.nonzero(~lone)[0]
     c = d2[busy]
     if cost == "likelihood" and busy.size:
-        c = c + np.linalg.slogdet(HPHt[ii[busy]] + Rs[hyp[busy], jj[busy]])[1]   # + ln det S
+        c = c + np.linalg.slogdet(HPHt[ii[busy]] + Rs[hyp[busy], jj[busy]])[1]  # + ln det S
     sel = np.concatenate([np.nonzero(lone)[0], busy[resolve(ii[busy], jj[busy], c)]])
     sel = sel[np.argsort(ii[sel], kind="stable")]
     rows, cols, h = ii[sel], jj[sel], hyp[sel]
@@ -220,8 +222,14 @@ def associate(zhat, HPHt, z, R, gate_probability, axis_swap, cost, partial=None,
     free_x = np.ones(n, dtype=bool)
     free_x[rows] = False
     return Association(
-        elements=rows, detections=cols, z=zs[h, cols], R=Rs[h, cols], d2=d2[sel], hypothesis=h,
-        unmatched_detections=np.nonzero(free_z)[0], unmatched_elements=np.nonzero(free_x)[0],
+        elements=rows,
+        detections=cols,
+        z=zs[h, cols],
+        R=Rs[h, cols],
+        d2=d2[sel],
+        hypothesis=h,
+        unmatched_detections=np.nonzero(free_z)[0],
+        unmatched_elements=np.nonzero(free_x)[0],
         out_of_reach=out_of_reach,
     )
 

@@ -21,7 +21,7 @@ class MappingConfig:
     sigma_alpha: float = 1.0
     sigma_r: float = 0.005
     # default detection noise R (eqs. 13-15)
-    detection_sigma: tuple = field(default=(0.03, 0.03, 0.05, 0.02, 0.02))   # 5 sd, or a row per range
+    detection_sigma: tuple = field(default=(0.03, 0.03, 0.05, 0.02, 0.02))  # 5 sd, or a row per range
     detection_sigma_contour: float = 0.02
     detection_sigma_psi_max: float = 1.5708
     detection_frame: str = "sensor"
@@ -59,36 +59,53 @@ class MappingConfig:
         ranges = tuple(float(r) for r in self.detection_sigma_range)
         object.__setattr__(self, "detection_sigma_range", ranges)
         if rows.ndim != 2 or rows.shape[1] != 5 or len(rows) != max(len(ranges), 1):
-            raise ValueError("detection_sigma needs 5 sd [tx, ty, psi, rx, ry], or one such row per "
-                             f"range of detection_sigma_range (got {len(rows)} row(s) of {rows.shape[1:]}, "
-                             f"{len(ranges)} range(s))")
+            raise ValueError(
+                "detection_sigma needs 5 sd [tx, ty, psi, rx, ry], or one such row per "
+                f"range of detection_sigma_range (got {len(rows)} row(s) of {rows.shape[1:]}, "
+                f"{len(ranges)} range(s))"
+            )
         if not np.all(np.isfinite(rows) & (rows > 0)):
             raise ValueError(f"detection_sigma must be finite and > 0, got {rows.tolist()}")
         if len(ranges) > 1 and np.any(np.diff(ranges) <= 0):
             raise ValueError("detection_sigma_range must increase")
-        object.__setattr__(self, "detection_sigma", tuple(float(v) for v in rows[0]) if not ranges
-                           else tuple(tuple(float(v) for v in row) for row in rows))
+        object.__setattr__(
+            self,
+            "detection_sigma",
+            tuple(float(v) for v in rows[0])
+            if not ranges
+            else tuple(tuple(float(v) for v in row) for row in rows),
+        )
         object.__setattr__(self, "partial_inflation", tuple(float(s) for s in self.partial_inflation))
         if len(self.partial_inflation) != 5:
             raise ValueError("partial_inflation needs 5 entries: [tx, ty, psi, rx, ry]")
         if self.partial_position_sigma < 0:
             raise ValueError("partial_position_sigma must be >= 0 (0 = a partial view updates nothing)")
         if self.detection_frame not in ("sensor", "polar"):
-            raise ValueError(f"detection_frame={self.detection_frame!r}: sensor ([tx, ty] sd) or polar "
-                             "([range, cross-range] sd about the detection's bearing)")
+            raise ValueError(
+                f"detection_frame={self.detection_frame!r}: sensor ([tx, ty] sd) or polar "
+                "([range, cross-range] sd about the detection's bearing)"
+            )
         if self.partial_initiation_scans < 0 or self.partial_initiation_radius <= 0:
-            raise ValueError("partial_initiation_scans must be >= 0 (0 = a partial view never starts an element) "
-                             "and partial_initiation_radius > 0 (m)")
+            raise ValueError(
+                "partial_initiation_scans must be >= 0 (0 = a partial view never starts an element) "
+                "and partial_initiation_radius > 0 (m)"
+            )
         if not 0.0 <= self.partial_hidden_fraction <= 1.0:
-            raise ValueError("partial_hidden_fraction must lie in [0, 1] (0 = a partial view updates whole only an "
-                             "element never seen whole)")
+            raise ValueError(
+                "partial_hidden_fraction must lie in [0, 1] (0 = a partial view updates whole only an "
+                "element never seen whole)"
+            )
         if self.partial_reach <= 0:
             raise ValueError("partial_reach must be > 0 (times the element's major radius; .inf = no test)")
         if self.manoeuvre_sigma_v < 0 or self.manoeuvre_horizon < 0:
-            raise ValueError("manoeuvre_sigma_v and manoeuvre_horizon must be >= 0 (manoeuvre_sigma_v 0 = no "
-                             "manoeuvre re-gate; manoeuvre_horizon 0 = the change made at the last update)")
+            raise ValueError(
+                "manoeuvre_sigma_v and manoeuvre_horizon must be >= 0 (manoeuvre_sigma_v 0 = no "
+                "manoeuvre re-gate; manoeuvre_horizon 0 = the change made at the last update)"
+            )
         if self.manoeuvre_max_gap < 0:
-            raise ValueError("manoeuvre_max_gap must be >= 0 (s since an element's last update; 0 = no re-gate)")
+            raise ValueError(
+                "manoeuvre_max_gap must be >= 0 (s since an element's last update; 0 = no re-gate)"
+            )
         if self.initiation_clearance < 0:
             raise ValueError("initiation_clearance must be >= 0 (times an element's radii; 0 = no test)")
         if not 0.0 < self.gate_probability < 1.0:

@@ -42,8 +42,8 @@ E_T, E_V, E_TH, E_W, E_R = slice(0, 2), slice(2, 4), 4, 5, slice(6, 8)
 Z_T, Z_PSI, Z_R = slice(0, 2), 2, slice(3, 5)
 NX, NDX, NZ = 9, 8, 5
 _I8 = np.eye(NDX)
-_X_VECTOR = np.array([0, 1, 2, 3, 6, 7, 8])    # the entries of x that add like a vector ...
-_E_VECTOR = np.array([0, 1, 2, 3, 5, 6, 7])    # ... and their entries in dx
+_X_VECTOR = np.array([0, 1, 2, 3, 6, 7, 8])  # the entries of x that add like a vector ...
+_E_VECTOR = np.array([0, 1, 2, 3, 5, 6, 7])  # ... and their entries in dx
 
 
 def make_state(t, v, psi, w, r) -> np.ndarray:
@@ -54,6 +54,7 @@ def make_state(t, v, psi, w, r) -> np.ndarray:
 
 
 # --- error-state algebra ----------------------------------------------------------------------
+
 
 def _rotate_quat(q, angle):
     """``q (x) Exp(angle)``, written out: ``geometry.quat_mul(q, quat_exp(angle))`` without its
@@ -69,8 +70,8 @@ def inject(x, dx) -> np.ndarray:
     """Injection ``x (+) dx``: t += dt, v += dv, q = q (x) Exp(dtheta), w += dw, r += dr."""
     x, dx = np.asarray(x, dtype=np.float64), np.asarray(dx, dtype=np.float64)
     out = x + 0.0
-    out[..., _X_VECTOR] += dx[..., _E_VECTOR]                      # t, v, w, r: plain sums
-    q = _rotate_quat(x[..., X_Q], dx[..., E_TH])                   # = quat_boxplus(q, dtheta)
+    out[..., _X_VECTOR] += dx[..., _E_VECTOR]  # t, v, w, r: plain sums
+    q = _rotate_quat(x[..., X_Q], dx[..., E_TH])  # = quat_boxplus(q, dtheta)
     out[..., X_Q] = q / np.sqrt(q[..., :1] ** 2 + q[..., 1:] ** 2)
     return out
 
@@ -89,11 +90,12 @@ def error(x1, x0) -> np.ndarray:
 
 # --- process model (eqs. 8-12) ----------------------------------------------------------------
 
+
 def fx(x, dt) -> np.ndarray:
     """Constant velocity and turn rate over ``dt`` seconds (eqs. 8-12)."""
     x = np.asarray(x, dtype=np.float64)
     out = x + 0.0
-    out[..., X_T] = x[..., X_T] + x[..., X_V] * dt            # eq. 8:  t+ = t + v dt
+    out[..., X_T] = x[..., X_T] + x[..., X_V] * dt  # eq. 8:  t+ = t + v dt
     #                                                           eq. 9:  v+ = v
     out[..., X_Q] = _rotate_quat(x[..., X_Q], x[..., X_W] * dt)  # eq. 10: q+ = q (x) Exp(w dt)
     #                                                           eq. 11: w+ = w; eq. 12: r+ = r
@@ -120,11 +122,11 @@ def process_noise(dt, sigma_a, sigma_alpha, sigma_r) -> np.ndarray:
     square roots of the spectral densities (m/s^2 and rad/s^2 per sqrt(Hz)), ``sigma_r`` m/sqrt(s).
     """
     dt = float(dt)
-    a, b, c = dt ** 3 / 3.0, dt ** 2 / 2.0, dt        # int_0^dt of [s^2, s, 1]
+    a, b, c = dt**3 / 3.0, dt**2 / 2.0, dt  # int_0^dt of [s^2, s, 1]
     Q = np.zeros((NDX, NDX))
-    for i, j, s2 in ((0, 2, sigma_a ** 2), (1, 3, sigma_a ** 2), (E_TH, E_W, sigma_alpha ** 2)):
+    for i, j, s2 in ((0, 2, sigma_a**2), (1, 3, sigma_a**2), (E_TH, E_W, sigma_alpha**2)):
         Q[i, i], Q[i, j], Q[j, i], Q[j, j] = s2 * a, s2 * b, s2 * b, s2 * c
-    Q[6, 6] = Q[7, 7] = sigma_r ** 2 * dt
+    Q[6, 6] = Q[7, 7] = sigma_r**2 * dt
     return Q
 
 
@@ -147,6 +149,7 @@ def predict(x, P, dt, sigma_a, sigma_alpha, sigma_r):
 
 
 # --- measurement model (eqs. 13-15) -----------------------------------------------------------
+
 
 def _frames(robot_pose, calib):
     pose = planar_pose(robot_pose)
@@ -176,9 +179,9 @@ def measurement_jacobian(robot_pose, calib=None) -> np.ndarray:
     """``H`` (5, 8) = dh/d(dx): the same for every element, as h is linear in t, dtheta and r."""
     pose, cal = _frames(robot_pose, calib)
     H = np.zeros((NZ, NDX))
-    H[Z_T, E_T] = (rotation(pose[2]) @ rotation(cal.yaw)).T     # eq. 13
-    H[Z_PSI, E_TH] = 1.0                                 # eq. 14: psi_S(q (+) dtheta) = psi_S + dtheta
-    H[Z_R, E_R] = np.eye(2)                              # eq. 15
+    H[Z_T, E_T] = (rotation(pose[2]) @ rotation(cal.yaw)).T  # eq. 13
+    H[Z_PSI, E_TH] = 1.0  # eq. 14: psi_S(q (+) dtheta) = psi_S + dtheta
+    H[Z_R, E_R] = np.eye(2)  # eq. 15
     return H
 
 
@@ -213,7 +216,7 @@ def detection_covariance(z, sigma, sigma_contour, sigma_psi_max, frame: str = "s
     sd[..., Z_PSI] = np.minimum(np.hypot(sd[..., Z_PSI], from_shape), sigma_psi_max)
     R = np.zeros(z.shape[:-1] + (NZ, NZ))
     idx = np.arange(NZ)
-    R[..., idx, idx] = sd ** 2
+    R[..., idx, idx] = sd**2
     if frame == "polar":
         U = rot2(np.arctan2(z[..., 1], z[..., 0]))
         R[..., :2, :2] = U @ (R[..., :2, :2] @ np.swapaxes(U, -1, -2))
@@ -231,8 +234,9 @@ def detection_noise(z, cfg) -> np.ndarray:
     if cfg.detection_sigma_range:
         d = np.hypot(z[..., 0], z[..., 1])
         sigma = np.stack([np.interp(d, cfg.detection_sigma_range, sigma[:, k]) for k in range(NZ)], -1)
-    return detection_covariance(z, sigma, cfg.detection_sigma_contour, cfg.detection_sigma_psi_max,
-                                cfg.detection_frame)
+    return detection_covariance(
+        z, sigma, cfg.detection_sigma_contour, cfg.detection_sigma_psi_max, cfg.detection_frame
+    )
 
 
 def update(x, P, z, R, H, zhat, min_radius):
@@ -259,9 +263,9 @@ def _kalman_step(x, P, y, R, H):
     noise ``R`` (..., m, m); returns ``x, P, S``. Shared by :func:`update` and
     :func:`update_position`."""
     x, P = np.asarray(x, dtype=np.float64), np.asarray(P, dtype=np.float64)
-    HP = H @ P                                             # (..., m, 8)
+    HP = H @ P  # (..., m, 8)
     S = HP @ H.T + R
-    K = np.swapaxes(np.linalg.solve(S, HP), -1, -2)        # K = P H^T S^-1  (P, S symmetric)
+    K = np.swapaxes(np.linalg.solve(S, HP), -1, -2)  # K = P H^T S^-1  (P, S symmetric)
     x = inject(x, np.einsum("...ij,...j->...i", K, y))
     IKH = _I8 - K @ H
     P = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)
@@ -283,6 +287,7 @@ def update_position(x, P, z, R, H, zhat):
 
 
 # --- initiation (eqs. 16-20) ------------------------------------------------------------------
+
 
 def initiation_function(z, robot_pose, calib=None) -> np.ndarray:
     """``x = g(z)``: a detection in the sensor frame to a new nominal state, v = w = 0.
@@ -332,12 +337,13 @@ def initiate(z, R, robot_pose, calib, sigma_v, sigma_w, min_radius):
     x[..., X_R] = np.maximum(x[..., X_R], min_radius)
     J = initiation_jacobian(robot_pose, calib)
     P = J @ R @ J.T
-    P[..., [2, 3], [2, 3]] += sigma_v ** 2
-    P[..., E_W, E_W] += sigma_w ** 2
+    P[..., [2, 3], [2, 3]] += sigma_v**2
+    P[..., E_W, E_W] += sigma_w**2
     return x, P
 
 
 # --- one element ------------------------------------------------------------------------------
+
 
 @dataclass(eq=False)
 class Element:
@@ -351,14 +357,14 @@ class Element:
     id: int
     x: np.ndarray
     P: np.ndarray
-    stamp: float                    # time the state refers to
+    stamp: float  # time the state refers to
     created: float
-    last_update: float              # last measurement update
-    last_explained: float = None    # last update or predictable occlusion (drives the timeout)
+    last_update: float  # last measurement update
+    last_explained: float = None  # last update or predictable occlusion (drives the timeout)
     hits: int = 1
-    misses: int = 0                 # consecutive misses (occluded scans are not misses)
+    misses: int = 0  # consecutive misses (occluded scans are not misses)
     confirmed: bool = False
-    history: int = 1                # hit (1) / miss (0) of the latest scans, bit 0 the latest
+    history: int = 1  # hit (1) / miss (0) of the latest scans, bit 0 the latest
 
     def __post_init__(self):
         self.x = np.asarray(self.x, dtype=np.float64)
@@ -407,8 +413,9 @@ class Element:
     q = property(lambda self: self.x[X_Q])
     w = property(lambda self: float(self.x[X_W]))
     axes = property(lambda self: self.x[X_R], doc="radii along the element's own axes")
-    heading = property(lambda self: float(quat_to_angle(self.x[X_Q])),
-                       doc="the filter's orientation angle, in [-pi, pi)")
+    heading = property(
+        lambda self: float(quat_to_angle(self.x[X_Q])), doc="the filter's orientation angle, in [-pi, pi)"
+    )
 
     @property
     def params(self) -> np.ndarray:

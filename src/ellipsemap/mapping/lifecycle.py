@@ -62,7 +62,7 @@ class Deleter:
         P = np.asarray(P)
         stale = stamp - np.asarray(last_explained) > self.max_age
         trace = P[:, E_T, E_T].trace(axis1=1, axis2=2) if len(P) else np.zeros(0)
-        return stale | ~(trace <= self.max_position_trace)     # a non-finite trace is lost too
+        return stale | ~(trace <= self.max_position_trace)  # a non-finite trace is lost too
 
     def to_delete(self, stamp, last_explained, P, confirmed, misses) -> np.ndarray:
         """Mask of the elements to delete at ``stamp`` (s); ``P`` (n, 8, 8)."""
@@ -111,9 +111,14 @@ class OcclusionTest:
     @classmethod
     def from_geometry(cls, ranges, geometry, margin, min_fraction) -> "OcclusionTest":
         """From anything with ``angle_min``, ``angle_increment`` (``range_max``): a LaserScan, say."""
-        return cls(np.asarray(ranges, dtype=np.float64), float(geometry.angle_min),
-                   float(geometry.angle_increment), margin, min_fraction,
-                   getattr(geometry, "range_max", None))
+        return cls(
+            np.asarray(ranges, dtype=np.float64),
+            float(geometry.angle_min),
+            float(geometry.angle_increment),
+            margin,
+            min_fraction,
+            getattr(geometry, "range_max", None),
+        )
 
     def occluded(self, z_pred) -> np.ndarray:
         """Which predicted detections ``z_pred`` (m, 5) (sensor frame) cannot be seen in this scan."""
@@ -122,7 +127,7 @@ class OcclusionTest:
         angles = self.angle_min + self.angle_increment * np.arange(ranges.size)
         d = np.hypot(z[:, 0], z[:, 1])
         rb = np.maximum(z[:, 3], z[:, 4])
-        outside = d > rb                                  # the sensor is not inside the element
+        outside = d > rb  # the sensor is not inside the element
         half = np.arcsin(np.clip(rb / np.where(outside, d, 1.0), 0.0, 1.0))
         bearing = np.arctan2(z[:, 1], z[:, 0])
         spans = np.abs(wrap_angle(angles[None, :] - bearing[:, None])) <= half[:, None]
@@ -144,7 +149,7 @@ class OcclusionTest:
         z = np.asarray(z, dtype=np.float64).reshape(-1, 5)
         ranges = np.asarray(self.ranges, dtype=np.float64)
         angles = self.angle_min + self.angle_increment * np.arange(ranges.size)
-        expected = ray_ellipse_range(angles[None, :], z[:, None, :])        # (K, n) NaN off the ellipse
+        expected = ray_ellipse_range(angles[None, :], z[:, None, :])  # (K, n) NaN off the ellipse
         covered = np.isfinite(expected)
         with np.errstate(invalid="ignore"):
             blocked = covered & (ranges[None, :] < expected - self.margin)

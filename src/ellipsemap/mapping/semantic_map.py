@@ -51,9 +51,9 @@ STAMP_TOLERANCE = 1e-6
 class StepResult:
     """What one :meth:`SemanticMap.step` did, by element id."""
 
-    updated: list[int] = field(default_factory=list)      # ids updated, in detection order below
-    detections: list[int] = field(default_factory=list)   # detection index that updated each
-    flipped: list[bool] = field(default_factory=list)     # whether that detection was turned by pi
+    updated: list[int] = field(default_factory=list)  # ids updated, in detection order below
+    detections: list[int] = field(default_factory=list)  # detection index that updated each
+    flipped: list[bool] = field(default_factory=list)  # whether that detection was turned by pi
     missed: list[int] = field(default_factory=list)
     occluded: list[int] = field(default_factory=list)
     initiated: list[int] = field(default_factory=list)
@@ -62,7 +62,9 @@ class StepResult:
 
 def _keep(assoc: Association, keep: np.ndarray) -> dict:
     """The matched pairs of ``assoc`` selected by ``keep``, as fields for ``dataclasses.replace``."""
-    return {name: getattr(assoc, name)[keep] for name in ("elements", "detections", "z", "R", "d2", "hypothesis")}
+    return {
+        name: getattr(assoc, name)[keep] for name in ("elements", "detections", "z", "R", "d2", "hypothesis")
+    }
 
 
 class SemanticMap:
@@ -71,8 +73,7 @@ class SemanticMap:
     def __init__(self, config: MappingConfig | None = None, **overrides):
         cfg = config or MappingConfig()
         self.config = cfg = cfg.replace(**overrides) if overrides else cfg
-        self.associator = GlobalNearestNeighbour(cfg.gate_probability, cfg.axis_swap,
-                                                 cfg.assignment_cost)
+        self.associator = GlobalNearestNeighbour(cfg.gate_probability, cfg.axis_swap, cfg.assignment_cost)
         self.confirmer = Confirmer(cfg.confirm_hits, cfg.confirm_window)
         self.deleter = Deleter(cfg.max_age, cfg.max_position_trace, cfg.max_tentative_misses)
         self.duplicates = DuplicateTest(cfg.duplicate_fraction)
@@ -89,11 +90,22 @@ class SemanticMap:
         self._misses = np.zeros(0, dtype=np.int64)
         self._history = np.zeros(0, dtype=np.uint64)
         self._confirmed = np.zeros(0, dtype=bool)
-        self._seen_whole = np.zeros(0, dtype=bool)   # ever seen in a whole view (not only cut off)
-        self._candidates = np.zeros((0, 3))     # recurring partial views: world x, y and scans seen
+        self._seen_whole = np.zeros(0, dtype=bool)  # ever seen in a whole view (not only cut off)
+        self._candidates = np.zeros((0, 3))  # recurring partial views: world x, y and scans seen
 
-    _BOOK = ("_x", "_P", "_id", "_created", "_last_update", "_last_explained", "_hits",
-             "_misses", "_history", "_confirmed", "_seen_whole")
+    _BOOK = (
+        "_x",
+        "_P",
+        "_id",
+        "_created",
+        "_last_update",
+        "_last_explained",
+        "_hits",
+        "_misses",
+        "_history",
+        "_confirmed",
+        "_seen_whole",
+    )
 
     def __len__(self) -> int:
         return len(self._id)
@@ -103,8 +115,17 @@ class SemanticMap:
         return self._id.copy()
 
     # --- the loop -----------------------------------------------------------------------------
-    def step(self, stamp, detections, R=None, robot_pose=None, calib=None,
-             occluded_fn=None, partial=None, hidden_fn=None) -> StepResult:
+    def step(
+        self,
+        stamp,
+        detections,
+        R=None,
+        robot_pose=None,
+        calib=None,
+        occluded_fn=None,
+        partial=None,
+        hidden_fn=None,
+    ) -> StepResult:
         """Ingest the detections of one scan taken at ``stamp`` (s).
 
         ``detections`` (K, 5) ``[tx, ty, psi, rx, ry]`` in the sensor frame; ``R`` None (the
@@ -143,9 +164,9 @@ class SemanticMap:
         self.stats["detections"] += len(z)
 
         result = StepResult()
-        self._predict(stamp)                                                  # eqs. 8-12
-        self._expire(stamp, result)      # before association: an element unseen too long matches nothing
-        H = measurement_jacobian(pose, cal)                                   # eqs. 13-15
+        self._predict(stamp)  # eqs. 8-12
+        self._expire(stamp, result)  # before association: an element unseen too long matches nothing
+        H = measurement_jacobian(pose, cal)  # eqs. 13-15
         zhat = hx(self._x, pose, cal)
         reach = self.config.partial_reach * zhat[:, 3:5].max(axis=1) if len(zhat) else np.zeros(0)
         assoc = self.associator.associate(zhat, H @ self._P @ H.T, z, R, partial=partial, reach=reach)
@@ -157,7 +178,7 @@ class SemanticMap:
         self._confirmed |= self.confirmer.confirmed(self._history)
         self._delete(stamp, result)
         new = assoc.unmatched_detections
-        if len(self):                                                         # the elements left
+        if len(self):  # the elements left
             zleft = hx(self._x, pose, cal)
             new = new[self._clear_of_elements(z[new], zleft)] if new.size else new
         else:
@@ -181,7 +202,7 @@ class SemanticMap:
         if not ok.all():
             self.stats["invalid_detections"] += int((~ok).sum())
             z, R, partial = z[ok], R[ok], partial[ok]
-        if partial.any():   # R -> D R D, D = sqrt(inflation): cut-off views say little of the shape
+        if partial.any():  # R -> D R D, D = sqrt(inflation): cut-off views say little of the shape
             d = np.sqrt(np.asarray(cfg.partial_inflation))
             R[partial] *= d[:, None] * d[None, :]
         return z, R, partial
@@ -218,7 +239,7 @@ class SemanticMap:
             return assoc
         e = e[self._confirmed[e] & (stamp - self._last_update[e] <= cfg.manoeuvre_max_gap + STAMP_TOLERANCE)]
         d = d[~partial[d]]
-        d = d[~self._inside_elements(z[d], zhat)]     # those would start nothing: no manoeuvre needed
+        d = d[~self._inside_elements(z[d], zhat)]  # those would start nothing: no manoeuvre needed
         if e.size == 0 or d.size == 0:
             return assoc
         since = np.maximum(stamp - self._last_update[e], cfg.manoeuvre_horizon)
@@ -228,24 +249,29 @@ class SemanticMap:
             return assoc
         self._P[e[m.elements]] = P[m.elements]
         self.stats["manoeuvres"] += int(m.elements.size)
-        pairs = {name: np.concatenate([getattr(assoc, name), getattr(m, name)])
-                 for name in ("z", "R", "d2", "hypothesis")}
+        pairs = {
+            name: np.concatenate([getattr(assoc, name), getattr(m, name)])
+            for name in ("z", "R", "d2", "hypothesis")
+        }
         pairs["elements"] = np.concatenate([assoc.elements, e[m.elements]])
         pairs["detections"] = np.concatenate([assoc.detections, d[m.detections]])
         order = np.argsort(pairs["elements"], kind="stable")
         pairs = {name: v[order] for name, v in pairs.items()}
         return dataclasses.replace(
-            assoc, **pairs,
+            assoc,
+            **pairs,
             unmatched_elements=np.setdiff1d(assoc.unmatched_elements, pairs["elements"]),
-            unmatched_detections=np.setdiff1d(assoc.unmatched_detections, pairs["detections"]))
+            unmatched_detections=np.setdiff1d(assoc.unmatched_detections, pairs["detections"]),
+        )
 
     def _update(self, stamp, assoc: Association, H, zhat, result, partial):
         """The matched elements: EKF update with the detection as matched (eqs. 13-15)."""
         e = assoc.elements
         if e.size == 0:
             return
-        self._x[e], self._P[e], _, _ = update(self._x[e], self._P[e], assoc.z, assoc.R, H, zhat[e],
-                                              self.config.min_radius)
+        self._x[e], self._P[e], _, _ = update(
+            self._x[e], self._P[e], assoc.z, assoc.R, H, zhat[e], self.config.min_radius
+        )
         self._hits[e] += 1
         self._misses[e] = 0
         self._seen_whole[e] |= ~partial[assoc.detections]
@@ -257,7 +283,9 @@ class SemanticMap:
         self.stats["matched"] += int(e.size)
         self.stats["matched_flipped"] += int(assoc.flipped.sum())
 
-    def _explain_partial(self, stamp, assoc: Association, partial, H, zhat, result, hidden_fn=None) -> Association:
+    def _explain_partial(
+        self, stamp, assoc: Association, partial, H, zhat, result, hidden_fn=None
+    ) -> Association:
         """A partial view (cut off by a nearer object) that matched an element explains why the
         element is not seen whole: it is kept alive like an occluded one and only its centre is
         updated (a cut-off shape would pull its orientation and radii, and through them its turn
@@ -267,8 +295,8 @@ class SemanticMap:
         part = partial[assoc.detections]
         if part.any():
             k = np.flatnonzero(part)
-            whole = ~self._seen_whole[assoc.elements[k]]     # nothing better is known of its shape
-            if hidden_fn is not None and self.config.partial_hidden_fraction > 0:   # 0: no ray casting
+            whole = ~self._seen_whole[assoc.elements[k]]  # nothing better is known of its shape
+            if hidden_fn is not None and self.config.partial_hidden_fraction > 0:  # 0: no ray casting
                 hidden = np.asarray(hidden_fn(zhat[assoc.elements[k]]), float)
                 whole |= hidden < self.config.partial_hidden_fraction
             part[k[whole]] = False
@@ -278,7 +306,7 @@ class SemanticMap:
         e = assoc.elements[part]
         sigma = self.config.partial_position_sigma
         if sigma > 0:
-            R = np.broadcast_to(np.eye(2) * sigma ** 2, (e.size, 2, 2))
+            R = np.broadcast_to(np.eye(2) * sigma**2, (e.size, 2, 2))
             self._x[e], self._P[e] = update_position(self._x[e], self._P[e], assoc.z[part], R, H, zhat[e])
         self._last_explained[e] = stamp
         result.occluded += self._id[e].tolist()
@@ -289,8 +317,11 @@ class SemanticMap:
         """Unmatched elements keep their prediction; a miss unless predictably occluded."""
         if unmatched.size == 0:
             return
-        occluded = (np.zeros(unmatched.size, dtype=bool) if occluded_fn is None
-                    else np.asarray(occluded_fn(zhat[unmatched]), dtype=bool).reshape(-1))
+        occluded = (
+            np.zeros(unmatched.size, dtype=bool)
+            if occluded_fn is None
+            else np.asarray(occluded_fn(zhat[unmatched]), dtype=bool).reshape(-1)
+        )
         hidden, missed = unmatched[occluded], unmatched[~occluded]
         self._last_explained[hidden] = stamp
         self._misses[missed] += 1
@@ -328,8 +359,7 @@ class SemanticMap:
     def _delete(self, stamp, result):
         if not len(self):
             return
-        gone = self.deleter.to_delete(stamp, self._last_explained, self._P, self._confirmed,
-                                      self._misses)
+        gone = self.deleter.to_delete(stamp, self._last_explained, self._P, self._confirmed, self._misses)
         twin = self.duplicates.to_delete(self._x[:, X_T], self._x[:, X_R].max(axis=1), self._hits)
         self.stats["merged"] += int((twin & ~gone).sum())
         gone |= twin
@@ -352,8 +382,9 @@ class SemanticMap:
         if not clear.any():
             self._candidates = np.zeros((0, 3))
             return np.zeros(len(views), bool)
-        world = initiate(z[views], np.broadcast_to(np.eye(NZ), (len(views), NZ, NZ)), pose, cal, 0.0, 0.0,
-                         cfg.min_radius)[0][:, X_T]
+        world = initiate(
+            z[views], np.broadcast_to(np.eye(NZ), (len(views), NZ, NZ)), pose, cal, 0.0, 0.0, cfg.min_radius
+        )[0][:, X_T]
         old = self._candidates
         counts = np.ones(len(views))
         for i in np.flatnonzero(clear):
@@ -384,11 +415,11 @@ class SemanticMap:
         c = self.config.initiation_clearance
         if not (len(z) and len(zhat) and c > 0):
             return np.zeros(len(z), dtype=bool)
-        d = z[:, None, :2] - zhat[None, :, :2]                              # (K, n, 2) sensor frame
-        u = np.stack([np.cos(zhat[:, 2]), np.sin(zhat[:, 2])], -1)          # each element's major axis
+        d = z[:, None, :2] - zhat[None, :, :2]  # (K, n, 2) sensor frame
+        u = np.stack([np.cos(zhat[:, 2]), np.sin(zhat[:, 2])], -1)  # each element's major axis
         along = (d * u).sum(-1) / (c * zhat[:, 3])
         across = (d[..., 1] * u[:, 0] - d[..., 0] * u[:, 1]) / (c * zhat[:, 4])
-        return (along ** 2 + across ** 2 < 1.0).any(axis=1)
+        return (along**2 + across**2 < 1.0).any(axis=1)
 
     def _initiate(self, stamp, z, R, pose, cal, result, whole=None):
         """New tentative elements from the unassociated detections (eqs. 16-20); ``whole`` (K,)
@@ -400,11 +431,19 @@ class SemanticMap:
         x, P = initiate(z, R, pose, cal, cfg.init_sigma_v, cfg.init_sigma_w, cfg.min_radius)
         ids = np.arange(self._next_id, self._next_id + k, dtype=np.int64)
         self._next_id += k
-        new = dict(_x=x, _P=P, _id=ids, _created=np.full(k, stamp), _last_update=np.full(k, stamp),
-                   _last_explained=np.full(k, stamp), _hits=np.ones(k, dtype=np.int64),
-                   _misses=np.zeros(k, dtype=np.int64), _history=np.ones(k, dtype=np.uint64),
-                   _confirmed=self.confirmer.confirmed(np.ones(k, dtype=np.uint64)),
-                   _seen_whole=np.ones(k, bool) if whole is None else np.asarray(whole, bool))
+        new = dict(
+            _x=x,
+            _P=P,
+            _id=ids,
+            _created=np.full(k, stamp),
+            _last_update=np.full(k, stamp),
+            _last_explained=np.full(k, stamp),
+            _hits=np.ones(k, dtype=np.int64),
+            _misses=np.zeros(k, dtype=np.int64),
+            _history=np.ones(k, dtype=np.uint64),
+            _confirmed=self.confirmer.confirmed(np.ones(k, dtype=np.uint64)),
+            _seen_whole=np.ones(k, bool) if whole is None else np.asarray(whole, bool),
+        )
         for name in self._BOOK:
             setattr(self, name, np.concatenate([getattr(self, name), new[name]]))
         result.initiated = ids.tolist()
@@ -435,9 +474,19 @@ class SemanticMap:
 
     def _snapshots(self, x, P, stamp):
         mask = self.confirmer.window
-        return [Element(id=int(self._id[i]), x=x[i].copy(), P=P[i].copy(), stamp=stamp,
-                        created=float(self._created[i]), last_update=float(self._last_update[i]),
-                        last_explained=float(self._last_explained[i]), hits=int(self._hits[i]),
-                        misses=int(self._misses[i]), confirmed=bool(self._confirmed[i]),
-                        history=int(self._history[i] & mask))
-                for i in range(len(x))]
+        return [
+            Element(
+                id=int(self._id[i]),
+                x=x[i].copy(),
+                P=P[i].copy(),
+                stamp=stamp,
+                created=float(self._created[i]),
+                last_update=float(self._last_update[i]),
+                last_explained=float(self._last_explained[i]),
+                hits=int(self._hits[i]),
+                misses=int(self._misses[i]),
+                confirmed=bool(self._confirmed[i]),
+                history=int(self._history[i] & mask),
+            )
+            for i in range(len(x))
+        ]

@@ -6,5 +6,12 @@ from ellipsemap.perception.projection import HorizontalProjection
 from ellipsemap.perception.range_limiter import ArenaFilter, RangeLimiter
 from ellipsemap.perception.segmentation import AdaptiveBreakpointSegmenter, Segment
 
-__all__ = ["FrontEnd", "FrontEndConfig", "HorizontalProjection", "RangeLimiter", "ArenaFilter",
-           "AdaptiveBreakpointSegmenter", "Segment"]
+__all__ = [
+    "FrontEnd",
+    "FrontEndConfig",
+    "HorizontalProjection",
+    "RangeLimiter",
+    "ArenaFilter",
+    "AdaptiveBreakpointSegmenter",
+    "Segment",
+]

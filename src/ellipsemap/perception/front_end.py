@@ -45,10 +45,10 @@ class FrontEndConfig:
 
 @dataclass
 class FrontEndResult:
-    level: np.ndarray                  # (n_beams,) the limited, projected, filtered scan
+    level: np.ndarray  # (n_beams,) the limited, projected, filtered scan
     segmentation: Segmentation
-    dropped: dict = field(default_factory=dict)   # returns removed by each step
-    sensor_in_h: tuple = (0.0, 0.0, 0.0)          # planar pose of the level scan in the robot's level frame
+    dropped: dict = field(default_factory=dict)  # returns removed by each step
+    sensor_in_h: tuple = (0.0, 0.0, 0.0)  # planar pose of the level scan in the robot's level frame
 
     @property
     def segments(self) -> np.ndarray:
@@ -56,15 +56,27 @@ class FrontEndResult:
 
 
 class FrontEnd:
-    def __init__(self, geometry: LidarGeometry, cfg: FrontEndConfig = FrontEndConfig(),
-                 calib_rotation=np.eye(3), calib_translation=np.zeros(3)):
+    def __init__(
+        self,
+        geometry: LidarGeometry,
+        cfg: FrontEndConfig = FrontEndConfig(),
+        calib_rotation=np.eye(3),
+        calib_translation=np.zeros(3),
+    ):
         self.geometry, self.cfg = geometry, cfg
         self.limiter = RangeLimiter(cfg.range_min, cfg.range_max)
         self.projection = HorizontalProjection(geometry, calib_rotation, calib_translation)
         self.arena = ArenaFilter(cfg.arena_x, cfg.arena_y, cfg.arena_z)
         self.segmenter = AdaptiveBreakpointSegmenter(
-            geometry, cfg.lambda_deg, cfg.sigma_r, cfg.max_gap, cfg.min_hits, cfg.max_extent,
-            cfg.drop_fov_edge, cfg.max_segments)
+            geometry,
+            cfg.lambda_deg,
+            cfg.sigma_r,
+            cfg.max_gap,
+            cfg.min_hits,
+            cfg.max_extent,
+            cfg.drop_fov_edge,
+            cfg.max_segments,
+        )
 
     def __call__(self, ranges, robot_pose) -> FrontEndResult:
         """``robot_pose``: ``(x, y, z, roll, pitch, yaw)`` of the robot in the world."""
@@ -82,6 +94,5 @@ class FrontEnd:
                 dropped["arena"] = int(outside.sum())
                 points_h[outside] = np.nan
             level, _ = self.projection.rebin(points_h, origin_h)
-            level = self.limiter(level)   # the level scan is a measurement too: inside the window
-        return FrontEndResult(level, self.segmenter(level), dropped,
-                              self.projection.sensor_in_h(roll, pitch))
+            level = self.limiter(level)  # the level scan is a measurement too: inside the window
+        return FrontEndResult(level, self.segmenter(level), dropped, self.projection.sensor_in_h(roll, pitch))

@@ -21,9 +21,9 @@ from ellipsemap.sensor import LidarGeometry
 
 @dataclass
 class Projected:
-    ranges: np.ndarray        # (n_beams,) level scan, NaN = miss
-    points_h: np.ndarray      # (n_beams, 3) each original beam's point in H (NaN for misses)
-    moved: int                # returns re-binned to another beam
+    ranges: np.ndarray  # (n_beams,) level scan, NaN = miss
+    points_h: np.ndarray  # (n_beams, 3) each original beam's point in H (NaN for misses)
+    moved: int  # returns re-binned to another beam
 
 
 class HorizontalProjection:
@@ -51,12 +51,12 @@ class HorizontalProjection:
         if len(src) == 0:
             return out, 0
         bearing = np.arctan2(rel[src, 1], rel[src, 0]) - self.yaw_SR
-        offset = (bearing - g.angle_min) % (2 * np.pi)           # bearings from angle_min
+        offset = (bearing - g.angle_min) % (2 * np.pi)  # bearings from angle_min
         offset = np.where(offset > 2 * np.pi - g.angle_increment / 2, offset - 2 * np.pi, offset)
         beam = np.rint(offset / g.angle_increment).astype(np.int64)
         inside = (beam >= 0) & (beam < g.n_beams)
         beam, src = beam[inside], src[inside]
-        order = np.argsort(-rng[src], kind="stable")     # write far to near
+        order = np.argsort(-rng[src], kind="stable")  # write far to near
         out[beam[order]] = rng[src[order]]
         return out, int((beam != src).sum())
 

@@ -28,31 +28,31 @@ REFUSALS = ("few_hits", "oversize", "fov_edge", "too_many")
 
 @dataclass(frozen=True)
 class Segment:
-    first: int        # first beam of the cluster
-    last: int         # last beam (inclusive)
-    hits: int         # returns in it
-    extent: float     # diagonal of its points' bounding box (m)
-    range: float      # nearest return (m)
-    occluded: bool = False   # a nearer return right beside it: the object may be cut off
+    first: int  # first beam of the cluster
+    last: int  # last beam (inclusive)
+    hits: int  # returns in it
+    extent: float  # diagonal of its points' bounding box (m)
+    range: float  # nearest return (m)
+    occluded: bool = False  # a nearer return right beside it: the object may be cut off
 
 
 @dataclass
 class Segmentation:
     segments: list[Segment]
-    scans: np.ndarray                   # (K, n_beams), NaN outside each cluster
+    scans: np.ndarray  # (K, n_beams), NaN outside each cluster
     refused: dict = field(default_factory=lambda: dict.fromkeys(REFUSALS, 0))
 
 
 @dataclass(frozen=True)
 class AdaptiveBreakpointSegmenter:
     geometry: LidarGeometry
-    lambda_deg: float = 10.0      # incidence angle of the breakpoint threshold
-    sigma_r: float = 0.01         # range noise sd (m)
-    max_gap: int = 2              # misses allowed inside a cluster (beams)
-    min_hits: int = 5             # fewer returns: refused (the detector was trained on >= 5)
-    max_extent: float = 1.2       # larger clusters (walls) are refused (m); 2 rx_max = 1 m + noise
-    drop_fov_edge: bool = True    # refuse clusters touching the first or last beam
-    max_segments: int = 32        # keep the nearest ones
+    lambda_deg: float = 10.0  # incidence angle of the breakpoint threshold
+    sigma_r: float = 0.01  # range noise sd (m)
+    max_gap: int = 2  # misses allowed inside a cluster (beams)
+    min_hits: int = 5  # fewer returns: refused (the detector was trained on >= 5)
+    max_extent: float = 1.2  # larger clusters (walls) are refused (m); 2 rx_max = 1 m + noise
+    drop_fov_edge: bool = True  # refuse clusters touching the first or last beam
+    max_segments: int = 32  # keep the nearest ones
 
     def breaks(self, ranges: np.ndarray):
         """Indices of the returns and a boolean per return: does a new cluster start here?"""
@@ -83,7 +83,7 @@ class AdaptiveBreakpointSegmenter:
             bounds = np.flatnonzero(np.diff(np.concatenate([[-1], label, [label[-1] + 1]])))
             pts = g.to_points(ranges)
             for k in range(len(bounds) - 1):
-                beams = idx[bounds[k]:bounds[k + 1]]
+                beams = idx[bounds[k] : bounds[k + 1]]
                 if len(beams) < self.min_hits:
                     refused["few_hits"] += 1
                     continue
@@ -96,18 +96,34 @@ class AdaptiveBreakpointSegmenter:
                     refused["fov_edge"] += 1
                     continue
                 before, after = bounds[k] - 1, bounds[k + 1]
-                near = self.max_gap + 1    # the neighbour must be right beside the edge
+                near = self.max_gap + 1  # the neighbour must be right beside the edge
                 occluded = bool(
-                    (before >= 0 and beams[0] - idx[before] <= near and ranges[idx[before]] < ranges[beams[0]])
-                    or (after < len(idx) and idx[after] - beams[-1] <= near
-                        and ranges[idx[after]] < ranges[beams[-1]]))
-                kept.append(Segment(int(beams[0]), int(beams[-1]), len(beams), extent,
-                                    float(ranges[beams].min()), occluded))
+                    (
+                        before >= 0
+                        and beams[0] - idx[before] <= near
+                        and ranges[idx[before]] < ranges[beams[0]]
+                    )
+                    or (
+                        after < len(idx)
+                        and idx[after] - beams[-1] <= near
+                        and ranges[idx[after]] < ranges[beams[-1]]
+                    )
+                )
+                kept.append(
+                    Segment(
+                        int(beams[0]),
+                        int(beams[-1]),
+                        len(beams),
+                        extent,
+                        float(ranges[beams].min()),
+                        occluded,
+                    )
+                )
         if len(kept) > self.max_segments:
             kept.sort(key=lambda s: s.range)
             refused["too_many"] = len(kept) - self.max_segments
             kept = sorted(kept[: self.max_segments], key=lambda s: s.first)
         scans = np.full((len(kept), g.n_beams), np.nan)
         for k, s in enumerate(kept):
-            scans[k, s.first:s.last + 1] = ranges[s.first:s.last + 1]
+            scans[k, s.first : s.last + 1] = ranges[s.first : s.last + 1]
         return Segmentation(kept, scans, refused)

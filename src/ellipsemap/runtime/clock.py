@@ -34,7 +34,9 @@ class ClockPolicy:
         if self.backward not in BACKWARD:
             raise ValueError(f"input.clock_backward={self.backward!r} must be one of {', '.join(BACKWARD)}")
         if not (self.max_forward_jump > 0 and self.max_backward_jump >= 0):
-            raise ValueError("input.clock_max_forward_jump must be > 0 and input.clock_max_backward_jump >= 0 (s)")
+            raise ValueError(
+                "input.clock_max_forward_jump must be > 0 and input.clock_max_backward_jump >= 0 (s)"
+            )
         if int(self.confirm_scans) < 1:
             raise ValueError("input.clock_confirm_scans must be >= 1")
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -11,16 +12,27 @@ SECTIONS = ("perception", "mapping", "detector", "input")
 
 
 def default_runtime_dir() -> Path:
+    """``<conf>/runtime`` (``$ELLIPSEMAP_CONF``, ``./conf`` or the checkout's), else the deployed
+    bundle's ``config/runtime`` beside its virtual environment (``/opt/ellipsemap``)."""
     from ellipsemap.compose import conf_dir  # plain path logic, no Hydra import
 
-    return conf_dir() / "runtime"
+    here = conf_dir() / "runtime"
+    bundle = Path(sys.prefix).parent / "config" / "runtime"
+    return here if here.is_dir() or not bundle.is_dir() else bundle
 
 
 def load_runtime_config(directory=None) -> dict:
-    """``{section: dict}`` for every ``<section>.yaml`` in ``directory`` (missing = defaults)."""
+    """``{section: dict}`` for every ``<section>.yaml`` in ``directory`` (a missing file: an empty
+    section). A directory that does not exist is an error: the code holds no defaults."""
     import yaml
 
     directory = Path(directory) if directory else default_runtime_dir()
+    if not directory.is_dir():
+        raise FileNotFoundError(
+            f"no runtime config at {directory}: pass config_dir=<folder with perception.yaml, mapping.yaml, "
+            "detector.yaml, input.yaml> or set ELLIPSEMAP_CONF to a folder holding runtime/ "
+            "(the repo's conf/)"
+        )
     out = {}
     for section in SECTIONS:
         path = directory / f"{section}.yaml"

@@ -29,12 +29,16 @@ def verify_card(path: Path, card: dict) -> None:
     """The card must name the model's bytes (sha256) and its sensor; else a ``ValueError``."""
     expected = card.get("sha256")
     if not isinstance(expected, str) or len(expected) != 64:
-        raise ValueError(f"the model card of {path} has no sha256 of the model ({expected!r}): it cannot vouch for "
-                         "the file; export the model again (`dvc repro export`), which writes it")
+        raise ValueError(
+            f"the model card of {path} has no sha256 of the model ({expected!r}): it cannot vouch for "
+            "the file; export the model again (`dvc repro export`), which writes it"
+        )
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
     if digest != expected.lower():
-        raise ValueError(f"{path} does not match the sha256 in its card ({expected[:12]}...): "
-                         "the model and its card come from different exports")
+        raise ValueError(
+            f"{path} does not match the sha256 in its card ({expected[:12]}...): "
+            "the model and its card come from different exports"
+        )
     if not isinstance(card.get("sensor"), dict):
         raise ValueError(f"the model card of {path} has no `sensor` geometry: export the model again")
     try:
@@ -49,8 +53,10 @@ def check_graph(session, card: dict, path: Path) -> None:
     shape = list(session.get_inputs()[0].shape)
     out = list(session.get_outputs()[0].shape)
     if len(shape) != 2 or (isinstance(shape[1], int) and shape[1] != n_beams):
-        raise GeometryMismatch(f"{path} takes inputs of shape {shape}, but its card says {n_beams} beams "
-                               f"(sensor {card['sensor']}): the card is not this model's")
+        raise GeometryMismatch(
+            f"{path} takes inputs of shape {shape}, but its card says {n_beams} beams "
+            f"(sensor {card['sensor']}): the card is not this model's"
+        )
     if len(out) != 2 or (isinstance(out[1], int) and out[1] != 5):
         raise GeometryMismatch(f"{path} gives outputs of shape {out}, not (N, 5) ellipses")
 
@@ -65,9 +71,18 @@ class Detector:
         self.output_name = session.get_outputs()[0].name
 
     @classmethod
-    def from_onnx(cls, path, card: dict | None = None, threads: int | None = None,
-                  providers=None, optimization: str = "all", verify: bool = True,
-                  min_radius: float = 1e-3, max_batch: int = 256, log_severity: int = 3) -> "Detector":
+    def from_onnx(
+        cls,
+        path,
+        card: dict | None = None,
+        threads: int | None = None,
+        providers=None,
+        optimization: str = "all",
+        verify: bool = True,
+        min_radius: float = 1e-3,
+        max_batch: int = 256,
+        log_severity: int = 3,
+    ) -> "Detector":
         """Load ``path`` (``<net>.onnx``) with its model card ``<net>.json`` beside it.
 
         ``threads``: intra-op threads (None: ONNX Runtime's default); ``providers``: execution
@@ -91,10 +106,12 @@ class Detector:
             verify_card(path, card)
         opts = ort.SessionOptions()
         opts.log_severity_level = int(log_severity)
-        levels = {"disable": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
-                  "basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC,
-                  "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,
-                  "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL}
+        levels = {
+            "disable": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
+            "basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC,
+            "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,
+            "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL,
+        }
         if optimization not in levels:
             raise ValueError(f"optimization={optimization!r} must be one of {', '.join(levels)}")
         opts.graph_optimization_level = levels[optimization]
@@ -112,8 +129,10 @@ class Detector:
 
     def check_geometry(self, geometry: LidarGeometry) -> None:
         if not geometry.same_as(self.geometry):
-            raise GeometryMismatch(f"the scans come from {geometry.describe()}, but the model "
-                                   f"{self.path.name} was trained for {self.geometry.describe()}")
+            raise GeometryMismatch(
+                f"the scans come from {geometry.describe()}, but the model "
+                f"{self.path.name} was trained for {self.geometry.describe()}"
+            )
 
     def raw(self, segments) -> np.ndarray:
         """The network's output for ``(N, n_beams)`` segments, as it comes (float32)."""
@@ -123,16 +142,17 @@ class Detector:
         if x.ndim != 2 or x.shape[1] != self.geometry.n_beams:
             raise GeometryMismatch(
                 f"segments of shape {x.shape} do not fit the model {self.path.name}: it takes "
-                f"(N, {self.geometry.n_beams}) scans of {self.geometry.describe()}")
+                f"(N, {self.geometry.n_beams}) scans of {self.geometry.describe()}"
+            )
         if len(x) == 0:
             return np.zeros((0, 5), np.float32)
         run = lambda chunk: self.session.run([self.output_name], {self.input_name: chunk})[0]  # noqa: E731
         if len(x) <= self.max_batch:
             return run(x)
-        return np.concatenate([run(x[i:i + self.max_batch]) for i in range(0, len(x), self.max_batch)])
+        return np.concatenate([run(x[i : i + self.max_batch]) for i in range(0, len(x), self.max_batch)])
 
     def detect(self, segments) -> np.ndarray:
         """``(N, 5)`` ellipses ``[tx, ty, psi, rx, ry]`` in the sensor frame, canonical form."""
         out = self.raw(segments).astype(np.float64)
-        out[:, 3:] = np.maximum(out[:, 3:], self.min_radius)   # the ReLU head can give 0
+        out[:, 3:] = np.maximum(out[:, 3:], self.min_radius)  # the ReLU head can give 0
         return canonical(out)

@@ -14,7 +14,7 @@ import numbers
 
 import numpy as np
 
-NUMERIC_KINDS = "fiu"     # numpy kinds of real numbers: float, signed and unsigned integer
+NUMERIC_KINDS = "fiu"  # numpy kinds of real numbers: float, signed and unsigned integer
 
 
 class InputError(ValueError):
@@ -34,8 +34,11 @@ def as_stamp(stamp, max_abs: float) -> float:
     if not math.isfinite(value):
         raise InputError("bad_stamp", f"the stamp {value!r} is not finite")
     if abs(value) > max_abs:
-        raise InputError("bad_stamp", f"the stamp {value!r} s is beyond input.max_abs_stamp={max_abs:g} s "
-                                      "(nanoseconds taken for seconds?)")
+        raise InputError(
+            "bad_stamp",
+            f"the stamp {value!r} s is beyond input.max_abs_stamp={max_abs:g} s "
+            "(nanoseconds taken for seconds?)",
+        )
     return value
 
 
@@ -52,17 +55,22 @@ def _real_array(values, what: str, reason: str) -> np.ndarray:
         if isinstance(err, InputError):
             raise
         raise InputError(reason, f"{what} cannot be read as numbers ({err})") from None
-    if raw.dtype.kind == "O":   # Python ints past float64, mixed objects: convert one by one
+    if raw.dtype.kind == "O":  # Python ints past float64, mixed objects: convert one by one
         try:
-            if any(isinstance(v, (bool, np.bool_, str, bytes)) or not isinstance(v, (numbers.Real, np.number))
-                   for v in raw.reshape(-1)):
+            if any(
+                isinstance(v, (bool, np.bool_, str, bytes)) or not isinstance(v, (numbers.Real, np.number))
+                for v in raw.reshape(-1)
+            ):
                 raise InputError(reason, f"{what} hold values that are not real numbers")
             return np.array([float(v) for v in raw.reshape(-1)], dtype=np.float64).reshape(raw.shape)
         except OverflowError:
             raise InputError(reason, f"{what} hold a number beyond float64") from None
     if raw.dtype.kind not in NUMERIC_KINDS:
-        raise InputError(reason, f"{what} must be real numbers, got dtype {raw.dtype} "
-                                 "(bool, complex, dates and text are not ranges or poses)")
+        raise InputError(
+            reason,
+            f"{what} must be real numbers, got dtype {raw.dtype} "
+            "(bool, complex, dates and text are not ranges or poses)",
+        )
     with np.errstate(over="raise"):
         try:
             return raw.astype(np.float64)
@@ -75,15 +83,20 @@ def as_pose6(robot_pose, max_abs_position: float = math.inf) -> np.ndarray:
     numbers, positions within ``max_abs_position`` metres."""
     p = _real_array(robot_pose, "the robot pose", "bad_pose")
     if p.ndim != 1 or p.size not in (3, 6):
-        raise InputError("bad_pose", f"the robot pose must be 6 numbers (x, y, z, roll, pitch, yaw) or 3 "
-                                     f"(x, y, yaw), got shape {p.shape}")
+        raise InputError(
+            "bad_pose",
+            f"the robot pose must be 6 numbers (x, y, z, roll, pitch, yaw) or 3 "
+            f"(x, y, yaw), got shape {p.shape}",
+        )
     if p.size == 3:
         p = np.array([p[0], p[1], 0.0, 0.0, 0.0, p[2]])
     if not np.all(np.isfinite(p)):
         raise InputError("bad_pose", f"the robot pose {p.tolist()} is not finite")
     if np.any(np.abs(p[:3]) > max_abs_position):
-        raise InputError("bad_pose", f"the robot position {p[:3].tolist()} is beyond "
-                                     f"input.max_abs_position={max_abs_position:g} m")
+        raise InputError(
+            "bad_pose",
+            f"the robot position {p[:3].tolist()} is beyond input.max_abs_position={max_abs_position:g} m",
+        )
     return p
 
 

@@ -41,18 +41,18 @@ class MapElement:
     """One mapped object, in world coordinates, with its covariances."""
 
     id: int
-    t: np.ndarray          # (2,) centre (m)
-    v: np.ndarray          # (2,) velocity (m/s)
-    psi: float             # orientation of the rx axis (rad, [-pi/2, pi/2))
-    w: float               # turn rate (rad/s)
-    r: np.ndarray          # (2,) radii, rx >= ry (m)
+    t: np.ndarray  # (2,) centre (m)
+    v: np.ndarray  # (2,) velocity (m/s)
+    psi: float  # orientation of the rx axis (rad, [-pi/2, pi/2))
+    w: float  # turn rate (rad/s)
+    r: np.ndarray  # (2,) radii, rx >= ry (m)
     confirmed: bool
-    cov_t: np.ndarray      # (2, 2)
-    cov_v: np.ndarray      # (2, 2)
+    cov_t: np.ndarray  # (2, 2)
+    cov_v: np.ndarray  # (2, 2)
     var_psi: float
     var_w: float
-    cov_r: np.ndarray      # (2, 2)
-    last_update: float     # stamp of its last detection (s)
+    cov_r: np.ndarray  # (2, 2)
+    last_update: float  # stamp of its last detection (s)
 
     @property
     def status(self) -> str:
@@ -60,7 +60,9 @@ class MapElement:
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
-        return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in d.items()} | {"status": self.status}
+        return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in d.items()} | {
+            "status": self.status
+        }
 
 
 class PoseBuffer:
@@ -73,7 +75,7 @@ class PoseBuffer:
 
     def add(self, stamp: float, pose: np.ndarray) -> None:
         if self.stamps and stamp < self.stamps[-1] - self.max_backward_jump:
-            self.clear()   # the pose clock went back (a looped bag): the old time line is not this one
+            self.clear()  # the pose clock went back (a looped bag): the old time line is not this one
         i = bisect.bisect(self.stamps, stamp)
         self.stamps.insert(i, stamp)
         self.poses.insert(i, pose)
@@ -102,7 +104,7 @@ class PoseBuffer:
         return self.poses[j].copy() if abs(self.stamps[j] - stamp) <= self.max_age else None
 
 
-NOISE_KEYS = ("detection_sigma", "detection_sigma_range", "detection_frame")   # one measurement model
+NOISE_KEYS = ("detection_sigma", "detection_sigma_range", "detection_frame")  # one measurement model
 
 
 def card_noise(card: dict, polar: bool = False) -> dict:
@@ -112,14 +114,22 @@ def card_noise(card: dict, polar: bool = False) -> dict:
     (``detection_sigma_polar``) where it has one; {} for neither."""
     table = card.get("detection_sigma_polar") if polar else None
     if table and table.get("sigma"):
-        return {"detection_sigma": [[float(v) for v in row] for row in table["sigma"]],
-                "detection_sigma_range": [float(r) for r in table["range"]], "detection_frame": "polar"}
+        return {
+            "detection_sigma": [[float(v) for v in row] for row in table["sigma"]],
+            "detection_sigma_range": [float(r) for r in table["range"]],
+            "detection_frame": "polar",
+        }
     if polar:
-        log.warning("detector.noise=card_polar: the model card has no detection_sigma_polar table "
-                    "(exported before it, or too few test scans); using its sensor-frame detection_sigma")
+        log.warning(
+            "detector.noise=card_polar: the model card has no detection_sigma_polar table "
+            "(exported before it, or too few test scans); using its sensor-frame detection_sigma"
+        )
     if card.get("detection_sigma"):
-        return {"detection_sigma": [float(s) for s in card["detection_sigma"]], "detection_sigma_range": [],
-                "detection_frame": "sensor"}
+        return {
+            "detection_sigma": [float(s) for s in card["detection_sigma"]],
+            "detection_sigma_range": [],
+            "detection_frame": "sensor",
+        }
     return {}
 
 
@@ -133,16 +143,26 @@ class SituationAwareness:
         self.config = config
         self.input = inp = InputConfig.from_dict(config.get("input"))
         cal = inp.calibration
-        self.calib_rotation = rot3(*(math.radians(float(cal.get(k, 0.0))) for k in ("roll_deg", "pitch_deg", "yaw_deg")))
+        self.calib_rotation = rot3(
+            *(math.radians(float(cal.get(k, 0.0))) for k in ("roll_deg", "pitch_deg", "yaw_deg"))
+        )
         self.calib_translation = np.array([float(cal.get(k, 0.0)) for k in ("x", "y", "z")])
-        self.front_end = FrontEnd(geometry, FrontEndConfig.from_dict(config.get("perception")),
-                                  self.calib_rotation, self.calib_translation)
+        self.front_end = FrontEnd(
+            geometry,
+            FrontEndConfig.from_dict(config.get("perception")),
+            self.calib_rotation,
+            self.calib_translation,
+        )
         self.map_config = MappingConfig.from_dict(config.get("mapping"))
         self.semantic_map = SemanticMap(self.map_config)
-        self.clock = ClockPolicy(inp.clock_max_forward_jump, inp.clock_max_backward_jump, inp.clock_backward,
-                                 inp.clock_confirm_scans)
+        self.clock = ClockPolicy(
+            inp.clock_max_forward_jump,
+            inp.clock_max_backward_jump,
+            inp.clock_backward,
+            inp.clock_confirm_scans,
+        )
         self.poses = PoseBuffer(inp.pose_max_age, max_backward_jump=inp.clock_max_backward_jump)
-        self._resamplers: OrderedDict = OrderedDict()     # LidarGeometry -> Resampler, least recent first
+        self._resamplers: OrderedDict = OrderedDict()  # LidarGeometry -> Resampler, least recent first
         self._stats: Counter = Counter()
         self._logged: Counter = Counter()
         self._lock = threading.RLock()
@@ -151,9 +171,12 @@ class SituationAwareness:
     # --- construction --------------------------------------------------------------------------
     @staticmethod
     def _config(config_dir, overrides) -> dict:
-        known = {"perception": {f.name for f in dataclasses.fields(FrontEndConfig)},
-                 "mapping": {f.name for f in dataclasses.fields(MappingConfig)},
-                 "detector": DETECTOR_KEYS, "input": INPUT_KEYS}
+        known = {
+            "perception": {f.name for f in dataclasses.fields(FrontEndConfig)},
+            "mapping": {f.name for f in dataclasses.fields(MappingConfig)},
+            "detector": DETECTOR_KEYS,
+            "input": INPUT_KEYS,
+        }
         return apply_overrides(load_runtime_config(config_dir), overrides, known)
 
     @classmethod
@@ -170,25 +193,41 @@ class SituationAwareness:
         missing = sorted(DETECTOR_KEYS - set(d))
         if missing:
             where = Path(config_dir) if config_dir else default_runtime_dir()
-            raise ValueError(f"{', '.join('detector.' + k for k in missing)} missing: the key(s) belong in "
-                             f"{where / 'detector.yaml'} (conf/runtime/detector.yaml has them all; the code "
-                             "holds no default for them)")
-        detector = Detector.from_onnx(onnx_path, threads=int(d["threads"]) or None,
-                                      providers=d["providers"], optimization=d["optimization"],
-                                      min_radius=float(d["min_radius"]), max_batch=int(d["max_batch"]),
-                                      log_severity=int(d["log_severity"]))
+            raise ValueError(
+                f"{', '.join('detector.' + k for k in missing)} missing: the key(s) belong in "
+                f"{where / 'detector.yaml'} (conf/runtime/detector.yaml has them all; the code "
+                "holds no default for them)"
+            )
+        detector = Detector.from_onnx(
+            onnx_path,
+            threads=int(d["threads"]) or None,
+            providers=d["providers"],
+            optimization=d["optimization"],
+            min_radius=float(d["min_radius"]),
+            max_batch=int(d["max_batch"]),
+            log_severity=int(d["log_severity"]),
+        )
         noise = d["noise"]
         if noise not in ("card", "card_polar", "mapping"):
             raise ValueError(f"detector.noise={noise!r} must be card, card_polar or mapping")
         # R from the card unless the caller sets the noise model itself (sd, ranges or frame)
         own = any(k.split("__")[-1] in NOISE_KEYS for k in overrides)
         if noise in ("card", "card_polar") and not own:
-            config["mapping"] = {**config.get("mapping", {}), **card_noise(detector.card, polar=noise == "card_polar")}
+            config["mapping"] = {
+                **config.get("mapping", {}),
+                **card_noise(detector.card, polar=noise == "card_polar"),
+            }
         return cls(detector, detector.geometry, config)
 
     @classmethod
-    def with_classical(cls, name: str = "sensor_aware", geometry: LidarGeometry | None = None,
-                       config_dir=None, detector_config: dict | None = None, **overrides) -> "SituationAwareness":
+    def with_classical(
+        cls,
+        name: str = "sensor_aware",
+        geometry: LidarGeometry | None = None,
+        config_dir=None,
+        detector_config: dict | None = None,
+        **overrides,
+    ) -> "SituationAwareness":
         """A classical fit stands in for the CNN (no model needed)."""
         from ellipsemap.baselines import build_detector
 
@@ -243,20 +282,28 @@ class SituationAwareness:
         r = as_ranges(ranges)
         foreign = geometry is not None and not geometry.same_as(self.geometry)
         if foreign and self.input.geometry_mismatch == "refuse":
-            raise InputError("bad_scan", f"the scan comes from {geometry.describe()}, the model expects "
-                                         f"{self.geometry.describe()} (input.geometry_mismatch=refuse)")
+            raise InputError(
+                "bad_scan",
+                f"the scan comes from {geometry.describe()}, the model expects "
+                f"{self.geometry.describe()} (input.geometry_mismatch=refuse)",
+            )
         source = geometry if foreign else self.geometry
         if r.size != source.n_beams:
-            raise InputError("bad_scan", f"{r.size} ranges for {source.describe()}"
-                                         + ("" if foreign else ", the model's sensor"))
-        valid = valid_beams(r, self.input.max_valid_range)     # judged on the scan as it came
+            raise InputError(
+                "bad_scan",
+                f"{r.size} ranges for {source.describe()}" + ("" if foreign else ", the model's sensor"),
+            )
+        valid = valid_beams(r, self.input.max_valid_range)  # judged on the scan as it came
         if foreign:
             r = self._resampler(geometry)(r)
         if not valid.any():
             # misses (NaN, +inf) say "nothing there"; zeros, negatives, absurd values say nothing
-            raise InputError("no_valid_beams", "no beam holds a return or a miss (all zero, negative, -inf or "
-                                               f"above input.max_valid_range={self.input.max_valid_range:g} m): "
-                                               "the sensor is failing; the map is left as it was")
+            raise InputError(
+                "no_valid_beams",
+                "no beam holds a return or a miss (all zero, negative, -inf or "
+                f"above input.max_valid_range={self.input.max_valid_range:g} m): "
+                "the sensor is failing; the map is left as it was",
+            )
         with np.errstate(invalid="ignore"):
             self._stats["beams_nan"] += int(np.isnan(r).sum())
             self._stats["beams_inf"] += int(np.isinf(r).sum())
@@ -275,7 +322,7 @@ class SituationAwareness:
                 return self._process(stamp, ranges, robot_pose, geometry)
             except InputError as err:
                 return self._skip(err.reason, str(err))
-            except Exception as err:   # the runtime must not stop: count, log, go on
+            except Exception as err:  # the runtime must not stop: count, log, go on
                 log.exception("scan at %r not processed", stamp)
                 return self._skip("internal_error", f"{type(err).__name__}: {err}")
 
@@ -287,14 +334,21 @@ class SituationAwareness:
         if verdict == STALE:
             return self._skip("stale_stamp", f"{stamp} < last {self.last_stamp}")
         if verdict == GLITCH:
-            return self._skip("clock_glitch", f"{stamp} is more than input.clock_max_forward_jump="
-                                              f"{self.input.clock_max_forward_jump:g} s after the last scan "
-                                              f"({self.last_stamp})")
-        pose = (as_pose6(robot_pose, self.input.max_abs_position) if robot_pose is not None
-                else self.poses.at(stamp))
+            return self._skip(
+                "clock_glitch",
+                f"{stamp} is more than input.clock_max_forward_jump="
+                f"{self.input.clock_max_forward_jump:g} s after the last scan "
+                f"({self.last_stamp})",
+            )
+        pose = (
+            as_pose6(robot_pose, self.input.max_abs_position)
+            if robot_pose is not None
+            else self.poses.at(stamp)
+        )
         if pose is None:
-            return self._skip("bad_pose", f"no pose given and none buffered within {self.input.pose_max_age:g} s "
-                                          f"of {stamp}")
+            return self._skip(
+                "bad_pose", f"no pose given and none buffered within {self.input.pose_max_age:g} s of {stamp}"
+            )
         r = self._scan(ranges, geometry)
         if verdict == RESET:
             self._reset_clock(stamp)
@@ -302,20 +356,28 @@ class SituationAwareness:
         for k, v in front.segmentation.refused.items():
             self._stats[f"segments_refused_{k}"] += v
         detections, ok = self._detect(front.segments)
-        occlusion = OcclusionTest.from_geometry(front.level, self.geometry, self.map_config.occlusion_margin,
-                                                self.map_config.occlusion_fraction)
+        occlusion = OcclusionTest.from_geometry(
+            front.level, self.geometry, self.map_config.occlusion_margin, self.map_config.occlusion_fraction
+        )
         partial = np.array([seg.occluded for seg in front.segmentation.segments], bool)[ok]
-        self.semantic_map.step(stamp, detections, robot_pose=pose,
-                               calib=Calibration.from_pose(*front.sensor_in_h),
-                               occluded_fn=occlusion.occluded, partial=partial,
-                               hidden_fn=occlusion.hidden_fraction)
+        self.semantic_map.step(
+            stamp,
+            detections,
+            robot_pose=pose,
+            calib=Calibration.from_pose(*front.sensor_in_h),
+            occluded_fn=occlusion.occluded,
+            partial=partial,
+            hidden_fn=occlusion.hidden_fraction,
+        )
         self.last_stamp = stamp
         self._stats["scans_processed"] += 1
         return True
 
     def _reset_clock(self, stamp: float) -> None:
         """Time jumped (back, or forward and confirmed): the map restarts at ``stamp``; ids go on."""
-        log.warning("the scan clock jumped from %s to %s s: the map restarts (input.clock_*)", self.last_stamp, stamp)
+        log.warning(
+            "the scan clock jumped from %s to %s s: the map restarts (input.clock_*)", self.last_stamp, stamp
+        )
         self._stats["clock_resets"] += 1
         self.semantic_map.reset()
         self.last_stamp = None
@@ -342,17 +404,33 @@ class SituationAwareness:
         """The map predicted to ``stamp`` (s; None: the last scan's time). A stamp that is not a
         finite number within ``input.max_abs_stamp`` raises ``ValueError``."""
         with self._lock:
-            return self._map(None if stamp is None else as_stamp(stamp, self.input.max_abs_stamp), confirmed_only)
+            return self._map(
+                None if stamp is None else as_stamp(stamp, self.input.max_abs_stamp), confirmed_only
+            )
 
     def _map(self, stamp, confirmed_only):
         if stamp is None:
             elements = self.semantic_map.elements
         else:
             elements = self.semantic_map.predicted(stamp)
-        out = [MapElement(id=e.id, t=e.t.copy(), v=e.v.copy(), psi=e.psi, w=e.w, r=e.r.copy(),
-                          confirmed=e.confirmed, cov_t=e.cov_t.copy(), cov_v=e.cov_v.copy(),
-                          var_psi=e.var_psi, var_w=e.var_w, cov_r=e.cov_r.copy(), last_update=e.last_update)
-               for e in elements]
+        out = [
+            MapElement(
+                id=e.id,
+                t=e.t.copy(),
+                v=e.v.copy(),
+                psi=e.psi,
+                w=e.w,
+                r=e.r.copy(),
+                confirmed=e.confirmed,
+                cov_t=e.cov_t.copy(),
+                cov_v=e.cov_v.copy(),
+                var_psi=e.var_psi,
+                var_w=e.var_w,
+                cov_r=e.cov_r.copy(),
+                last_update=e.last_update,
+            )
+            for e in elements
+        ]
         return [e for e in out if e.confirmed] if confirmed_only else out
 
     def stats(self) -> dict:

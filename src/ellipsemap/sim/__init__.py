@@ -9,14 +9,43 @@ robot, sensor mount), ``raycast`` (the tilted-scan ray caster), ``simulate`` (fr
 recordings), ``scenario`` (``conf/sim/scenario/*.yaml``, the paper's table sweeps).
 """
 
-from ellipsemap.sim.scenario import Scenario, list_scenarios, list_sweeps, load_scenario, scenario_from_dict, sweep
+from ellipsemap.sim.scenario import (
+    Scenario,
+    list_scenarios,
+    list_sweeps,
+    load_scenario,
+    scenario_from_dict,
+    sweep,
+)
 from ellipsemap.sim.simulate import Frame, ObjectTruth, Recording, Simulation, run
 from ellipsemap.sim.trajectory import Circle, Linear, Sinusoid, Static, Trajectory, trajectory_from_dict
 from ellipsemap.sim.world import FLOOR, MISS, TRUTH_FIELDS, WALL, Robot, SensorMount, SimObject, Wall, World
 
 __all__ = [
-    "Scenario", "list_scenarios", "list_sweeps", "load_scenario", "scenario_from_dict", "sweep",
-    "Frame", "ObjectTruth", "Recording", "Simulation", "run",
-    "Circle", "Linear", "Sinusoid", "Static", "Trajectory", "trajectory_from_dict",
-    "FLOOR", "MISS", "TRUTH_FIELDS", "WALL", "Robot", "SensorMount", "SimObject", "Wall", "World",
+    "Scenario",
+    "list_scenarios",
+    "list_sweeps",
+    "load_scenario",
+    "scenario_from_dict",
+    "sweep",
+    "Frame",
+    "ObjectTruth",
+    "Recording",
+    "Simulation",
+    "run",
+    "Circle",
+    "Linear",
+    "Sinusoid",
+    "Static",
+    "Trajectory",
+    "trajectory_from_dict",
+    "FLOOR",
+    "MISS",
+    "TRUTH_FIELDS",
+    "WALL",
+    "Robot",
+    "SensorMount",
+    "SimObject",
+    "Wall",
+    "World",
 ]

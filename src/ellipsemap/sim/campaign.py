@@ -40,9 +40,9 @@ class DetectorSpec:
 class Job:
     detector: DetectorSpec
     scenario: Scenario
-    scene: bool                     # a multi-object scene (CLEAR-MOT) rather than a table's row
-    figure: str | None = None       # where to draw the estimate against the truth (table rows)
-    keep_frames: bool = False       # the animated scene's frames come back with its result
+    scene: bool  # a multi-object scene (CLEAR-MOT) rather than a table's row
+    figure: str | None = None  # where to draw the estimate against the truth (table rows)
+    keep_frames: bool = False  # the animated scene's frames come back with its result
 
 
 def run_job(job: Job, kw: dict) -> tuple[Job, dict, list]:
@@ -52,11 +52,19 @@ def run_job(job: Job, kw: dict) -> tuple[Job, dict, list]:
         if job.figure is not None:
             from ellipsemap.sim import report
 
-            report.figure_trace(job.figure, r.traces[min(r.traces)], f"{job.scenario.name} ({job.detector.name})")
+            report.figure_trace(
+                job.figure, r.traces[min(r.traces)], f"{job.scenario.name} ({job.detector.name})"
+            )
         return job, single_object_row(r), []
-    summary = {**r.mot, "gospa": r.gospa_mean, "ms_per_scan": r.ms_per_scan, "scans": r.n_scans,
-               "ids_per_object": {str(k): sorted(set(t.ids)) for k, t in r.traces.items()},
-               "switches": r.switches, "stats": r.stats}
+    summary = {
+        **r.mot,
+        "gospa": r.gospa_mean,
+        "ms_per_scan": r.ms_per_scan,
+        "scans": r.n_scans,
+        "ids_per_object": {str(k): sorted(set(t.ids)) for k, t in r.traces.items()},
+        "switches": r.switches,
+        "stats": r.stats,
+    }
     return job, summary, r.frames
 
 

@@ -20,8 +20,10 @@ PARAMS = ("rx", "ry", "tx", "ty", "psi")
 
 # The paper's cells that docs/paper.md records (Tables VI-VIII), and its summary claim.
 PAPER_CELLS = {
-    "table6/psi=45": {"mse": {"rx": 2.79e-4, "ry": 1.80e-4, "tx": 3.34e-4, "ty": 4.79e-4, "psi": 8.0},
-                      "maae": {"psi": 9.05}},
+    "table6/psi=45": {
+        "mse": {"rx": 2.79e-4, "ry": 1.80e-4, "tx": 3.34e-4, "ty": 4.79e-4, "psi": 8.0},
+        "maae": {"psi": 9.05},
+    },
     "table6/psi=90": {"mse": {"psi": 987.0}, "maae": {"psi": 89.9}},
     "table6/psi=-90": {"mse": {"psi": 987.0}, "maae": {"psi": 89.9}},
     "table6/psi=0": {"maae": {"rx": 0.128, "tx": 0.137}},
@@ -30,15 +32,25 @@ PAPER_CELLS = {
     "table8/ratio=1": {"maae": {"psi": 134.0}},
     "table8/ratio=5": {"maae": {"psi": 5.7}},
 }
-PAPER_SUMMARY = {"mse": {"rx": 7e-4, "ry": 7e-4, "tx": 7e-4, "ty": 7e-4, "psi": 12.0},
-                 "maae": {"rx": 0.09, "ry": 0.09, "tx": 0.09, "ty": 0.09, "psi": 11.0}}
+PAPER_SUMMARY = {
+    "mse": {"rx": 7e-4, "ry": 7e-4, "tx": 7e-4, "ty": 7e-4, "psi": 12.0},
+    "maae": {"rx": 0.09, "ry": 0.09, "tx": 0.09, "ty": 0.09, "psi": 11.0},
+}
 
 
 def element_errors(estimates: np.ndarray, truth: np.ndarray) -> np.ndarray:
     """``(N, 5)`` errors ``[rx, ry, tx, ty, psi_deg]`` of ``[tx, ty, psi, rx, ry]`` rows."""
     e, t = np.asarray(estimates, float), np.asarray(truth, float)
-    return np.stack([e[:, 3] - t[:, 3], e[:, 4] - t[:, 4], e[:, 0] - t[:, 0], e[:, 1] - t[:, 1],
-                     np.degrees(wrap_half(e[:, 2] - t[:, 2]))], axis=1)
+    return np.stack(
+        [
+            e[:, 3] - t[:, 3],
+            e[:, 4] - t[:, 4],
+            e[:, 0] - t[:, 0],
+            e[:, 1] - t[:, 1],
+            np.degrees(wrap_half(e[:, 2] - t[:, 2])),
+        ],
+        axis=1,
+    )
 
 
 def table_row(errors: np.ndarray, circle: bool) -> dict:
@@ -59,12 +71,12 @@ def gospa(truth_xy: np.ndarray, est_xy: np.ndarray, c: float, p: float) -> float
     if n == 0 and m == 0:
         return 0.0
     if n == 0 or m == 0:
-        return (c ** p / 2 * (n + m)) ** (1 / p)
+        return (c**p / 2 * (n + m)) ** (1 / p)
     d = np.minimum(np.linalg.norm(truth_xy[:, None, :] - est_xy[None, :, :], axis=-1), c) ** p
     rows, cols = linear_sum_assignment(d)
     assigned = d[rows, cols]
-    real = assigned < c ** p          # a pair at the cut-off is a miss plus a false object
-    total = assigned[real].sum() + c ** p / 2 * (n + m - 2 * real.sum())
+    real = assigned < c**p  # a pair at the cut-off is a miss plus a false object
+    total = assigned[real].sum() + c**p / 2 * (n + m - 2 * real.sum())
     return float(total ** (1 / p))
 
 
@@ -75,17 +87,27 @@ class ClearMot:
         import motmetrics as mm
 
         self.mm = mm
-        self.max_d2 = max_distance ** 2
+        self.max_d2 = max_distance**2
         self.acc = mm.MOTAccumulator(auto_id=True)
 
     def update(self, truth_ids, truth_xy, est_ids, est_xy) -> None:
-        d = self.mm.distances.norm2squared_matrix(np.asarray(truth_xy).reshape(-1, 2),
-                                                  np.asarray(est_xy).reshape(-1, 2), max_d2=self.max_d2)
+        d = self.mm.distances.norm2squared_matrix(
+            np.asarray(truth_xy).reshape(-1, 2), np.asarray(est_xy).reshape(-1, 2), max_d2=self.max_d2
+        )
         self.acc.update(list(truth_ids), list(est_ids), d)
 
     def summary(self) -> dict:
-        names = ["mota", "motp", "num_switches", "num_fragmentations", "num_false_positives",
-                 "num_misses", "num_objects", "mostly_tracked", "num_unique_objects"]
+        names = [
+            "mota",
+            "motp",
+            "num_switches",
+            "num_fragmentations",
+            "num_false_positives",
+            "num_misses",
+            "num_objects",
+            "mostly_tracked",
+            "num_unique_objects",
+        ]
         df = self.mm.metrics.create().compute(self.acc, metrics=names, name="run")
         out = {k: float(df[k].iloc[0]) for k in names}
         out["motp_m"] = math.sqrt(out.pop("motp")) if np.isfinite(out["motp"]) else None

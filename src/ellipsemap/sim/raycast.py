@@ -23,7 +23,7 @@ from ellipsemap.sensor import ray_ellipse_range
 # what a beam hit, in ``owner`` arrays: an object's id (>= 0) or one of these
 MISS, WALL, FLOOR = -1, -2, -3
 
-_CULL_MARGIN = 1e-9   # rad added to the bounding circle's half-angle (rounding of bearings)
+_CULL_MARGIN = 1e-9  # rad added to the bounding circle's half-angle (rounding of bearings)
 
 
 @dataclass(frozen=True)
@@ -96,7 +96,7 @@ def cast_beams(beams: Beams, angles, local=None, ids=(), walls=None, floor=False
     nearest = np.full((F, B), np.inf)
     owner = np.full((F, B), MISS, np.int64)
     if local is not None:
-        if dense or not beams.upright.all():    # tilted near or past 90 deg: no cull
+        if dense or not beams.upright.all():  # tilted near or past 90 deg: no cull
             s = ray_ellipse_range(bearing[:, None, :], local[:, :, None, :]) / horizontal[:, None, :]
             for k, oid in enumerate(ids):
                 _take_nearer(nearest, owner, s[:, k], oid)
@@ -104,16 +104,18 @@ def cast_beams(beams: Beams, angles, local=None, ids=(), walls=None, floor=False
             _cast_culled(nearest, owner, local, bearing, horizontal, ids)
     if walls is not None:
         ch, sh = np.cos(heading)[:, None, None], np.sin(heading)[:, None, None]
-        w = walls                                                             # (W, 2, 2)
+        w = walls  # (W, 2, 2)
         dx = w[None, :, :, 0] - origin[:, None, None, 0]
         dy = w[None, :, :, 1] - origin[:, None, None, 1]
-        lx, ly = ch * dx + sh * dy, -sh * dx + ch * dy                        # (F, W, 2)
-        if (bearing == angles).all():       # level: the beam directions are fixed
+        lx, ly = ch * dx + sh * dy, -sh * dx + ch * dy  # (F, W, 2)
+        if (bearing == angles).all():  # level: the beam directions are fixed
             cx, cy = np.cos(angles), np.sin(angles)
         else:
             cx, cy = np.cos(bearing)[:, None, :], np.sin(bearing)[:, None, :]
-        s = _ray_segment_range(cx, cy, lx[..., 0, None], ly[..., 0, None],
-                               lx[..., 1, None], ly[..., 1, None]) / horizontal[:, None, :]
+        s = (
+            _ray_segment_range(cx, cy, lx[..., 0, None], ly[..., 0, None], lx[..., 1, None], ly[..., 1, None])
+            / horizontal[:, None, :]
+        )
         with np.errstate(all="ignore"):
             _take_nearer(nearest, owner, np.fmin.reduce(s, axis=1), WALL)
     if floor:
@@ -142,25 +144,25 @@ def _cast_culled(nearest, owner, local, bearing, horizontal, ids):
     F, E, _ = local.shape
     B = bearing.shape[1]
     bmin, bmax = float(bearing.min()), float(bearing.max())
-    row = np.arange(F) * (bmax - bmin + 4.0)              # rows apart: one sorted array for all frames
+    row = np.arange(F) * (bmax - bmin + 4.0)  # rows apart: one sorted array for all frames
     flat = (bearing + row[:, None]).ravel()
     tx, ty, rx = local[..., 0], local[..., 1], local[..., 3]
     d = np.hypot(tx, ty)
     phi = np.arctan2(ty, tx)
     with np.errstate(invalid="ignore", divide="ignore"):
         alpha = np.arcsin(np.minimum(rx / d, 1.0)) + _CULL_MARGIN
-    whole = ~(d > rx * (1 + 1e-9))                        # sensor in or on the bounding circle
+    whole = ~(d > rx * (1 + 1e-9))  # sensor in or on the bounding circle
     base = np.arange(F) * B
     for k, oid in enumerate(ids):
         lo, hi = phi[:, k] - alpha[:, k], phi[:, k] + alpha[:, k]
         kmin = math.floor((bmin - hi.max()) / (2 * np.pi))
         kmax = math.ceil((bmax - lo.min()) / (2 * np.pi))
-        shift = 2 * np.pi * np.arange(kmin, kmax + 1)[:, None]                # (K, 1)
-        qlo = np.clip(lo + shift, bmin - 1.0, bmax + 1.0) + row               # (K, F)
+        shift = 2 * np.pi * np.arange(kmin, kmax + 1)[:, None]  # (K, 1)
+        qlo = np.clip(lo + shift, bmin - 1.0, bmax + 1.0) + row  # (K, F)
         qhi = np.clip(hi + shift, bmin - 1.0, bmax + 1.0) + row
         i0 = np.searchsorted(flat, qlo.ravel(), "left").reshape(qlo.shape) - base
         i1 = np.searchsorted(flat, qhi.ravel(), "right").reshape(qhi.shape) - base
-        if whole[:, k].any():                             # every beam once (from the first shift)
+        if whole[:, k].any():  # every beam once (from the first shift)
             i0[:, whole[:, k]] = 0
             i1[:, whole[:, k]] = 0
             i1[0, whole[:, k]] = B

@@ -6,8 +6,12 @@ import numpy as np
 
 from ellipsemap.sim.metrics import PAPER_CELLS, PAPER_SUMMARY, PARAMS
 
-TITLES = {"table6": "Table VI: psi", "table7": "Table VII: rx", "table8": "Table VIII: rx/ry",
-          "table9": "Table IX: trajectory"}
+TITLES = {
+    "table6": "Table VI: psi",
+    "table7": "Table VII: rx",
+    "table8": "Table VIII: rx/ry",
+    "table9": "Table IX: trajectory",
+}
 
 
 def _fmt(v, psi=False):
@@ -18,11 +22,21 @@ def _fmt(v, psi=False):
 
 def family_table(family: str, rows: dict, detector: str) -> str:
     """Markdown: one row per scenario, MSE and MaAE of the five parameters; paper cells beside."""
-    head = ("| scenario | " + " | ".join(f"MSE {p}" for p in PARAMS) + " | "
-            + " | ".join(f"MaAE {p}" for p in PARAMS) + " | ids | lost |")
-    lines = [f"### {TITLES.get(family, family)} ({detector})", "",
-             "MSE in m^2 (psi deg^2), MaAE in m (psi deg); `ours (paper)` where docs/paper.md has the cell.", "",
-             head, "|" + "---|" * (2 * len(PARAMS) + 3)]
+    head = (
+        "| scenario | "
+        + " | ".join(f"MSE {p}" for p in PARAMS)
+        + " | "
+        + " | ".join(f"MaAE {p}" for p in PARAMS)
+        + " | ids | lost |"
+    )
+    lines = [
+        f"### {TITLES.get(family, family)} ({detector})",
+        "",
+        "MSE in m^2 (psi deg^2), MaAE in m (psi deg); `ours (paper)` where docs/paper.md has the cell.",
+        "",
+        head,
+        "|" + "---|" * (2 * len(PARAMS) + 3),
+    ]
     for name, row in rows.items():
         paper = PAPER_CELLS.get(name, {})
         cells = []
@@ -51,44 +65,60 @@ def summary_check(rows: dict) -> dict:
 
 def _switch(w: dict) -> str:
     """One id change in words: object, time, how long it was unseen before, the old id's fate."""
-    return (f"object {w['object']} at {w['stamp']:.1f} s after {w['hidden_s']:.2f} s unseen, "
-            f"old id {'deleted' if w['old_deleted'] else 'still mapped'}")
+    return (
+        f"object {w['object']} at {w['stamp']:.1f} s after {w['hidden_s']:.2f} s unseen, "
+        f"old id {'deleted' if w['old_deleted'] else 'still mapped'}"
+    )
 
 
 def sitl_markdown(results: dict, max_age: float) -> str:
     """``reports/sitl.md``: the paper's tables per detector, then the multi-object scenes."""
-    md = ["# Simulation in the loop", "",
-          "Our map against the paper's Tables VI-IX (docs/paper.md). The paper's cells not recorded "
-          "there are left out; its summary claim: radii and position MSE < 7e-4 m^2 and MaAE < "
-          "0.09 m, psi MSE < 12 deg^2 and MaAE < 11 deg away from the singular cases.", ""]
+    md = [
+        "# Simulation in the loop",
+        "",
+        "Our map against the paper's Tables VI-IX (docs/paper.md). The paper's cells not recorded "
+        "there are left out; its summary claim: radii and position MSE < 7e-4 m^2 and MaAE < "
+        "0.09 m, psi MSE < 12 deg^2 and MaAE < 11 deg away from the singular cases.",
+        "",
+    ]
     for name, tables in results["tables"].items():
         for family, rows in tables.items():
             md.append(family_table(family, rows, name))
             worse = summary_check(rows)
-            md.append(f"Cells worse than the paper's summary bound: {len(worse)}"
-                      + (": " + ", ".join(f"{k} {v:.3g}" for k, v in worse.items()) if worse else "") + "\n")
-    md += ["## Multi-object scenes (CLEAR-MOT, GOSPA)", "",
-           f"Id changes of an object's estimate, split by whether the object had been unseen for longer "
-           f"than the map keeps an unseen element (max_age = {max_age:g} s, its old element deleted by "
-           f"then: expected) or not (the map's fault); CLEAR-MOT's own count is `id switches`.", "",
-           "| detector | scene | MOTA | MOTP (m) | id switches | after hidden > max_age | other id changes | "
-           "fragmentations | FP | misses | GOSPA (m) | ms/scan |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            md.append(
+                f"Cells worse than the paper's summary bound: {len(worse)}"
+                + (": " + ", ".join(f"{k} {v:.3g}" for k, v in worse.items()) if worse else "")
+                + "\n"
+            )
+    md += [
+        "## Multi-object scenes (CLEAR-MOT, GOSPA)",
+        "",
+        f"Id changes of an object's estimate, split by whether the object had been unseen for longer "
+        f"than the map keeps an unseen element (max_age = {max_age:g} s, its old element deleted by "
+        f"then: expected) or not (the map's fault); CLEAR-MOT's own count is `id switches`.",
+        "",
+        "| detector | scene | MOTA | MOTP (m) | id switches | after hidden > max_age | other id changes | "
+        "fragmentations | FP | misses | GOSPA (m) | ms/scan |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for name, sc_rows in results["scenes"].items():
         for scene, m in sc_rows.items():
             expected = [w for w in m["switches"] if w["old_deleted"] and w["hidden_s"] > max_age]
             other = [w for w in m["switches"] if w not in expected]
             listed = ", ".join(_switch(w) for w in other[:4]) + (", ..." if len(other) > 4 else "")
-            md.append(f"| {name} | {scene} | {m['mota']:.3f} | {m['motp_m'] or float('nan'):.3f} | "
-                      f"{m['num_switches']:.0f} | {len(expected)} | {len(other)}"
-                      + (f" ({listed})" if other else "")
-                      + f" | {m['num_fragmentations']:.0f} | {m['num_false_positives']:.0f} | "
-                      f"{m['num_misses']:.0f} | {m['gospa']:.3f} | {m['ms_per_scan']:.2f} |")
+            md.append(
+                f"| {name} | {scene} | {m['mota']:.3f} | {m['motp_m'] or float('nan'):.3f} | "
+                f"{m['num_switches']:.0f} | {len(expected)} | {len(other)}"
+                + (f" ({listed})" if other else "")
+                + f" | {m['num_fragmentations']:.0f} | {m['num_false_positives']:.0f} | "
+                f"{m['num_misses']:.0f} | {m['gospa']:.3f} | {m['ms_per_scan']:.2f} |"
+            )
     return "\n".join(md) + "\n"
 
 
 def figure_trace(path, trace, title: str):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -104,7 +134,7 @@ def figure_trace(path, trace, title: str):
     for k, ax in enumerate(axes[1:]):
         a, b = truth[:, k], est[:, k]
         if k == 2:
-            a, b = np.degrees(a), np.degrees(a + (b - a + np.pi / 2) % np.pi - np.pi / 2)   # psi modulo pi
+            a, b = np.degrees(a), np.degrees(a + (b - a + np.pi / 2) % np.pi - np.pi / 2)  # psi modulo pi
         ax.plot(t, a, "k-", lw=2)
         ax.plot(t, b, "r-", lw=1)
         ax.set_title(labels[k])
@@ -118,6 +148,7 @@ def figure_trace(path, trace, title: str):
 def animation(path, frames, geometry, fps: int, every: int, title: str):
     """GIF of a multi-object scene: scan points, true outlines (grey), map elements with ids."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.animation import FuncAnimation, PillowWriter
@@ -125,7 +156,9 @@ def animation(path, frames, geometry, fps: int, every: int, title: str):
     def outline(p, n=60):
         a = np.linspace(0, 2 * np.pi, n)
         c, s = np.cos(p[2]), np.sin(p[2])
-        return p[0] + p[3] * np.cos(a) * c - p[4] * np.sin(a) * s, p[1] + p[3] * np.cos(a) * s + p[4] * np.sin(a) * c
+        return p[0] + p[3] * np.cos(a) * c - p[4] * np.sin(a) * s, p[1] + p[3] * np.cos(a) * s + p[
+            4
+        ] * np.sin(a) * c
 
     frames = frames[::every]
     fig, ax = plt.subplots(figsize=(6, 6))

@@ -26,11 +26,31 @@ from pathlib import Path
 from ellipsemap.sensor import LidarGeometry
 from ellipsemap.sim.world import World
 
-__all__ = ["Scenario", "scenario_dir", "load_scenario", "list_scenarios", "list_sweeps", "sweep",
-           "scenario_from_dict"]
+__all__ = [
+    "Scenario",
+    "scenario_dir",
+    "load_scenario",
+    "list_scenarios",
+    "list_sweeps",
+    "sweep",
+    "scenario_from_dict",
+]
 
-_SCENARIO_KEYS = {"name", "description", "duration", "rate_hz", "noise_sd", "robot", "mount", "objects",
-                  "walls", "floor", "sensor", "trajectories", "sweeps"}
+_SCENARIO_KEYS = {
+    "name",
+    "description",
+    "duration",
+    "rate_hz",
+    "noise_sd",
+    "robot",
+    "mount",
+    "objects",
+    "walls",
+    "floor",
+    "sensor",
+    "trajectories",
+    "sweeps",
+}
 
 
 @dataclass
@@ -94,7 +114,7 @@ def _set(d, dotted: str, value):
         try:
             node = node[key]
         except (KeyError, IndexError, TypeError) as err:
-            raise ValueError(f"sweep key {dotted!r}: no {'.'.join(parts[:i + 1])!r}") from err
+            raise ValueError(f"sweep key {dotted!r}: no {'.'.join(parts[: i + 1])!r}") from err
 
 
 def _sweeps(root=None) -> dict[str, tuple[Path, dict]]:
@@ -112,26 +132,35 @@ def _sweeps(root=None) -> dict[str, tuple[Path, dict]]:
     return found
 
 
-def scenario_from_dict(d: dict, name: str = "", *, geometry: LidarGeometry | None = None,
-                       overrides: dict | None = None) -> Scenario:
+def scenario_from_dict(
+    d: dict, name: str = "", *, geometry: LidarGeometry | None = None, overrides: dict | None = None
+) -> Scenario:
     """Build a scenario from its mapping; ``overrides`` sets dotted keys first."""
     d = copy.deepcopy(dict(d))
     for k, v in (overrides or {}).items():
         _set(d, k, v)
     extra = set(d) - _SCENARIO_KEYS
     if extra:
-        raise ValueError(f"scenario {name or d.get('name', '')!r}: unknown keys {sorted(extra)} "
-                         f"(allowed: {sorted(_SCENARIO_KEYS)})")
-    world = World.from_dict({k: d[k] for k in ("robot", "mount", "objects", "walls", "floor", "sensor", "noise_sd")
-                             if k in d}, geometry=geometry, trajectories=d.get("trajectories"))
+        raise ValueError(
+            f"scenario {name or d.get('name', '')!r}: unknown keys {sorted(extra)} "
+            f"(allowed: {sorted(_SCENARIO_KEYS)})"
+        )
+    world = World.from_dict(
+        {k: d[k] for k in ("robot", "mount", "objects", "walls", "floor", "sensor", "noise_sd") if k in d},
+        geometry=geometry,
+        trajectories=d.get("trajectories"),
+    )
     duration, rate = float(d.get("duration", 60.0)), float(d.get("rate_hz", 20.0))
     if not (math.isfinite(duration) and duration >= 0 and math.isfinite(rate) and rate > 0):
         raise ValueError(f"scenario {name!r}: duration={duration!r} must be >= 0 and rate_hz={rate!r} > 0")
-    return Scenario(name or str(d.get("name", "")), world, duration, rate, str(d.get("description", "")).strip(), d)
+    return Scenario(
+        name or str(d.get("name", "")), world, duration, rate, str(d.get("description", "")).strip(), d
+    )
 
 
-def load_scenario(name_or_path, *, geometry: LidarGeometry | None = None, overrides: dict | None = None,
-                  root=None) -> Scenario:
+def load_scenario(
+    name_or_path, *, geometry: LidarGeometry | None = None, overrides: dict | None = None, root=None
+) -> Scenario:
     """A scenario by name (``"paper"``, ``"multi"``, ``"table6/psi=45"``, ...), by YAML path, or
     from a mapping. ``geometry`` replaces the scenario's sensor; ``root`` the scenario folder."""
     if isinstance(name_or_path, Scenario):
@@ -159,14 +188,18 @@ def load_scenario(name_or_path, *, geometry: LidarGeometry | None = None, overri
             d.pop("sweeps", None)
             parsed = _yaml().safe_load(value)
             _set(d, spec["set"], parsed)
-            return scenario_from_dict(d, f"{family}/{label}={_fmt(parsed)}", geometry=geometry, overrides=overrides)
+            return scenario_from_dict(
+                d, f"{family}/{label}={_fmt(parsed)}", geometry=geometry, overrides=overrides
+            )
     raise KeyError(f"unknown scenario {text!r}; known: {', '.join(list_scenarios(root))}")
 
 
 def list_sweeps(root=None) -> dict[str, list[str]]:
     """``{sweep: [scenario names]}``, e.g. ``{"table6": ["table6/psi=0", ...], ...}``."""
-    return {name: [f"{name}/{spec['label']}={_fmt(v)}" for v in spec["values"]]
-            for name, (_, spec) in _sweeps(root).items()}
+    return {
+        name: [f"{name}/{spec['label']}={_fmt(v)}" for v in spec["values"]]
+        for name, (_, spec) in _sweeps(root).items()
+    }
 
 
 def list_scenarios(root=None) -> list[str]:

@@ -80,8 +80,12 @@ class Frame:
 
     def objects(self) -> list[ObjectTruth]:
         names = self.names or ("",) * len(self.ids)
-        return [ObjectTruth(int(i), g[0:2].copy(), g[2:4].copy(), float(g[4]), float(g[5]), float(g[6]),
-                            float(g[7]), n) for i, g, n in zip(self.ids, self.truth, names)]
+        return [
+            ObjectTruth(
+                int(i), g[0:2].copy(), g[2:4].copy(), float(g[4]), float(g[5]), float(g[6]), float(g[7]), n
+            )
+            for i, g, n in zip(self.ids, self.truth, names)
+        ]
 
 
 @dataclass
@@ -89,16 +93,16 @@ class Recording:
     """A whole run as stacked arrays (``N`` frames, ``E`` objects, ``B`` beams); iterating or
     indexing gives :class:`Frame` s. ``truth`` columns are ``TRUTH_FIELDS``."""
 
-    stamps: np.ndarray          # (N,)
-    ranges: np.ndarray          # (N, B)
-    ranges_true: np.ndarray     # (N, B)
-    robot_pose: np.ndarray      # (N, 6)
-    ids: np.ndarray             # (E,)
-    truth: np.ndarray           # (N, E, 8)
-    owner: np.ndarray           # (N, B)
+    stamps: np.ndarray  # (N,)
+    ranges: np.ndarray  # (N, B)
+    ranges_true: np.ndarray  # (N, B)
+    robot_pose: np.ndarray  # (N, 6)
+    ids: np.ndarray  # (E,)
+    truth: np.ndarray  # (N, E, 8)
+    owner: np.ndarray  # (N, B)
     geometry: LidarGeometry
     names: tuple = ()
-    mount: tuple = (0.0, 0.0, 0.0)   # planar (x, y, yaw) of the sensor in the robot
+    mount: tuple = (0.0, 0.0, 0.0)  # planar (x, y, yaw) of the sensor in the robot
     fields = TRUTH_FIELDS
 
     def __len__(self) -> int:
@@ -107,11 +111,30 @@ class Recording:
     def __getitem__(self, k):
         """A :class:`Frame` for an integer, a shorter :class:`Recording` for a slice."""
         if isinstance(k, slice):
-            return Recording(self.stamps[k], self.ranges[k], self.ranges_true[k], self.robot_pose[k], self.ids,
-                             self.truth[k], self.owner[k], self.geometry, self.names, self.mount)
+            return Recording(
+                self.stamps[k],
+                self.ranges[k],
+                self.ranges_true[k],
+                self.robot_pose[k],
+                self.ids,
+                self.truth[k],
+                self.owner[k],
+                self.geometry,
+                self.names,
+                self.mount,
+            )
         k = range(len(self))[k]
-        return Frame(k, float(self.stamps[k]), self.ranges[k], self.ranges_true[k], self.robot_pose[k],
-                     self.ids, self.truth[k], self.owner[k], self.names)
+        return Frame(
+            k,
+            float(self.stamps[k]),
+            self.ranges[k],
+            self.ranges_true[k],
+            self.robot_pose[k],
+            self.ids,
+            self.truth[k],
+            self.owner[k],
+            self.names,
+        )
 
     def __iter__(self) -> Iterator[Frame]:
         return (self[k] for k in range(len(self)))
@@ -124,18 +147,37 @@ class Recording:
     def save(self, path) -> None:
         """All arrays and the sensor geometry in one ``.npz``."""
         g = self.geometry
-        np.savez_compressed(path, stamps=self.stamps, ranges=self.ranges, ranges_true=self.ranges_true,
-                            robot_pose=self.robot_pose, ids=self.ids, truth=self.truth, owner=self.owner,
-                            names=np.array(self.names, dtype=str), mount=np.array(self.mount),
-                            geometry=np.array([g.angle_min, g.angle_increment, g.n_beams, g.range_min, g.range_max]))
+        np.savez_compressed(
+            path,
+            stamps=self.stamps,
+            ranges=self.ranges,
+            ranges_true=self.ranges_true,
+            robot_pose=self.robot_pose,
+            ids=self.ids,
+            truth=self.truth,
+            owner=self.owner,
+            names=np.array(self.names, dtype=str),
+            mount=np.array(self.mount),
+            geometry=np.array([g.angle_min, g.angle_increment, g.n_beams, g.range_min, g.range_max]),
+        )
 
     @classmethod
     def load(cls, path) -> "Recording":
         with np.load(path) as z:
             a = z["geometry"]
             g = LidarGeometry(float(a[0]), float(a[1]), int(a[2]), float(a[3]), float(a[4]))
-            return cls(z["stamps"], z["ranges"], z["ranges_true"], z["robot_pose"], z["ids"], z["truth"],
-                       z["owner"], g, tuple(str(n) for n in z["names"]), tuple(float(x) for x in z["mount"]))
+            return cls(
+                z["stamps"],
+                z["ranges"],
+                z["ranges_true"],
+                z["robot_pose"],
+                z["ids"],
+                z["truth"],
+                z["owner"],
+                g,
+                tuple(str(n) for n in z["names"]),
+                tuple(float(x) for x in z["mount"]),
+            )
 
 
 class Simulation:
@@ -160,7 +202,9 @@ class Simulation:
     def geometry(self) -> LidarGeometry:
         return self.world.geometry
 
-    def stamps(self, duration: float | None = None, rate_hz: float | None = None, start: float = 0.0) -> np.ndarray:
+    def stamps(
+        self, duration: float | None = None, rate_hz: float | None = None, start: float = 0.0
+    ) -> np.ndarray:
         """``start + k / rate_hz`` for ``k = 0 .. round(duration * rate_hz) - 1``."""
         if duration is None:
             duration = getattr(self.scenario, "duration", None)
@@ -172,26 +216,43 @@ class Simulation:
             raise ValueError(f"duration={duration!r} must be >= 0 and rate_hz={rate_hz!r} > 0")
         return start + np.arange(int(round(duration * rate_hz))) / float(rate_hz)
 
-    def frames(self, duration: float | None = None, rate_hz: float | None = None, start: float = 0.0,
-               *, stamps=None) -> Iterator[Frame]:
+    def frames(
+        self, duration: float | None = None, rate_hz: float | None = None, start: float = 0.0, *, stamps=None
+    ) -> Iterator[Frame]:
         """Frames one by one (computed ``batch`` at a time); ``stamps`` overrides the schedule."""
         for chunk in self._chunks(duration, rate_hz, start, stamps):
             yield from chunk
 
-    def run(self, duration: float | None = None, rate_hz: float | None = None, start: float = 0.0,
-            *, stamps=None) -> Recording:
+    def run(
+        self, duration: float | None = None, rate_hz: float | None = None, start: float = 0.0, *, stamps=None
+    ) -> Recording:
         """The whole run as one :class:`Recording`."""
         t = self._schedule(duration, rate_hz, start, stamps)
-        parts = [self._batch(t[i:i + self.batch], rng) for i, rng in self._slices(len(t))]
+        parts = [self._batch(t[i : i + self.batch], rng) for i, rng in self._slices(len(t))]
         w = self.world
         B, E = w.geometry.n_beams, len(w.objects)
         if parts:
             cat = [np.concatenate([p[j] for p in parts]) for j in range(5)]
         else:
-            cat = [np.zeros((0, B)), np.zeros((0, B)), np.zeros((0, 6)), np.zeros((0, E, 8)),
-                   np.zeros((0, B), np.int64)]
-        return Recording(t, cat[0], cat[1], cat[2], w.ids, cat[3], cat[4], w.geometry,
-                         tuple(o.name for o in w.objects), w.mount.planar())
+            cat = [
+                np.zeros((0, B)),
+                np.zeros((0, B)),
+                np.zeros((0, 6)),
+                np.zeros((0, E, 8)),
+                np.zeros((0, B), np.int64),
+            ]
+        return Recording(
+            t,
+            cat[0],
+            cat[1],
+            cat[2],
+            w.ids,
+            cat[3],
+            cat[4],
+            w.geometry,
+            tuple(o.name for o in w.objects),
+            w.mount.planar(),
+        )
 
     # --- internals -----------------------------------------------------------------------------
     def _schedule(self, duration, rate_hz, start, stamps):
@@ -221,10 +282,12 @@ class Simulation:
         names = tuple(o.name for o in w.objects)
         ids = w.ids
         for i, rng in self._slices(len(t)):
-            tb = t[i:i + self.batch]
+            tb = t[i : i + self.batch]
             measured, true, pose, truth, owner = self._batch(tb, rng)
-            yield [Frame(i + j, float(tb[j]), measured[j], true[j], pose[j], ids, truth[j], owner[j], names)
-                   for j in range(len(tb))]
+            yield [
+                Frame(i + j, float(tb[j]), measured[j], true[j], pose[j], ids, truth[j], owner[j], names)
+                for j in range(len(tb))
+            ]
 
     # --- config ------------------------------------------------------------------------------
     @classmethod
@@ -246,8 +309,15 @@ class Simulation:
         return cls(scenario, int(seed), noise_sd=sim.get("noise_sd"), batch=int(sim.get("batch", 128)))
 
 
-def run(scenario, duration: float | None = None, rate_hz: float | None = None, *, seed: int = 0,
-        noise_sd: float | None = None, geometry: LidarGeometry | None = None) -> Recording:
+def run(
+    scenario,
+    duration: float | None = None,
+    rate_hz: float | None = None,
+    *,
+    seed: int = 0,
+    noise_sd: float | None = None,
+    geometry: LidarGeometry | None = None,
+) -> Recording:
     """Simulate a scenario (a name from ``list_scenarios()``, a YAML path, a mapping, a
     ``Scenario`` or a ``World``) for ``duration`` s at ``rate_hz`` (defaults: the scenario's)."""
     if not isinstance(scenario, World) and not hasattr(scenario, "world"):

@@ -21,28 +21,39 @@ class Trace:
     """What the map said about one object over a run."""
 
     stamps: list = field(default_factory=list)
-    estimate: list = field(default_factory=list)    # [tx, ty, psi, rx, ry] of the matched element
+    estimate: list = field(default_factory=list)  # [tx, ty, psi, rx, ry] of the matched element
     truth: list = field(default_factory=list)
     ids: list = field(default_factory=list)
-    lost: int = 0                                    # frames after the first detection with no element
+    lost: int = 0  # frames after the first detection with no element
 
 
 @dataclass
 class RunResult:
     scenario: str
-    traces: dict                                     # object id -> Trace
+    traces: dict  # object id -> Trace
     mot: dict | None
     gospa_mean: float | None
     ms_per_scan: float
     n_scans: int
     stats: dict
-    frames: list = field(default_factory=list)       # (stamp, ranges, robot pose, elements, truth), if kept
-    switches: list = field(default_factory=list)     # id changes of an object's estimate (see run)
+    frames: list = field(default_factory=list)  # (stamp, ranges, robot pose, elements, truth), if kept
+    switches: list = field(default_factory=list)  # id changes of an object's estimate (see run)
 
 
-def run(scenario: Scenario, make_sa, *, seed: int = 0, duration=None, gate: float = 1.0,
-        mot_distance: float = 0.5, gospa_c: float = 1.0, gospa_p: float = 2.0,
-        visible_hits: int = 5, memory: float = 5.0, keep_frames: bool = False) -> RunResult:
+def run(
+    scenario: Scenario,
+    make_sa,
+    *,
+    seed: int = 0,
+    duration=None,
+    gate: float = 1.0,
+    mot_distance: float = 0.5,
+    gospa_c: float = 1.0,
+    gospa_p: float = 2.0,
+    visible_hits: int = 5,
+    memory: float = 5.0,
+    keep_frames: bool = False,
+) -> RunResult:
     """Simulate ``scenario`` and map it with ``make_sa()``.
 
     Per object, the confirmed element nearest to it within ``gate`` m is its estimate. For
@@ -52,9 +63,9 @@ def run(scenario: Scenario, make_sa, *, seed: int = 0, duration=None, gate: floa
 
     ``switches``: every change of the id estimating an object, with how long the object was
     unseen (fewer than ``visible_hits`` returns; the longest unseen spell overlapping the time
-    between its last estimate under the old id and this one, ``hidden_s``) and whether the old element was gone from the map by then
-    (``old_deleted``): a switch after the object was hidden longer than the map keeps an unseen
-    element is expected; any other one is the map's fault.
+    between its last estimate under the old id and this one, ``hidden_s``) and whether the old
+    element was gone from the map by then (``old_deleted``): a switch after the object was hidden
+    longer than the map keeps an unseen element is expected; any other one is the map's fault.
     """
     sim = Simulation(scenario, seed=seed)
     geometry = scenario.world.geometry
@@ -63,7 +74,7 @@ def run(scenario: Scenario, make_sa, *, seed: int = 0, duration=None, gate: floa
     mot = ClearMot(mot_distance)
     gospas, kept = [], []
     last_seen: dict[int, float] = {}
-    unseen: dict[int, list] = {}                    # object id -> [[start, end], ...] unseen runs
+    unseen: dict[int, list] = {}  # object id -> [[start, end], ...] unseen runs
     switches = []
     spent = 0.0
     n = 0
@@ -92,27 +103,49 @@ def run(scenario: Scenario, make_sa, *, seed: int = 0, duration=None, gate: floa
                 e = elements[int(d.argmin())]
                 if trace.ids and e.id != trace.ids[-1]:
                     since = trace.stamps[-1]
-                    hidden = max((b - a + 1.0 / scenario.rate_hz for a, b in runs
-                                  if b >= since and a <= frame.stamp), default=0.0)
-                    switches.append({"object": int(obj.id), "stamp": float(frame.stamp),
-                                     "old": int(trace.ids[-1]), "new": int(e.id), "hidden_s": float(hidden),
-                                     "old_deleted": trace.ids[-1] not in alive})
+                    hidden = max(
+                        (b - a + 1.0 / scenario.rate_hz for a, b in runs if b >= since and a <= frame.stamp),
+                        default=0.0,
+                    )
+                    switches.append(
+                        {
+                            "object": int(obj.id),
+                            "stamp": float(frame.stamp),
+                            "old": int(trace.ids[-1]),
+                            "new": int(e.id),
+                            "hidden_s": float(hidden),
+                            "old_deleted": trace.ids[-1] not in alive,
+                        }
+                    )
                 trace.stamps.append(frame.stamp)
                 trace.estimate.append([e.t[0], e.t[1], e.psi, e.r[0], e.r[1]])
                 trace.truth.append(truth)
                 trace.ids.append(e.id)
             elif trace.stamps:
                 trace.lost += 1
-        known = [o for o in frame.objects()
-                 if frame.stamp - last_seen.get(o.id, -np.inf) <= memory and in_view(o.t, frame.robot_pose, geometry)]
+        known = [
+            o
+            for o in frame.objects()
+            if frame.stamp - last_seen.get(o.id, -np.inf) <= memory
+            and in_view(o.t, frame.robot_pose, geometry)
+        ]
         truth_xy = np.array([o.t for o in known]).reshape(-1, 2)
         mot.update([o.id for o in known], truth_xy, [e.id for e in elements], est_xy)
         gospas.append(gospa(truth_xy, est_xy, gospa_c, gospa_p))
         if keep_frames:
             kept.append((frame.stamp, frame.ranges, frame.robot_pose, elements, frame.ellipses))
         previous_stamp = frame.stamp
-    return RunResult(scenario.name, traces, mot.summary(), float(np.mean(gospas)), 1e3 * spent / max(n, 1),
-                     n, sa.stats(), kept, switches)
+    return RunResult(
+        scenario.name,
+        traces,
+        mot.summary(),
+        float(np.mean(gospas)),
+        1e3 * spent / max(n, 1),
+        n,
+        sa.stats(),
+        kept,
+        switches,
+    )
 
 
 def in_view(t_world, robot_pose, geometry) -> bool:
@@ -120,8 +153,10 @@ def in_view(t_world, robot_pose, geometry) -> bool:
     x, y, yaw = robot_pose[0], robot_pose[1], robot_pose[5]
     dx, dy = t_world[0] - x, t_world[1] - y
     bearing = (np.arctan2(dy, dx) - yaw - geometry.angle_min) % (2 * np.pi)
-    return bool(bearing <= geometry.angle_max - geometry.angle_min
-                and geometry.range_min <= np.hypot(dx, dy) <= geometry.range_max)
+    return bool(
+        bearing <= geometry.angle_max - geometry.angle_min
+        and geometry.range_min <= np.hypot(dx, dy) <= geometry.range_max
+    )
 
 
 def single_object_row(result: RunResult) -> dict:
@@ -130,6 +165,11 @@ def single_object_row(result: RunResult) -> dict:
     est, truth = np.array(trace.estimate).reshape(-1, 5), np.array(trace.truth).reshape(-1, 5)
     circle = bool(len(truth) and np.isclose(truth[0, 3], truth[0, 4]))
     row = table_row(element_errors(est, truth), circle)
-    row.update(ids=sorted(set(trace.ids)), frames_mapped=len(trace.stamps), frames_lost=trace.lost,
-               first_mapped=trace.stamps[0] if trace.stamps else None, ms_per_scan=result.ms_per_scan)
+    row.update(
+        ids=sorted(set(trace.ids)),
+        frames_mapped=len(trace.stamps),
+        frames_lost=trace.lost,
+        first_mapped=trace.stamps[0] if trace.stamps else None,
+        ms_per_scan=result.ms_per_scan,
+    )
     return row

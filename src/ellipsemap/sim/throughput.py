@@ -29,10 +29,11 @@ from pathlib import Path
 import numpy as np
 
 DEFAULT_MODEL = "exports/vgg.onnx"
-TARGET_SCANS_PER_S = 200.0   # with 10 objects in view: 10x the UTM-30LX's 20 Hz, headroom for the laptop
+TARGET_SCANS_PER_S = 200.0  # with 10 objects in view: 10x the UTM-30LX's 20 Hz, headroom for the laptop
 
 
 # --- scenes ----------------------------------------------------------------------------------
+
 
 def scene(n_objects: int, *, noise_sd: float = 0.01) -> dict:
     """A scenario mapping: ``n_objects`` ellipses spread over the field of view of a hovering,
@@ -50,19 +51,38 @@ def scene(n_objects: int, *, noise_sd: float = 0.01) -> dict:
         if k % 3 == 0:
             obj["trajectory"] = {"type": "static", "position": [x, y]}
         elif k % 3 == 1:
-            obj["trajectory"] = {"type": "circle", "centre": [x, y], "radius": 0.4, "period": 15.0,
-                                 "phase_deg": 40 * k, "orientation": "fixed"}
-        else:   # shuttles 1.2 m along the line of sight at 0.5 m/s
-            obj["trajectory"] = {"type": "linear", "start": [x, y],
-                                 "velocity": [0.5 * math.cos(bearing), 0.5 * math.sin(bearing)],
-                                 "span": 2.4, "orientation": "path"}
+            obj["trajectory"] = {
+                "type": "circle",
+                "centre": [x, y],
+                "radius": 0.4,
+                "period": 15.0,
+                "phase_deg": 40 * k,
+                "orientation": "fixed",
+            }
+        else:  # shuttles 1.2 m along the line of sight at 0.5 m/s
+            obj["trajectory"] = {
+                "type": "linear",
+                "start": [x, y],
+                "velocity": [0.5 * math.cos(bearing), 0.5 * math.sin(bearing)],
+                "span": 2.4,
+                "orientation": "path",
+            }
         objects.append(obj)
-    return {"name": f"bench{n_objects}", "description": f"{n_objects} objects in view (ellipsemap bench)",
-            "duration": 60.0, "rate_hz": 20.0, "noise_sd": noise_sd,
-            "robot": {"trajectory": {"type": "static", "position": [0.0, 0.0]}, "yaw_deg": 0.0, "z": 1.0,
-                      "roll": {"amplitude_deg": 2.0, "period": 4.0},
-                      "pitch": {"amplitude_deg": 2.0, "period": 5.0, "phase_deg": 90}},
-            "objects": objects}
+    return {
+        "name": f"bench{n_objects}",
+        "description": f"{n_objects} objects in view (ellipsemap bench)",
+        "duration": 60.0,
+        "rate_hz": 20.0,
+        "noise_sd": noise_sd,
+        "robot": {
+            "trajectory": {"type": "static", "position": [0.0, 0.0]},
+            "yaw_deg": 0.0,
+            "z": 1.0,
+            "roll": {"amplitude_deg": 2.0, "period": 4.0},
+            "pitch": {"amplitude_deg": 2.0, "period": 5.0, "phase_deg": 90},
+        },
+        "objects": objects,
+    }
 
 
 def simulate(n_objects: int, n_scans: int, seed: int = 0):
@@ -75,28 +95,39 @@ def simulate(n_objects: int, n_scans: int, seed: int = 0):
 
 # --- the model ---------------------------------------------------------------------------------
 
+
 def untrained_model(directory, name: str = "vgg") -> Path:
     """Export an untrained (Kaiming-initialised) net to ``directory/<name>.onnx`` with its card."""
     try:
         from ellipsemap.learn.export import export_onnx
         from ellipsemap.learn.models import build_model
     except ImportError as err:
-        raise SystemExit(f"error: no model given and none at {DEFAULT_MODEL}; exporting an untrained one needs "
-                         f"torch (the `train` extra): {err}. Pass --model PATH.") from None
-    from ellipsemap.sensor import LidarGeometry
-
+        raise SystemExit(
+            f"error: no model given and none at {DEFAULT_MODEL}; exporting an untrained one needs "
+            f"torch (the `train` extra): {err}. Pass --model PATH."
+        ) from None
     import torch
+
+    from ellipsemap.sensor import LidarGeometry
 
     torch.manual_seed(0)
     geometry = LidarGeometry()
     net = build_model(name, n_beams=geometry.n_beams, head="log_shape", init="kaiming")
     path = Path(directory) / f"{name}.onnx"
-    export_onnx(net, geometry.range_min, geometry.range_max, path, geometry, name=name,
-                extra={"untrained": True, "note": "ellipsemap bench: weights at initialisation, for timing only"})
+    export_onnx(
+        net,
+        geometry.range_min,
+        geometry.range_max,
+        path,
+        geometry,
+        name=name,
+        extra={"untrained": True, "note": "ellipsemap bench: weights at initialisation, for timing only"},
+    )
     return path
 
 
 # --- timing ------------------------------------------------------------------------------------
+
 
 def _times(fn, items, warmup: int) -> np.ndarray:
     """Seconds per call of ``fn(item)`` over ``items`` (after ``warmup`` untimed calls on the first ones)."""
@@ -113,13 +144,27 @@ def _times(fn, items, warmup: int) -> np.ndarray:
 
 def _row(name: str, seconds: np.ndarray) -> dict:
     ms = 1e3 * seconds
-    return {"stage": name, "scans": int(len(ms)), "scans_per_s": float(len(ms) / seconds.sum()),
-            "ms_mean": float(ms.mean()), "ms_p50": float(np.percentile(ms, 50)), "ms_p95": float(np.percentile(ms, 95)),
-            "ms_max": float(ms.max())}
+    return {
+        "stage": name,
+        "scans": int(len(ms)),
+        "scans_per_s": float(len(ms) / seconds.sum()),
+        "ms_mean": float(ms.mean()),
+        "ms_p50": float(np.percentile(ms, 50)),
+        "ms_p95": float(np.percentile(ms, 95)),
+        "ms_max": float(ms.max()),
+    }
 
 
-def bench_scene(model: Path, n_objects: int, *, n_scans: int, warmup: int, threads: int | None,
-                config_dir=None, seed: int = 0) -> dict:
+def bench_scene(
+    model: Path,
+    n_objects: int,
+    *,
+    n_scans: int,
+    warmup: int,
+    threads: int | None,
+    config_dir=None,
+    seed: int = 0,
+) -> dict:
     """Time the four stages on the same ``n_scans`` simulated scans of ``n_objects`` objects."""
     import onnxruntime as ort
 
@@ -142,7 +187,7 @@ def bench_scene(model: Path, n_objects: int, *, n_scans: int, warmup: int, threa
     timed = frames[warmup:]
 
     # the front end alone, and the segments it cuts (the input of the detector rows)
-    fe = sa.front_end   # stateless: scan + pose in, segments out
+    fe = sa.front_end  # stateless: scan + pose in, segments out
     segments = [fe(np.asarray(r, np.float64), np.asarray(p, np.float64)).segments for _, r, p in timed]
     front = _times(lambda f: fe(np.asarray(f[1], np.float64), np.asarray(f[2], np.float64)), timed, warmup)
     seg32 = [np.asarray(s, np.float32) for s in segments]
@@ -152,7 +197,9 @@ def bench_scene(model: Path, n_objects: int, *, n_scans: int, warmup: int, threa
 
     opts = ort.SessionOptions()
     opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    opts.log_severity_level = detector.session.get_session_options().log_severity_level   # as quiet as the runtime
+    opts.log_severity_level = (
+        detector.session.get_session_options().log_severity_level
+    )  # as quiet as the runtime
     n_threads = threads if threads is not None else int(sa.config.get("detector", {}).get("threads", 0) or 0)
     if n_threads:
         opts.intra_op_num_threads = n_threads
@@ -163,40 +210,74 @@ def bench_scene(model: Path, n_objects: int, *, n_scans: int, warmup: int, threa
 
     n_seg = np.array([len(s) for s in segments])
     in_view = (rec.n_hits[warmup:] >= 5).sum(axis=1)
-    rows = [_row("end to end", e2e), _row("front end", front), _row("detector", det), _row("onnxruntime", raw)]
+    rows = [
+        _row("end to end", e2e),
+        _row("front end", front),
+        _row("detector", det),
+        _row("onnxruntime", raw),
+    ]
     base = rows[-1]["ms_mean"]
     for r in rows:
         r["x_baseline"] = r["ms_mean"] / base if base > 0 else math.nan
     # what the runtime adds around the net: mapping (EKF, association, life cycle) and glue
     rest = rows[0]["ms_mean"] - rows[1]["ms_mean"] - rows[2]["ms_mean"]
-    return {"objects": n_objects, "objects_in_view_mean": float(in_view.mean()),
-            "segments_per_scan_mean": float(n_seg.mean()), "threads": n_threads or None,
-            "map_elements_end": int(stats.get("elements", 0)), "rows": rows,
-            "ms_mapping_and_glue": float(rest),
-            "scans_per_s_without_net": float(1e3 / (rows[0]["ms_mean"] - rows[2]["ms_mean"]))
-            if rows[0]["ms_mean"] > rows[2]["ms_mean"] else math.inf}
+    return {
+        "objects": n_objects,
+        "objects_in_view_mean": float(in_view.mean()),
+        "segments_per_scan_mean": float(n_seg.mean()),
+        "threads": n_threads or None,
+        "map_elements_end": int(stats.get("elements", 0)),
+        "rows": rows,
+        "ms_mapping_and_glue": float(rest),
+        "scans_per_s_without_net": float(1e3 / (rows[0]["ms_mean"] - rows[2]["ms_mean"]))
+        if rows[0]["ms_mean"] > rows[2]["ms_mean"]
+        else math.inf,
+    }
 
 
 # --- CLI ---------------------------------------------------------------------------------------
 
+
 def build_parser(prog: str = "ellipsemap bench") -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0].split(": ", 1)[-1],
-                                formatter_class=argparse.RawDescriptionHelpFormatter,
-                                epilog="Rows: end to end = SituationAwareness.process + .map; front end = "
-                                       "segmentation alone; detector = Detector.detect on those segments; "
-                                       "onnxruntime = a plain InferenceSession.run on them (the baseline).")
-    p.add_argument("--model", help=f"exported ONNX detector (default {DEFAULT_MODEL}; if missing, an untrained "
-                                   "VGG exported to a temporary folder)")
-    p.add_argument("--objects", type=int, nargs="+", default=[1, 10], metavar="N",
-                   help="objects in view, one scene each (default: 1 10)")
-    p.add_argument("--scans", type=int, default=400, help="timed scans per scene (default 400, 20 s at 20 Hz)")
+    p = argparse.ArgumentParser(
+        prog=prog,
+        description=__doc__.split("\n\n")[0].split(": ", 1)[-1],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Rows: end to end = SituationAwareness.process + .map; front end = "
+        "segmentation alone; detector = Detector.detect on those segments; "
+        "onnxruntime = a plain InferenceSession.run on them (the baseline).",
+    )
+    p.add_argument(
+        "--model",
+        help=f"exported ONNX detector (default {DEFAULT_MODEL}; if missing, an untrained "
+        "VGG exported to a temporary folder)",
+    )
+    p.add_argument(
+        "--objects",
+        type=int,
+        nargs="+",
+        default=[1, 10],
+        metavar="N",
+        help="objects in view, one scene each (default: 1 10)",
+    )
+    p.add_argument(
+        "--scans", type=int, default=400, help="timed scans per scene (default 400, 20 s at 20 Hz)"
+    )
     p.add_argument("--warmup", type=int, default=40, help="untimed scans first (default 40)")
-    p.add_argument("--threads", type=int, default=None,
-                   help="ONNX Runtime intra-op threads (default: the runtime config's detector.threads)")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="ONNX Runtime intra-op threads (default: the runtime config's detector.threads)",
+    )
     p.add_argument("--config-dir", help="runtime config directory (default conf/runtime)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--target", type=float, default=TARGET_SCANS_PER_S,
-                   help=f"end-to-end scans/s wanted with the most objects (default {TARGET_SCANS_PER_S:g})")
+    p.add_argument(
+        "--target",
+        type=float,
+        default=TARGET_SCANS_PER_S,
+        help=f"end-to-end scans/s wanted with the most objects (default {TARGET_SCANS_PER_S:g})",
+    )
     p.add_argument("--check", action="store_true", help="exit 1 when the end-to-end rate misses --target")
     p.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     return p
@@ -208,23 +289,36 @@ def print_results(results: dict, console=None) -> None:
 
     console = console or Console()
     for sc in results["scenes"]:
-        table = Table(title=f"{sc['objects']} object(s): {sc['objects_in_view_mean']:.1f} in view, "
-                            f"{sc['segments_per_scan_mean']:.1f} segments per scan",
-                      title_justify="left")
+        table = Table(
+            title=f"{sc['objects']} object(s): {sc['objects_in_view_mean']:.1f} in view, "
+            f"{sc['segments_per_scan_mean']:.1f} segments per scan",
+            title_justify="left",
+        )
         for col in ("stage", "scans/s", "ms/scan", "p95 ms", "x onnxruntime"):
             table.add_column(col, justify="left" if col == "stage" else "right")
         for r in sc["rows"]:
-            table.add_row(r["stage"], f"{r['scans_per_s']:,.0f}", f"{r['ms_mean']:.3f}", f"{r['ms_p95']:.3f}",
-                          f"{r['x_baseline']:.2f}")
+            table.add_row(
+                r["stage"],
+                f"{r['scans_per_s']:,.0f}",
+                f"{r['ms_mean']:.3f}",
+                f"{r['ms_p95']:.3f}",
+                f"{r['x_baseline']:.2f}",
+            )
         console.print(table)
-        console.print(f"  the runtime around the net (end to end - front end - detector): "
-                      f"{sc['ms_mapping_and_glue']:.3f} ms/scan; without the net it would run "
-                      f"{sc['scans_per_s_without_net']:,.0f} scans/s", highlight=False)
+        console.print(
+            f"  the runtime around the net (end to end - front end - detector): "
+            f"{sc['ms_mapping_and_glue']:.3f} ms/scan; without the net it would run "
+            f"{sc['scans_per_s_without_net']:,.0f} scans/s",
+            highlight=False,
+        )
     t = results["target"]
     verdict = "[green]meets[/]" if t["met"] else "[red]misses[/]"
-    console.print(f"end to end with {t['objects']} objects: {t['scans_per_s']:,.0f} scans/s, {verdict} the target "
-                  f"of {t['wanted']:g} scans/s ({results['model']}, threads {results['threads'] or 'default'}, "
-                  f"{results['cpus']} CPUs)", highlight=False)
+    console.print(
+        f"end to end with {t['objects']} objects: {t['scans_per_s']:,.0f} scans/s, {verdict} the target "
+        f"of {t['wanted']:g} scans/s ({results['model']}, threads {results['threads'] or 'default'}, "
+        f"{results['cpus']} CPUs)",
+        highlight=False,
+    )
 
 
 def bench_main(argv=None) -> int:
@@ -247,19 +341,44 @@ def bench_main(argv=None) -> int:
         elif Path(DEFAULT_MODEL).exists():
             model = Path(DEFAULT_MODEL)
         else:
-            print(f"notice: no model at {DEFAULT_MODEL}: timing an untrained VGG exported to {tmp} "
-                  "(a timing needs no trained net)", file=sys.stderr)
+            print(
+                f"notice: no model at {DEFAULT_MODEL}: timing an untrained VGG exported to {tmp} "
+                "(a timing needs no trained net)",
+                file=sys.stderr,
+            )
             model = untrained_model(tmp)
-        card = json.loads(model.with_suffix(".json").read_text()) if model.with_suffix(".json").exists() else {}
-        scenes = [bench_scene(model, n, n_scans=args.scans, warmup=args.warmup, threads=args.threads,
-                              config_dir=args.config_dir, seed=args.seed) for n in args.objects]
+        card = (
+            json.loads(model.with_suffix(".json").read_text()) if model.with_suffix(".json").exists() else {}
+        )
+        scenes = [
+            bench_scene(
+                model,
+                n,
+                n_scans=args.scans,
+                warmup=args.warmup,
+                threads=args.threads,
+                config_dir=args.config_dir,
+                seed=args.seed,
+            )
+            for n in args.objects
+        ]
     most = max(scenes, key=lambda s: s["objects"])
     rate = most["rows"][0]["scans_per_s"]
-    results = {"model": str(args.model or DEFAULT_MODEL) if not card.get("untrained") else "untrained vgg",
-               "model_sha256": card.get("sha256"), "threads": scenes[0]["threads"],
-               "cpus": os.cpu_count(), "scans": args.scans, "warmup": args.warmup, "scenes": scenes,
-               "target": {"objects": most["objects"], "scans_per_s": rate, "wanted": args.target,
-                          "met": bool(rate >= args.target)}}
+    results = {
+        "model": str(args.model or DEFAULT_MODEL) if not card.get("untrained") else "untrained vgg",
+        "model_sha256": card.get("sha256"),
+        "threads": scenes[0]["threads"],
+        "cpus": os.cpu_count(),
+        "scans": args.scans,
+        "warmup": args.warmup,
+        "scenes": scenes,
+        "target": {
+            "objects": most["objects"],
+            "scans_per_s": rate,
+            "wanted": args.target,
+            "met": bool(rate >= args.target),
+        },
+    }
     print_results(results)
     if args.json:
         from ellipsemap.data.store import atomic_write_json

@@ -210,8 +210,12 @@ class Sinusoid:
     def from_dict(cls, d) -> "Sinusoid":
         d = dict(d or {})
         _no_extra(d, {"amplitude_deg", "period", "phase_deg", "offset_deg"}, "tilt")
-        return cls(math.radians(float(d.get("amplitude_deg", 0.0))), float(d.get("period", 1.0)),
-                   math.radians(float(d.get("phase_deg", 0.0))), math.radians(float(d.get("offset_deg", 0.0))))
+        return cls(
+            math.radians(float(d.get("amplitude_deg", 0.0))),
+            float(d.get("period", 1.0)),
+            math.radians(float(d.get("phase_deg", 0.0))),
+            math.radians(float(d.get("offset_deg", 0.0))),
+        )
 
 
 # --- from config --------------------------------------------------------------------------------
@@ -252,8 +256,14 @@ def trajectory_from_dict(d, *, psi_deg=0.0, turn_rate_deg=0.0) -> Trajectory:
         return Static(_xy(d.get("position", (0.0, 0.0)), "position"), psi, w, orientation)
     if kind == "linear":
         span = d.get("span")
-        return Linear(_xy(d.get("start", (0.0, 0.0)), "start"), _xy(d.get("velocity", (0.0, 0.0)), "velocity"),
-                      None if span is None else float(span), psi, w, orientation)
+        return Linear(
+            _xy(d.get("start", (0.0, 0.0)), "start"),
+            _xy(d.get("velocity", (0.0, 0.0)), "velocity"),
+            None if span is None else float(span),
+            psi,
+            w,
+            orientation,
+        )
     if ("period" in d) == ("angular_speed_deg" in d):
         raise ValueError("circle trajectory: give exactly one of period (s) and angular_speed_deg (deg/s)")
     if "period" in d:
@@ -265,5 +275,12 @@ def trajectory_from_dict(d, *, psi_deg=0.0, turn_rate_deg=0.0) -> Trajectory:
         speed = math.radians(float(d["angular_speed_deg"]))
     if d.get("clockwise", False):
         speed = -speed
-    return Circle(_xy(d.get("centre", (0.0, 0.0)), "centre"), float(d.get("radius", 1.0)), speed,
-                  math.radians(float(d.get("phase_deg", 0.0))), psi, w, orientation)
+    return Circle(
+        _xy(d.get("centre", (0.0, 0.0)), "centre"),
+        float(d.get("radius", 1.0)),
+        speed,
+        math.radians(float(d.get("phase_deg", 0.0))),
+        psi,
+        w,
+        orientation,
+    )

@@ -23,15 +23,29 @@ from ellipsemap.sensor import LidarGeometry
 from ellipsemap.sim.raycast import FLOOR, MISS, WALL, Beams, cast_beams, level_beams
 from ellipsemap.sim.trajectory import Sinusoid, Static, Trajectory, trajectory_from_dict
 
-__all__ = ["FLOOR", "MISS", "TRUTH_FIELDS", "WALL", "Beams", "Robot", "SensorMount", "SimObject", "Wall", "World",
-           "object_from_dict", "walls_from_config"]
+__all__ = [
+    "FLOOR",
+    "MISS",
+    "TRUTH_FIELDS",
+    "WALL",
+    "Beams",
+    "Robot",
+    "SensorMount",
+    "SimObject",
+    "Wall",
+    "World",
+    "object_from_dict",
+    "walls_from_config",
+]
 
 TRUTH_FIELDS = ("tx", "ty", "vx", "vy", "psi", "w", "rx", "ry")
 
 
 def _rot3_batch(roll, pitch, yaw):
     """``(F, 3, 3)`` rotations of :func:`ellipsemap.geometry.rot3` for arrays of angles."""
-    roll, pitch, yaw = np.broadcast_arrays(*(np.asarray(a, np.float64).reshape(-1) for a in (roll, pitch, yaw)))
+    roll, pitch, yaw = np.broadcast_arrays(
+        *(np.asarray(a, np.float64).reshape(-1) for a in (roll, pitch, yaw))
+    )
     return np.moveaxis(rot3(roll, pitch, yaw), -1, 0)
 
 
@@ -49,7 +63,9 @@ class SimObject:
         if not (isinstance(self.id, (int, np.integer)) and self.id >= 0):
             raise ValueError(f"object id={self.id!r} must be an integer >= 0")
         if not (math.isfinite(self.rx) and math.isfinite(self.ry) and self.rx >= self.ry > 0):
-            raise ValueError(f"object {self.id}: radii rx={self.rx!r}, ry={self.ry!r} must satisfy rx >= ry > 0")
+            raise ValueError(
+                f"object {self.id}: radii rx={self.rx!r}, ry={self.ry!r} must satisfy rx >= ry > 0"
+            )
 
     def truth(self, t) -> np.ndarray:
         """``(..., 8)``: ``[tx, ty, vx, vy, psi, w, rx, ry]`` in the world, psi wrapped to [-pi, pi)."""
@@ -133,8 +149,16 @@ class Robot:
         """``(..., 6)``: ``(x, y, z, roll, pitch, yaw)`` in the world (yaw not wrapped)."""
         t = np.asarray(t, np.float64)
         p = self.trajectory.position(t)
-        return np.concatenate([p, np.full(t.shape + (1,), float(self.z)), self.roll.value(t)[..., None],
-                               self.pitch.value(t)[..., None], self.yaw_at(t)[..., None]], axis=-1)
+        return np.concatenate(
+            [
+                p,
+                np.full(t.shape + (1,), float(self.z)),
+                self.roll.value(t)[..., None],
+                self.pitch.value(t)[..., None],
+                self.yaw_at(t)[..., None],
+            ],
+            axis=-1,
+        )
 
     def yaw_at(self, t) -> np.ndarray:
         t = np.asarray(t, np.float64)
@@ -153,9 +177,14 @@ class Robot:
         extra = set(d) - {"trajectory", "yaw_deg", "turn_rate_deg", "z", "roll", "pitch", "yaw"}
         if extra:
             raise ValueError(f"robot: unknown keys {sorted(extra)}")
-        traj = trajectory_from_dict(d.get("trajectory", {"type": "static"}), psi_deg=d.get("yaw_deg", 0.0),
-                                    turn_rate_deg=d.get("turn_rate_deg", 0.0))
-        return cls(traj, float(d.get("z", 1.0)), *(Sinusoid.from_dict(d.get(k)) for k in ("roll", "pitch", "yaw")))
+        traj = trajectory_from_dict(
+            d.get("trajectory", {"type": "static"}),
+            psi_deg=d.get("yaw_deg", 0.0),
+            turn_rate_deg=d.get("turn_rate_deg", 0.0),
+        )
+        return cls(
+            traj, float(d.get("z", 1.0)), *(Sinusoid.from_dict(d.get(k)) for k in ("roll", "pitch", "yaw"))
+        )
 
 
 @dataclass(frozen=True)
@@ -224,8 +253,10 @@ class World:
         e = self.ellipses(stamps)
         ch, sh = np.cos(heading)[:, None], np.sin(heading)[:, None]
         dx, dy = e[..., 0] - origin[:, None, 0], e[..., 1] - origin[:, None, 1]
-        return np.stack([ch * dx + sh * dy, -sh * dx + ch * dy, e[..., 2] - heading[:, None], e[..., 3], e[..., 4]],
-                        axis=-1)
+        return np.stack(
+            [ch * dx + sh * dy, -sh * dx + ch * dy, e[..., 2] - heading[:, None], e[..., 3], e[..., 4]],
+            axis=-1,
+        )
 
     # --- casting ---------------------------------------------------------------------------
     def cast(self, stamps, *, with_owner=True, dense=False):
@@ -260,9 +291,15 @@ class World:
         if geometry is None:
             geometry = LidarGeometry.from_config(d["sensor"]) if d.get("sensor") else LidarGeometry()
         objects = [object_from_dict(o, i, trajectories or {}) for i, o in enumerate(d.get("objects") or [])]
-        return cls(tuple(objects), tuple(walls_from_config(d.get("walls") or [])), Robot.from_dict(d.get("robot")),
-                   geometry, SensorMount.from_dict(d.get("mount")), float(d.get("noise_sd", 0.0)),
-                   bool(d.get("floor", False)))
+        return cls(
+            tuple(objects),
+            tuple(walls_from_config(d.get("walls") or [])),
+            Robot.from_dict(d.get("robot")),
+            geometry,
+            SensorMount.from_dict(d.get("mount")),
+            float(d.get("noise_sd", 0.0)),
+            bool(d.get("floor", False)),
+        )
 
 
 _OBJECT_KEYS = {"id", "name", "rx", "ry", "ratio", "psi_deg", "turn_rate_deg", "trajectory"}
@@ -283,12 +320,17 @@ def object_from_dict(d, index=0, trajectories=None) -> SimObject:
     traj = d.get("trajectory", {"type": "static"})
     if not isinstance(traj, dict):
         if traj not in (trajectories or {}):
-            raise ValueError(f"object {index}: trajectory {traj!r} is not one of {sorted(trajectories or {})}")
+            raise ValueError(
+                f"object {index}: trajectory {traj!r} is not one of {sorted(trajectories or {})}"
+            )
         traj = trajectories[traj]
-    return SimObject(int(d.get("id", index)), rx, ry,
-                     trajectory_from_dict(traj, psi_deg=d.get("psi_deg", 0.0),
-                                          turn_rate_deg=d.get("turn_rate_deg", 0.0)),
-                     str(d.get("name", "")))
+    return SimObject(
+        int(d.get("id", index)),
+        rx,
+        ry,
+        trajectory_from_dict(traj, psi_deg=d.get("psi_deg", 0.0), turn_rate_deg=d.get("turn_rate_deg", 0.0)),
+        str(d.get("name", "")),
+    )
 
 
 def walls_from_config(items) -> list[Wall]:

@@ -1,6 +1,6 @@
 """DVC stage `evaluate`: every detector on the same scans (Table V), figures, Markdown table.
 
-    python -m ellipsemap.stages.evaluate profile=smoke evaluate.n_classical=100
+python -m ellipsemap.stages.evaluate profile=smoke evaluate.n_classical=100
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ log = logging.getLogger("ellipsemap.evaluate")
 
 def machine() -> str:
     import os
+
     return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
 
 
@@ -33,21 +34,27 @@ def main(cfg):
     ev = cfg.evaluate
     card = read_card(cfg.paths.data)
     console = Console(stderr=True)
-    scans = compare.ScanCache(cfg.paths.data, ev.splits, {"classical": int(ev.n_classical), "cnn": int(ev.n_cnn)})
+    scans = compare.ScanCache(
+        cfg.paths.data, ev.splits, {"classical": int(ev.n_classical), "cnn": int(ev.n_cnn)}
+    )
     geometry = scans.geometry
     mean_radii = scans.mean_radii(int(ev.n_mean_radii))
 
     detectors = []
     for name in ev.classical:
         if name not in cfg.detectors:
-            raise ConfigError(f"evaluate.classical lists {name!r}, but detectors.{name} is not configured "
-                              f"(configured: {', '.join(cfg.detectors)})")
+            raise ConfigError(
+                f"evaluate.classical lists {name!r}, but detectors.{name} is not configured "
+                f"(configured: {', '.join(cfg.detectors)})"
+            )
         det = build_detector(name, **cfg.detectors[name])
         detectors.append((name, "classical", lambda s, d=det: d.detect(s, geometry)))
     for net in ev.nets:
         path = Path(cfg.paths.exports) / f"{net}.onnx"
         if not path.exists():
-            raise ConfigError(f"evaluate.nets lists {net!r}, but {path} does not exist: run `dvc repro export`")
+            raise ConfigError(
+                f"evaluate.nets lists {net!r}, but {path} does not exist: run `dvc repro export`"
+            )
         det = Detector.from_onnx(path, threads=int(ev.threads) or None)
         det.check_geometry(geometry)
         detectors.append((net, "cnn", det.detect))
@@ -58,16 +65,21 @@ def main(cfg):
         scored.append(compare.score(name, detect, d, geometry, mean_radii, int(ev.timing_repeats)))
         sizes[name] = {split: len(d[split][1]) for split in d}
         t = scored[-1]
-        console.print(f"{name:>14}: test loss {errors.summarize(t.pred['test'], t.target['test'])['loss']:.4f} m, "
-                      f"{t.ms_per_scan:.2f} ms/scan")
+        console.print(
+            f"{name:>14}: test loss {errors.summarize(t.pred['test'], t.target['test'])['loss']:.4f} m, "
+            f"{t.ms_per_scan:.2f} ms/scan"
+        )
 
     results = compare.to_json(scored, sizes)
-    results["_meta"] = {"dataset_checksum": card["checksum"], "machine": machine(),
-                        "scoring": "eq. (1) on canonical predictions; mse/mae over [tx, ty, psi, rx, ry] of "
-                                   "canonical forms (raw differences, as the paper and the train stage); "
-                                   "*_wrapped with the psi error modulo pi; no-fits scored with the "
-                                   "centroid fallback",
-                        "ms_per_scan": "median latency of one call on one segment (batch 1)"}
+    results["_meta"] = {
+        "dataset_checksum": card["checksum"],
+        "machine": machine(),
+        "scoring": "eq. (1) on canonical predictions; mse/mae over [tx, ty, psi, rx, ry] of "
+        "canonical forms (raw differences, as the paper and the train stage); "
+        "*_wrapped with the psi error modulo pi; no-fits scored with the "
+        "centroid fallback",
+        "ms_per_scan": "median latency of one call on one segment (batch 1)",
+    }
     metrics_dir = Path(cfg.paths.metrics)
     metrics_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_json(metrics_dir / "detectors.json", results)
@@ -77,7 +89,7 @@ def main(cfg):
     atomic_write_bytes(reports / "detectors.md", lambda f: f.write(table.encode()))
     figures = Path(cfg.paths.figures)
     figures.mkdir(parents=True, exist_ok=True)
-    cut, segments = scans.figure_cut(scored)      # the scans every detector saw
+    cut, segments = scans.figure_cut(scored)  # the scans every detector saw
     report.figure_examples(figures / "detectors_examples.png", cut, segments, geometry)
     report.figure_breakdown(figures / "detectors_breakdown.png", cut, segments)
     console.print(table)

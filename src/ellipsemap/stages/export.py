@@ -28,10 +28,9 @@ log = logging.getLogger("ellipsemap.export")
 def main(cfg):
     import onnxruntime as ort
 
-
-    from ellipsemap.evaluation import errors as detection_metrics
     from ellipsemap.data import SparseSplit, read_card
     from ellipsemap.data.store import atomic_write_json
+    from ellipsemap.evaluation import errors as detection_metrics
     from ellipsemap.learn.export import export_onnx, parity
     from ellipsemap.learn.module import load_trained
 
@@ -40,7 +39,7 @@ def main(cfg):
     test = SparseSplit.open(cfg.paths.data, "test", limit=int(e.n_check))
     scans, targets = test.gather(np.arange(len(test)), fill=np.nan)
     val = SparseSplit.open(cfg.paths.data, "val", limit=int(e.n_calibration))
-    calibration = val.gather(np.arange(len(val)), fill=np.nan)[0]     # int8 calibration: not the test scans
+    calibration = val.gather(np.arange(len(val)), fill=np.nan)[0]  # int8 calibration: not the test scans
     out_dir = Path(cfg.paths.exports)
     out_dir.mkdir(parents=True, exist_ok=True)
     for net in e.nets:
@@ -48,8 +47,10 @@ def main(cfg):
         if not ckpt.exists():
             ckpt = ckpt.with_name("last.ckpt")
         if not ckpt.exists():
-            raise ConfigError(f"export.nets lists {net!r}, but {ckpt.parent} has no checkpoint: "
-                              f"run `dvc repro train@{net}` first")
+            raise ConfigError(
+                f"export.nets lists {net!r}, but {ckpt.parent} has no checkpoint: "
+                f"run `dvc repro train@{net}` first"
+            )
         module = load_trained(ckpt)
         normalizer, ellipse_net = module.net[0], module.ellipse_net
         lo, hi = normalizer.lo.numpy(), normalizer.hi.numpy()
@@ -58,15 +59,31 @@ def main(cfg):
         miss, relative, scaled = float(normalizer.miss), bool(normalizer.relative), bool(normalizer.scaled)
         train_metrics = Path(cfg.paths.metrics) / f"train_{net}.json"
         path = out_dir / f"{net}.onnx"
-        extra = {"dataset_checksum": card_data["checksum"], "checkpoint": ckpt.name,
-                 "normalization_kind": module.hparams.normalization.get("kind"),
-                 "metrics": json.loads(train_metrics.read_text()) if train_metrics.exists() else None}
-        card = export_onnx(ellipse_net, lo, hi, path, test.geometry, name=net, opset=int(e.opset),
-                           extra=extra, miss=miss, relative=relative, scaled=scaled)
+        extra = {
+            "dataset_checksum": card_data["checksum"],
+            "checkpoint": ckpt.name,
+            "normalization_kind": module.hparams.normalization.get("kind"),
+            "metrics": json.loads(train_metrics.read_text()) if train_metrics.exists() else None,
+        }
+        card = export_onnx(
+            ellipse_net,
+            lo,
+            hi,
+            path,
+            test.geometry,
+            name=net,
+            opset=int(e.opset),
+            extra=extra,
+            miss=miss,
+            relative=relative,
+            scaled=scaled,
+        )
         diff = parity(ellipse_net, lo, hi, path, scans, miss=miss, relative=relative, scaled=scaled)
         if diff > float(e.parity_tol):
             path.unlink()
-            raise RuntimeError(f"ONNX parity failed for {net}: max abs difference {diff:.3g} > {e.parity_tol}")
+            raise RuntimeError(
+                f"ONNX parity failed for {net}: max abs difference {diff:.3g} > {e.parity_tol}"
+            )
         card["parity"] = {"max_abs_diff": diff, "reference": "float64 torch", "scans": len(scans)}
         card["precision"] = "float32"
         sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
@@ -75,11 +92,15 @@ def main(cfg):
         pred = run(x32)
         card["check"] = detection_metrics.summarize(pred, targets)
         card["detection_sigma"] = detection_metrics.detection_sigma(pred, targets)  # R of the map
-        card["detection_sigma_polar"] = detection_metrics.detection_sigma_polar(pred, targets, list(e.noise_ranges))
+        card["detection_sigma_polar"] = detection_metrics.detection_sigma_polar(
+            pred, targets, list(e.noise_ranges)
+        )
         noise = np.array(card["detection_sigma"] + sum(card["detection_sigma_polar"]["sigma"], []))
         if not np.all(np.isfinite(noise) & (noise > 0)):
-            raise RuntimeError(f"{net}: the detection noise measured on {len(scans)} test scans is not finite "
-                               f"and positive ({card['detection_sigma']}); raise export.n_check")
+            raise RuntimeError(
+                f"{net}: the detection noise measured on {len(scans)} test scans is not finite "
+                f"and positive ({card['detection_sigma']}); raise export.n_check"
+            )
         card["latency_ms"] = {"batch_1": latency_ms(run, x32[:1]), "batch_10": latency_ms(run, x32[:10])}
         mode = int8_mode(e.int8)
         if mode != "none":
@@ -94,20 +115,37 @@ def main(cfg):
             qrun = lambda x, s=qsess: s.run(None, {"ranges": x})[0]  # noqa: E731
             qpred = qrun(x32)
             q = detection_metrics.summarize(qpred, targets)
-            card["int8"] = {"file": qpath.name, "method": mode, "check": q, "loss_cost": q["loss"] - card["check"]["loss"],
-                            **({"qat": qat_run} if mode == "qat" else {}),
-                            "latency_ms": {"batch_1": latency_ms(qrun, x32[:1]), "batch_10": latency_ms(qrun, x32[:10])}}
-            qcard = {**card, "precision": how,
-                     "sha256": hashlib.sha256(qpath.read_bytes()).hexdigest(), "check": q,
-                     "detection_sigma": detection_metrics.detection_sigma(qpred, targets),
-                     "detection_sigma_polar": detection_metrics.detection_sigma_polar(qpred, targets,
-                                                                                      list(e.noise_ranges)),
-                     "latency_ms": card["int8"]["latency_ms"], "fp32_model": path.name}
+            card["int8"] = {
+                "file": qpath.name,
+                "method": mode,
+                "check": q,
+                "loss_cost": q["loss"] - card["check"]["loss"],
+                **({"qat": qat_run} if mode == "qat" else {}),
+                "latency_ms": {"batch_1": latency_ms(qrun, x32[:1]), "batch_10": latency_ms(qrun, x32[:10])},
+            }
+            qcard = {
+                **card,
+                "precision": how,
+                "sha256": hashlib.sha256(qpath.read_bytes()).hexdigest(),
+                "check": q,
+                "detection_sigma": detection_metrics.detection_sigma(qpred, targets),
+                "detection_sigma_polar": detection_metrics.detection_sigma_polar(
+                    qpred, targets, list(e.noise_ranges)
+                ),
+                "latency_ms": card["int8"]["latency_ms"],
+                "fp32_model": path.name,
+            }
             qcard.pop("int8"), qcard.pop("parity")
             atomic_write_json(qpath.with_suffix(".json"), qcard)
         atomic_write_json(path.with_suffix(".json"), card)
-        log.info("%s: %s (parity %.2g, test-subsample loss %.4f m, %.2f ms for 10 segments)", net, path, diff,
-                 card["check"]["loss"], card["latency_ms"]["batch_10"])
+        log.info(
+            "%s: %s (parity %.2g, test-subsample loss %.4f m, %.2f ms for 10 segments)",
+            net,
+            path,
+            diff,
+            card["check"]["loss"],
+            card["latency_ms"]["batch_10"],
+        )
 
 
 if __name__ == "__main__":

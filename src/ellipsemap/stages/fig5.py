@@ -36,8 +36,11 @@ def main(argv=None) -> int:
     curves = {net_name(Path(p)): read_csv(p) for p in args.csv}
     empty = [net for net, rows in curves.items() if not rows]
     if empty:
-        print(f"fig5: the curve of {', '.join(empty)} has no rows (a training stopped before its first "
-              "validation): rerun its train stage", file=sys.stderr)
+        print(
+            f"fig5: the curve of {', '.join(empty)} has no rows (a training stopped before its first "
+            "validation): rerun its train stage",
+            file=sys.stderr,
+        )
         return 2
     path = plot_loss_curves(curves, args.out, title="Fig. 5: eq. (1) loss per epoch")
     print(f"fig5: {', '.join(f'{n} ({len(r)} epochs)' for n, r in curves.items())} -> {path}")

@@ -1,6 +1,6 @@
 """DVC stage `sitl`: the paper's Tables VI-IX and multi-object scenes, simulated in the loop.
 
-    python -m ellipsemap.stages.sitl profile=smoke sitl.detectors=[sensor_aware]
+python -m ellipsemap.stages.sitl profile=smoke sitl.detectors=[sensor_aware]
 """
 
 from __future__ import annotations
@@ -20,8 +20,10 @@ def detector_spec(name: str, cfg) -> DetectorSpec:
         return DetectorSpec(name, classical=dict(cfg.detectors[name]))
     path = Path(cfg.paths.exports) / f"{name}.onnx"
     if not path.exists():
-        raise ConfigError(f"sitl.detectors lists {name!r}: neither a classical detector "
-                          f"({', '.join(cfg.detectors)}) nor an exported model ({path} is missing)")
+        raise ConfigError(
+            f"sitl.detectors lists {name!r}: neither a classical detector "
+            f"({', '.join(cfg.detectors)}) nor an exported model ({path} is missing)"
+        )
     threads = cfg.sitl.threads
     return DetectorSpec(name, onnx=str(path), threads=None if threads is None else int(threads))
 
@@ -42,18 +44,34 @@ def main(cfg):
     specs = [detector_spec(name, cfg) for name in s.detectors]
     scenarios = [sc for family in s.families for sc in sweep(family)]
     scenes = [load_scenario(name) for name in s.scenes]
-    kw = dict(seed=int(s.seed), duration=s.duration, gate=float(s.gate), mot_distance=float(s.mot_distance),
-              gospa_c=float(s.gospa_c), gospa_p=float(s.gospa_p), visible_hits=int(s.visible_hits),
-              memory=float(s.memory))
+    kw = dict(
+        seed=int(s.seed),
+        duration=s.duration,
+        gate=float(s.gate),
+        mot_distance=float(s.mot_distance),
+        gospa_c=float(s.gospa_c),
+        gospa_p=float(s.gospa_p),
+        visible_hits=int(s.visible_hits),
+        memory=float(s.memory),
+    )
     figures = Path(cfg.paths.figures) / "sitl"
     figures.mkdir(parents=True, exist_ok=True)
     primary = specs[0].name
     jobs = []
     for spec in specs:
         first = spec.name == primary
-        jobs += [Job(spec, sc, scene=False, figure=str(figure_name(figures, sc.name)) if s.figures and first else None)
-                 for sc in scenarios]
-        jobs += [Job(spec, sc, scene=True, keep_frames=first and sc.name == s.animation.scene) for sc in scenes]
+        jobs += [
+            Job(
+                spec,
+                sc,
+                scene=False,
+                figure=str(figure_name(figures, sc.name)) if s.figures and first else None,
+            )
+            for sc in scenarios
+        ]
+        jobs += [
+            Job(spec, sc, scene=True, keep_frames=first and sc.name == s.animation.scene) for sc in scenes
+        ]
     console = Console(stderr=True)
     with Progress(console=console) as bar:
         task = bar.add_task(f"sitl ({workers} workers)", total=len(jobs))
@@ -61,7 +79,7 @@ def main(cfg):
 
     results = {"tables": {}, "scenes": {}}
     animated = None
-    for i, job in enumerate(jobs):              # the jobs' order, whatever order they finished in
+    for i, job in enumerate(jobs):  # the jobs' order, whatever order they finished in
         summary, frames = done[i]
         name, sc = job.detector.name, job.scenario
         if job.scene:
@@ -81,8 +99,14 @@ def main(cfg):
         frames, sc = animated
         a = s.animation
         n = int(float(a.seconds) * sc.rate_hz)
-        report.animation(figures / f"sitl_{sc.name}.gif", frames[:n], sc.world.geometry, int(a.fps),
-                         int(a.every), f"{sc.name} ({primary})")
+        report.animation(
+            figures / f"sitl_{sc.name}.gif",
+            frames[:n],
+            sc.world.geometry,
+            int(a.fps),
+            int(a.every),
+            f"{sc.name} ({primary})",
+        )
     console.print(text)
 
 

@@ -13,10 +13,19 @@ nor ``rich``.
 from ellipsemap.runtime.replay.types import ReadCounts, Recording, ReplayError, ScanFrame
 
 _LAZY = {
-    "replay": "loop", "Summary": "loop", "open_recording": "loop", "print_summary": "loop",
-    "detect_format": "loop", "CarmenLog": "carmen", "carmen_geometry": "carmen", "RosBag": "bag",
-    "JsonlWriter": "writers", "MarkerBagWriter": "writers", "replay_main": "cli",
-    "PoseTrack": "poses", "TfTree": "poses",
+    "replay": "loop",
+    "Summary": "loop",
+    "open_recording": "loop",
+    "print_summary": "loop",
+    "detect_format": "loop",
+    "CarmenLog": "carmen",
+    "carmen_geometry": "carmen",
+    "RosBag": "bag",
+    "JsonlWriter": "writers",
+    "MarkerBagWriter": "writers",
+    "replay_main": "cli",
+    "PoseTrack": "poses",
+    "TfTree": "poses",
 }
 
 __all__ = ["ReadCounts", "Recording", "ReplayError", "ScanFrame", *_LAZY]

@@ -21,8 +21,11 @@ from ellipsemap.runtime.ros import laser_scan_to_frame
 from ellipsemap.runtime.ros import stamp_of as header_stamp
 
 SCAN_TYPES = ("sensor_msgs/msg/LaserScan",)
-POSE_TYPES = ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped",
-              "nav_msgs/msg/Odometry")
+POSE_TYPES = (
+    "geometry_msgs/msg/PoseStamped",
+    "geometry_msgs/msg/PoseWithCovarianceStamped",
+    "nav_msgs/msg/Odometry",
+)
 TF_TYPES = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")
 ROS1_MAGIC = b"#ROSBAG V2.0\n"
 BASE_FRAMES = ("base_link", "base_footprint", "base")
@@ -44,8 +47,16 @@ class RosBag(Recording):
     topic, else TF reaching the scan's frame, else an Odometry topic, else none), ``topic``
     (with ``pose_topic``), ``tf``, or ``none`` (identity: a static scanner)."""
 
-    def __init__(self, path, topic: str | None = None, pose: str = "auto", pose_topic: str | None = None,
-                 base_frame: str | None = None, world_frame: str | None = None, pose_max_age: float = 0.2):
+    def __init__(
+        self,
+        path,
+        topic: str | None = None,
+        pose: str = "auto",
+        pose_topic: str | None = None,
+        base_frame: str | None = None,
+        world_frame: str | None = None,
+        pose_max_age: float = 0.2,
+    ):
         super().__init__(path)
         self.pose_max_age = float(pose_max_age)
         self._tmp = None
@@ -55,8 +66,10 @@ class RosBag(Recording):
         if pose in (None, ""):
             pose = "auto"
         if pose not in ("auto", "topic", "tf", "none"):
-            raise self.error(f"pose source {pose!r} does not exist in a ROS bag "
-                             "(a pose topic, tf or none; 'log' is for CARMEN logs)")
+            raise self.error(
+                f"pose source {pose!r} does not exist in a ROS bag "
+                "(a pose topic, tf or none; 'log' is for CARMEN logs)"
+            )
         try:
             self._open()
             self._select_topic(topic)
@@ -71,7 +84,9 @@ class RosBag(Recording):
             from rosbags.highlevel import AnyReader
             from rosbags.typesys import Stores, get_typestore
         except ImportError:
-            raise self.error("reading ROS bags needs the 'rosbags' package: pip install 'ellipsemap[replay]'") from None
+            raise self.error(
+                "reading ROS bags needs the 'rosbags' package: pip install 'ellipsemap[replay]'"
+            ) from None
         path = self.path
         if not path.exists():
             raise self.error("no such file or directory")
@@ -82,7 +97,9 @@ class RosBag(Recording):
         elif path.suffix in (".db3", ".mcap") and (path.parent / "metadata.yaml").exists():
             target, self.format = path.parent, "ros2"
         elif path.suffix in (".db3", ".mcap"):
-            raise self.error(f"a bare {path.suffix} file: open the ROS 2 bag directory holding it and its metadata.yaml")
+            raise self.error(
+                f"a bare {path.suffix} file: open the ROS 2 bag directory holding it and its metadata.yaml"
+            )
         else:
             try:
                 with open(path, "rb") as f:
@@ -94,7 +111,7 @@ class RosBag(Recording):
             if head != ROS1_MAGIC:
                 raise self.error("not a ROS 1 bag (no '#ROSBAG V2.0' header)")
             target, self.format = path, "ros1"
-            if path.suffix != ".bag":   # AnyReader tells ROS 1 from ROS 2 by the suffix
+            if path.suffix != ".bag":  # AnyReader tells ROS 1 from ROS 2 by the suffix
                 self._tmp = Path(tempfile.mkdtemp(prefix="ellipsemap-bag-"))
                 target = self._tmp / "recording.bag"
                 target.symlink_to(path.resolve())
@@ -106,8 +123,10 @@ class RosBag(Recording):
             raise self.error(f"cannot read as a {kind} ({type(err).__name__}: {err})") from None
         self._reader = reader
         try:
-            self._topics = {name: (info.msgtype, info.msgcount, list(info.connections))
-                            for name, info in reader.topics.items()}
+            self._topics = {
+                name: (info.msgtype, info.msgcount, list(info.connections))
+                for name, info in reader.topics.items()
+            }
         except Exception as err:
             raise self.error(f"unreadable topic table ({type(err).__name__}: {err})") from None
 
@@ -130,15 +149,20 @@ class RosBag(Recording):
             if name is None:
                 raise self.error(f"no topic {topic!r} ({self._listing()})")
             if self._topics[name][0] not in SCAN_TYPES:
-                raise self.error(f"topic {name!r} carries {_typename(self._topics[name][0])}, not sensor_msgs/msg/LaserScan")
+                raise self.error(
+                    f"topic {name!r} carries {_typename(self._topics[name][0])}, not "
+                    "sensor_msgs/msg/LaserScan"
+                )
         else:
             scans = sorted(t for t, (m, _, _) in self._topics.items() if m in SCAN_TYPES)
             if not scans:
                 raise self.error(f"no sensor_msgs/msg/LaserScan topic ({self._listing()})")
             name = scans[0]
             if len(scans) > 1:
-                self.notices.append(f"{len(scans)} LaserScan topics ({', '.join(scans)}); "
-                                    f"replaying {name} (choose one with --topic)")
+                self.notices.append(
+                    f"{len(scans)} LaserScan topics ({', '.join(scans)}); "
+                    f"replaying {name} (choose one with --topic)"
+                )
         self.topic = name
         self._scan_conns = self._topics[name][2]
 
@@ -178,9 +202,14 @@ class RosBag(Recording):
                 for tr in msg.transforms:
                     try:
                         t, r = tr.transform.translation, tr.transform.rotation
-                        ok = tree.add(tr.header.frame_id, tr.child_frame_id,
-                                      header_stamp(tr.header, t_ns * 1e-9),
-                                      (t.x, t.y, t.z), (r.x, r.y, r.z, r.w), static=static)
+                        ok = tree.add(
+                            tr.header.frame_id,
+                            tr.child_frame_id,
+                            header_stamp(tr.header, t_ns * 1e-9),
+                            (t.x, t.y, t.z),
+                            (r.x, r.y, r.z, r.w),
+                            static=static,
+                        )
                     except Exception:
                         ok = False
                     if not ok:
@@ -193,7 +222,9 @@ class RosBag(Recording):
         try:
             for conn, t_ns, raw in self._reader.messages(connections=self._scan_conns):
                 try:
-                    return laser_scan_to_frame(self._reader.deserialize(raw, conn.msgtype), t_ns * 1e-9).frame_id
+                    return laser_scan_to_frame(
+                        self._reader.deserialize(raw, conn.msgtype), t_ns * 1e-9
+                    ).frame_id
                 except Exception:
                     continue
         except Exception:
@@ -224,8 +255,10 @@ class RosBag(Recording):
             if name is None:
                 raise self.error(f"no pose topic {pose_topic!r} ({self._listing()})")
             if self._topics[name][0] not in POSE_TYPES:
-                raise self.error(f"pose topic {name!r} carries {_typename(self._topics[name][0])}, "
-                                 f"not one of {', '.join(POSE_TYPES)}")
+                raise self.error(
+                    f"pose topic {name!r} carries {_typename(self._topics[name][0])}, "
+                    f"not one of {', '.join(POSE_TYPES)}"
+                )
             self._track = self._load_track(name)
             if not len(self._track):
                 raise self.error(f"no usable pose on {name!r}")
@@ -239,11 +272,15 @@ class RosBag(Recording):
             found = self._tf_chain(tree, base_frame, world_frame)
             if found is None:
                 frames = ", ".join(sorted(f"{p}->{c}" for c, p in tree.parent.items())[:10]) or "none"
-                raise self.error(f"tf does not connect the scan's frame to a world frame (transforms: {frames})")
+                raise self.error(
+                    f"tf does not connect the scan's frame to a world frame (transforms: {frames})"
+                )
             self._use_tf(tree, *found)
             return
         # auto: a pose topic, else tf, else odometry, else none
-        by_type = {m: sorted(t for t, (mt, n, _) in self._topics.items() if mt == m and n > 0) for m in POSE_TYPES}
+        by_type = {
+            m: sorted(t for t, (mt, n, _) in self._topics.items() if mt == m and n > 0) for m in POSE_TYPES
+        }
         for msgtype in POSE_TYPES[:2]:
             for name in by_type[msgtype]:
                 track = self._load_track(name)
@@ -277,8 +314,11 @@ class RosBag(Recording):
     def _pose_at(self, stamp: float):
         if self._pose_mode == "none":
             return (0.0, 0.0, 0.0)
-        found = self._track.at(stamp) if self._pose_mode == "topic" else self._tree.lookup(
-            self._tf_frames[1], self._tf_frames[0], stamp)
+        found = (
+            self._track.at(stamp)
+            if self._pose_mode == "topic"
+            else self._tree.lookup(self._tf_frames[1], self._tf_frames[0], stamp)
+        )
         if found is None:
             self.counts.notes["scans_without_pose"] += 1
             return None

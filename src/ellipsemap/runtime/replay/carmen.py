@@ -29,7 +29,7 @@ import numpy as np
 from ellipsemap.runtime.replay.types import Recording, ScanFrame
 from ellipsemap.sensor import LidarGeometry
 
-NO_RETURN = 80.0          # m: CARMEN's maximum_range for a SICK LMS; ~81.9 in the logs = no return
+NO_RETURN = 80.0  # m: CARMEN's maximum_range for a SICK LMS; ~81.9 in the logs = no return
 LASER_LINES = ("FLASER", "ROBOTLASER1")
 OTHER_LASERS = ("RLASER", "ROBOTLASER2", "RAWLASER1", "RAWLASER2", "LASER")
 
@@ -38,8 +38,9 @@ def carmen_geometry(n: int, range_max: float = NO_RETURN) -> LidarGeometry:
     """The beam layout CARMEN assumes for an old-format line of ``n`` beams (see the module doc)."""
     guesses = {180: 1.0, 181: 1.0, 360: 0.5, 361: 0.5, 400: 0.25, 401: 0.25}
     inc = math.radians(guesses[n]) if n in guesses else (math.pi / (n - 1) if n > 1 else math.radians(1.0))
-    return LidarGeometry(angle_min=-math.pi / 2, angle_increment=inc, n_beams=int(n),
-                         range_min=0.0, range_max=float(range_max))
+    return LidarGeometry(
+        angle_min=-math.pi / 2, angle_increment=inc, n_beams=int(n), range_min=0.0, range_max=float(range_max)
+    )
 
 
 def _opener(path):
@@ -60,8 +61,15 @@ class CarmenLog(Recording):
 
     format = "carmen"
 
-    def __init__(self, path, pose: str = "log", period: float = 1.0, no_return: float = NO_RETURN,
-                 frame_id: str = "laser", world_frame: str = "map"):
+    def __init__(
+        self,
+        path,
+        pose: str = "log",
+        period: float = 1.0,
+        no_return: float = NO_RETURN,
+        frame_id: str = "laser",
+        world_frame: str = "map",
+    ):
         super().__init__(path)
         if pose in (None, "auto"):
             pose = "log"
@@ -71,8 +79,11 @@ class CarmenLog(Recording):
             raise ValueError(f"period={period!r} must be > 0 s")
         self.pose_mode, self.period, self.no_return = pose, float(period), float(no_return)
         self.topic = "FLASER"
-        self.pose_source = {"log": "log (corrected x y theta)", "odom": "log (raw odometry)",
-                            "none": "none (static scanner: identity pose)"}[pose]
+        self.pose_source = {
+            "log": "log (corrected x y theta)",
+            "odom": "log (raw odometry)",
+            "none": "none (static scanner: identity pose)",
+        }[pose]
         self.world_frame = world_frame if pose != "none" else frame_id
         self._frame = frame_id
         self._geometries: dict = {}
@@ -106,9 +117,10 @@ class CarmenLog(Recording):
             while True:
                 try:
                     line = f.readline()
-                except (EOFError, OSError, zlib.error) as err:   # a damaged or cut gzip stream
-                    raise self.error(f"corrupt or truncated gzip data after line {lineno} "
-                                     f"({type(err).__name__}: {err})") from None
+                except (EOFError, OSError, zlib.error) as err:  # a damaged or cut gzip stream
+                    raise self.error(
+                        f"corrupt or truncated gzip data after line {lineno} ({type(err).__name__}: {err})"
+                    ) from None
                 if not line:
                     break
                 lineno += 1
@@ -136,32 +148,33 @@ class CarmenLog(Recording):
             need = 2 + n + 7
             if len(tok) < need:
                 raise ValueError(f"{len(tok)} fields, FLASER with {n} beams needs at least {need}")
-            ranges = np.array(tok[2:2 + n], dtype=np.float64)
-            rest = [float(x) for x in tok[2 + n:2 + n + 7]]
+            ranges = np.array(tok[2 : 2 + n], dtype=np.float64)
+            rest = [float(x) for x in tok[2 + n : 2 + n + 7]]
             pose, odom, stamps = rest[0:3], rest[3:6], [rest[6]]
             if len(tok) >= need + 2:
                 stamps.append(float(tok[need + 1]))
             geometry = self._geometry(n)
-        else:   # ROBOTLASER1
+        else:  # ROBOTLASER1
             start, fov, res, max_range = (float(x) for x in tok[2:6])
             n = int(tok[8])
             if not 0 < n <= 100_000:
                 raise ValueError(f"{n} beams")
-            ranges = np.array(tok[9:9 + n], dtype=np.float64)
+            ranges = np.array(tok[9 : 9 + n], dtype=np.float64)
             if len(ranges) != n:
                 raise ValueError(f"{len(ranges)} ranges, {n} announced")
             k = 9 + n
             n_rem = int(tok[k])
             k += 1 + n_rem
-            rest = [float(x) for x in tok[k:k + 12]]
+            rest = [float(x) for x in tok[k : k + 12]]
             if len(rest) < 12:
                 raise ValueError(f"{len(tok)} fields: ROBOTLASER1 cut short")
             pose, odom, stamps = rest[0:3], rest[3:6], [rest[11]]
             if len(tok) >= k + 14:
                 stamps.append(float(tok[k + 13]))
             limit = min(max_range, self.no_return) if max_range > 0 else self.no_return
-            geometry = LidarGeometry(angle_min=start, angle_increment=res, n_beams=n,
-                                     range_min=0.0, range_max=limit)
+            geometry = LidarGeometry(
+                angle_min=start, angle_increment=res, n_beams=n, range_min=0.0, range_max=limit
+            )
             del fov
         with np.errstate(invalid="ignore"):
             ranges[ranges >= geometry.range_max] = np.nan

@@ -43,9 +43,17 @@ def detect_format(path) -> str:
     return "carmen"
 
 
-def open_recording(path, *, topic: str | None = None, pose: str | None = None, pose_topic: str | None = None,
-                   base_frame: str | None = None, world_frame: str | None = None, pose_max_age: float = 0.2,
-                   period: float = 1.0) -> Recording:
+def open_recording(
+    path,
+    *,
+    topic: str | None = None,
+    pose: str | None = None,
+    pose_topic: str | None = None,
+    base_frame: str | None = None,
+    world_frame: str | None = None,
+    pose_max_age: float = 0.2,
+    period: float = 1.0,
+) -> Recording:
     """A ROS bag (``RosBag``) or a CARMEN log (``CarmenLog``), by the file; ``ReplayError`` if it
     cannot be opened or lacks what was asked for.
 
@@ -58,16 +66,27 @@ def open_recording(path, *, topic: str | None = None, pose: str | None = None, p
         from ellipsemap.runtime.replay.carmen import CarmenLog
 
         if topic and topic not in ("FLASER", "ROBOTLASER1"):
-            raise ReplayError(path, f"a CARMEN log has no topic {topic!r} (its scans are FLASER / ROBOTLASER1 lines)")
+            raise ReplayError(
+                path, f"a CARMEN log has no topic {topic!r} (its scans are FLASER / ROBOTLASER1 lines)"
+            )
         if pose_topic:
-            raise ReplayError(path, f"a CARMEN log has no pose topic {pose_topic!r} (poses: log, odom or none)")
+            raise ReplayError(
+                path, f"a CARMEN log has no pose topic {pose_topic!r} (poses: log, odom or none)"
+            )
         if pose == "tf":
             raise ReplayError(path, "a CARMEN log has no tf (poses: log, odom or none)")
         return CarmenLog(path, pose=pose or "log", period=period, world_frame=world_frame or "map")
     from ellipsemap.runtime.replay.bag import RosBag
 
-    return RosBag(path, topic=topic, pose=pose or "auto", pose_topic=pose_topic, base_frame=base_frame,
-                  world_frame=world_frame, pose_max_age=pose_max_age)
+    return RosBag(
+        path,
+        topic=topic,
+        pose=pose or "auto",
+        pose_topic=pose_topic,
+        base_frame=base_frame,
+        world_frame=world_frame,
+        pose_max_age=pose_max_age,
+    )
 
 
 @dataclass
@@ -83,9 +102,9 @@ class Summary:
     sensor: str | None
     scans_read: int = 0
     scans_processed: int = 0
-    scans_skipped: dict = field(default_factory=dict)      # reason -> count (reader's and runtime's)
-    skip_examples: dict = field(default_factory=dict)      # reason -> the first one's detail (reader)
-    notes: dict = field(default_factory=dict)              # not skips: stamps synthesised, ...
+    scans_skipped: dict = field(default_factory=dict)  # reason -> count (reader's and runtime's)
+    skip_examples: dict = field(default_factory=dict)  # reason -> the first one's detail (reader)
+    notes: dict = field(default_factory=dict)  # not skips: stamps synthesised, ...
     elements_created: int = 0
     elements_confirmed: int = 0
     elements_deleted: int = 0
@@ -94,16 +113,16 @@ class Summary:
     max_map_size: int = 0
     max_confirmed: int = 0
     mean_map_size: float = 0.0
-    radii_median_confirmed: list | None = None          # [rx, ry] (m), each element's last estimate
+    radii_median_confirmed: list | None = None  # [rx, ry] (m), each element's last estimate
     radii_median_all: list | None = None
     detections: int = 0
-    ms_per_scan: float = 0.0                               # SituationAwareness.process alone
+    ms_per_scan: float = 0.0  # SituationAwareness.process alone
     ms_per_scan_p95: float = 0.0
-    ms_per_scan_total: float = 0.0                         # reading, processing and writing
+    ms_per_scan_total: float = 0.0  # reading, processing and writing
     wall_s: float = 0.0
     stopped: str = "end of recording"
     outputs: dict = field(default_factory=dict)
-    stats: dict = field(default_factory=dict)              # SituationAwareness.stats() of this replay
+    stats: dict = field(default_factory=dict)  # SituationAwareness.stats() of this replay
     notices: list = field(default_factory=list)
 
     @property
@@ -121,8 +140,18 @@ def _median(values):
     return [round(statistics.median(v), 4) for v in zip(*values)] if values else None
 
 
-def replay(recording, sa, *, out_jsonl=None, out_bag=None, bag_storage: str = "mcap", max_scans: int | None = None,
-           show: bool = False, console=None, **open_kw) -> Summary:
+def replay(
+    recording,
+    sa,
+    *,
+    out_jsonl=None,
+    out_bag=None,
+    bag_storage: str = "mcap",
+    max_scans: int | None = None,
+    show: bool = False,
+    console=None,
+    **open_kw,
+) -> Summary:
     """Feed every scan of ``recording`` (a path, or an opened ``Recording``) to ``sa.process``
     with the scan's geometry and pose; write the map after each processed scan to ``out_jsonl``
     (JSON lines) and ``out_bag`` (a ROS 2 bag of MarkerArrays); stop after ``max_scans`` scans
@@ -200,18 +229,30 @@ def _run(rec: Recording, sa, jsonl, bag, max_scans) -> Summary:
     skipped = dict(counts.bad)
     for k, v in stats.items():
         if k.startswith("skipped_") and v:
-            skipped[k[len("skipped_"):]] = skipped.get(k[len("skipped_"):], 0) + v
+            skipped[k[len("skipped_") :]] = skipped.get(k[len("skipped_") :], 0) + v
     final = sa.map()
     ms = sorted(t * 1e3 for t in times)
     info = rec.describe()
     return Summary(
-        file=info["file"], format=info["format"], topic=info["topic"], pose_source=info["pose_source"],
-        world_frame=info["world_frame"] or info["frame_id"], frame_id=info["frame_id"], sensor=sensor,
-        scans_read=counts.frames_read, scans_processed=stats.get("scans_processed", 0),
-        scans_skipped=skipped, skip_examples=dict(counts.bad_examples), notes=dict(counts.notes),
-        elements_created=stats.get("map_initiated", 0), elements_confirmed=len(confirmed_ids),
-        elements_deleted=stats.get("map_deleted", 0), elements_final=len(final),
-        confirmed_final=sum(1 for e in final if e.confirmed), max_map_size=max_size, max_confirmed=max_confirmed,
+        file=info["file"],
+        format=info["format"],
+        topic=info["topic"],
+        pose_source=info["pose_source"],
+        world_frame=info["world_frame"] or info["frame_id"],
+        frame_id=info["frame_id"],
+        sensor=sensor,
+        scans_read=counts.frames_read,
+        scans_processed=stats.get("scans_processed", 0),
+        scans_skipped=skipped,
+        skip_examples=dict(counts.bad_examples),
+        notes=dict(counts.notes),
+        elements_created=stats.get("map_initiated", 0),
+        elements_confirmed=len(confirmed_ids),
+        elements_deleted=stats.get("map_deleted", 0),
+        elements_final=len(final),
+        confirmed_final=sum(1 for e in final if e.confirmed),
+        max_map_size=max_size,
+        max_confirmed=max_confirmed,
         mean_map_size=round(sum(sizes) / len(sizes), 2) if sizes else 0.0,
         radii_median_confirmed=_median([(rx, ry) for rx, ry, c in radii.values() if c]),
         radii_median_all=_median([(rx, ry) for rx, ry, _ in radii.values()]),
@@ -220,8 +261,12 @@ def _run(rec: Recording, sa, jsonl, bag, max_scans) -> Summary:
         ms_per_scan_p95=round(ms[min(len(ms) - 1, math.ceil(0.95 * len(ms)) - 1)], 3) if ms else 0.0,
         ms_per_scan_total=round(wall * 1e3 / counts.frames_read, 3) if counts.frames_read else 0.0,
         wall_s=round(wall, 3),
-        stopped="max_scans" if max_scans is not None and counts.frames_read >= max_scans else "end of recording",
-        stats=stats, notices=list(rec.notices))
+        stopped="max_scans"
+        if max_scans is not None and counts.frames_read >= max_scans
+        else "end of recording",
+        stats=stats,
+        notices=list(rec.notices),
+    )
 
 
 def print_summary(summary: Summary, console=None) -> None:
@@ -239,15 +284,24 @@ def print_summary(summary: Summary, console=None) -> None:
         ("recording", f"{s.format}, {s.topic}, frame {s.frame_id}"),
         ("sensor", s.sensor or "?"),
         ("pose", s.pose_source),
-        ("scans", f"{s.scans_read} read, {s.scans_processed} processed, {s.scans_skipped_total} skipped ({skipped})"
-                  + ("" if s.stopped == "end of recording" else f"; stopped at --max-scans")),
+        (
+            "scans",
+            f"{s.scans_read} read, {s.scans_processed} processed, {s.scans_skipped_total} skipped ({skipped})"
+            + ("" if s.stopped == "end of recording" else "; stopped at --max-scans"),
+        ),
         ("detections", str(s.detections)),
-        ("elements", f"{s.elements_created} created, {s.elements_confirmed} confirmed, {s.elements_deleted} deleted; "
-                     f"{s.elements_final} at the end ({s.confirmed_final} confirmed)"),
+        (
+            "elements",
+            f"{s.elements_created} created, {s.elements_confirmed} confirmed, {s.elements_deleted} deleted; "
+            f"{s.elements_final} at the end ({s.confirmed_final} confirmed)",
+        ),
         ("map size", f"max {s.max_map_size} (confirmed {s.max_confirmed}), mean {s.mean_map_size}"),
         ("radii (median)", f"confirmed {s.radii_median_confirmed}, all {s.radii_median_all} m"),
-        ("time", f"{s.ms_per_scan:.2f} ms per scan (p95 {s.ms_per_scan_p95:.2f}), "
-                 f"{s.ms_per_scan_total:.2f} ms with I/O, {s.wall_s:.1f} s in all"),
+        (
+            "time",
+            f"{s.ms_per_scan:.2f} ms per scan (p95 {s.ms_per_scan_p95:.2f}), "
+            f"{s.ms_per_scan_total:.2f} ms with I/O, {s.wall_s:.1f} s in all",
+        ),
     ]
     for reason, detail in s.skip_examples.items():
         rows.append((f"first {reason}", detail))

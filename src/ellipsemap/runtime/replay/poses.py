@@ -14,10 +14,14 @@ import numpy as np
 def quat_multiply(a, b):
     ax, ay, az, aw = a
     bx, by, bz, bw = b
-    return np.array([aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw,
-                     aw * bw - ax * bx - ay * by - az * bz])
+    return np.array(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ]
+    )
 
 
 def quat_rotate(q, v):
@@ -46,8 +50,12 @@ def rpy_to_quat(roll: float, pitch: float, yaw: float):
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
     cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
+    return (
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    )
 
 
 def pose6(p, q) -> tuple | None:
@@ -158,7 +166,7 @@ class TfTree:
         while chain[-1] in self.parent and chain[-1] != target:
             nxt = self.parent[chain[-1]]
             if nxt in seen:
-                return None   # a loop
+                return None  # a loop
             chain.append(nxt)
             seen.add(nxt)
         if target is not None and chain[-1] != self.clean(target):
@@ -175,7 +183,7 @@ class TfTree:
         if chain is None:
             return None
         p, q = np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0])
-        for child in chain[:-1]:              # T_target_source = T_parent_child ... composed
+        for child in chain[:-1]:  # T_target_source = T_parent_child ... composed
             edge = self.tracks[child].at(stamp)
             if edge is None:
                 return None

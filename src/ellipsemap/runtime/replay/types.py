@@ -16,7 +16,7 @@ class ReplayError(Exception):
 
     def __init__(self, path, problem: str):
         self.path = str(path)
-        self.problem = " ".join(str(problem).split())   # one line, whatever the reader said
+        self.problem = " ".join(str(problem).split())  # one line, whatever the reader said
         super().__init__(f"{self.path}: {self.problem}")
 
 
@@ -41,7 +41,7 @@ class ReadCounts:
     frames_good: int = 0
     bad: Counter = field(default_factory=Counter)
     bad_examples: dict = field(default_factory=dict)
-    notes: Counter = field(default_factory=Counter)   # not errors: stamps synthesised, poses missing, ...
+    notes: Counter = field(default_factory=Counter)  # not errors: stamps synthesised, poses missing, ...
 
     def add_bad(self, reason: str, detail: str) -> None:
         self.bad[reason] += 1
@@ -90,9 +90,10 @@ class Recording:
                 break
             except ReplayError:
                 raise
-            except Exception as err:   # the reader itself broke: the file is damaged
-                raise self.error(f"unreadable after {counts.frames_read} scans "
-                                 f"({type(err).__name__}: {err})") from None
+            except Exception as err:  # the reader itself broke: the file is damaged
+                raise self.error(
+                    f"unreadable after {counts.frames_read} scans ({type(err).__name__}: {err})"
+                ) from None
             counts.frames_read += 1
             if isinstance(item, ScanFrame):
                 counts.frames_good += 1
@@ -118,15 +119,20 @@ class Recording:
                 return frame
         finally:
             self.counts = saved
-        raise self.error("no usable scan")   # pragma: no cover (frames() raised already)
+        raise self.error("no usable scan")  # pragma: no cover (frames() raised already)
 
     def first_geometry(self) -> LidarGeometry:
         return self.first_frame().geometry
 
     def describe(self) -> dict:
-        return {"file": str(self.path), "format": self.format, "topic": self.topic,
-                "pose_source": self.pose_source, "world_frame": self.world_frame,
-                "frame_id": self.frame_id}
+        return {
+            "file": str(self.path),
+            "format": self.format,
+            "topic": self.topic,
+            "pose_source": self.pose_source,
+            "world_frame": self.world_frame,
+            "frame_id": self.frame_id,
+        }
 
     def close(self) -> None:
         pass

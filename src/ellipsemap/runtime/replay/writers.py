@@ -16,8 +16,14 @@ import shutil
 from pathlib import Path
 
 from ellipsemap.runtime.replay.poses import rpy_to_quat
-from ellipsemap.runtime.ros.messages import (MARKER_TYPE, build_message, frame_to_laser_scan_spec, header_spec,
-                                             map_to_marker_array, typestore)
+from ellipsemap.runtime.ros.messages import (
+    MARKER_TYPE,
+    build_message,
+    frame_to_laser_scan_spec,
+    header_spec,
+    map_to_marker_array,
+    typestore,
+)
 from ellipsemap.runtime.ros.serialise import map_to_json
 
 
@@ -60,9 +66,17 @@ class MarkerBagWriter:
     """``storage``: ``mcap`` (default: one file, what Foxglove and ROS 2 since Iron use) or
     ``sqlite3`` (the Humble default). Message definitions: ``store`` (ROS 2 Humble)."""
 
-    def __init__(self, path, storage: str = "mcap", store: str = "ROS2_HUMBLE", scans: bool = True,
-                 tf: bool = True, markers_topic: str = "/ellipsemap/markers", scan_topic: str = "/scan",
-                 **style):
+    def __init__(
+        self,
+        path,
+        storage: str = "mcap",
+        store: str = "ROS2_HUMBLE",
+        scans: bool = True,
+        tf: bool = True,
+        markers_topic: str = "/ellipsemap/markers",
+        scan_topic: str = "/scan",
+        **style,
+    ):
         from rosbags.rosbag2 import StoragePlugin, Writer
 
         self.path = Path(path)
@@ -77,9 +91,12 @@ class MarkerBagWriter:
             self._writer = Writer(self._scratch / self.path.name, version=8, storage_plugin=plugin)
             self._writer.open()
             self._markers = self._writer.add_connection(markers_topic, MARKER_TYPE, typestore=self.ts)
-            self._scans = (self._writer.add_connection(scan_topic, "sensor_msgs/msg/LaserScan", typestore=self.ts)
-                           if scans else None)
-            self._tf, self._want_tf = None, tf   # added with the first transform
+            self._scans = (
+                self._writer.add_connection(scan_topic, "sensor_msgs/msg/LaserScan", typestore=self.ts)
+                if scans
+                else None
+            )
+            self._tf, self._want_tf = None, tf  # added with the first transform
         except BaseException:
             self.abort()
             raise
@@ -95,22 +112,43 @@ class MarkerBagWriter:
             self.skipped += 1
             return False
         t_ns = int(round(stamp * 1e9))
-        self._put(self._markers, t_ns, MARKER_TYPE,
-                  map_to_marker_array(elements, stamp, world_frame, ts=self.ts, **self.style))
+        self._put(
+            self._markers,
+            t_ns,
+            MARKER_TYPE,
+            map_to_marker_array(elements, stamp, world_frame, ts=self.ts, **self.style),
+        )
         if frame is not None and self._scans is not None:
-            self._put(self._scans, t_ns, "sensor_msgs/msg/LaserScan",
-                      build_message(self.ts, "sensor_msgs/msg/LaserScan", frame_to_laser_scan_spec(frame)))
+            self._put(
+                self._scans,
+                t_ns,
+                "sensor_msgs/msg/LaserScan",
+                build_message(self.ts, "sensor_msgs/msg/LaserScan", frame_to_laser_scan_spec(frame)),
+            )
         if frame is not None and self._want_tf and frame.pose is not None and world_frame != frame.frame_id:
             if self._tf is None:
                 self._tf = self._writer.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=self.ts)
             p = [float(v) for v in frame.pose]
             x, y, z, roll, pitch, yaw = (p[0], p[1], 0.0, 0.0, 0.0, p[2]) if len(p) == 3 else p
             qx, qy, qz, qw = rpy_to_quat(roll, pitch, yaw)
-            spec = {"transforms": [{"header": header_spec(stamp, world_frame), "child_frame_id": frame.frame_id,
-                                    "transform": {"translation": {"x": x, "y": y, "z": z},
-                                                  "rotation": {"x": qx, "y": qy, "z": qz, "w": qw}}}]}
-            self._put(self._tf, t_ns, "tf2_msgs/msg/TFMessage",
-                      build_message(self.ts, "tf2_msgs/msg/TFMessage", spec))
+            spec = {
+                "transforms": [
+                    {
+                        "header": header_spec(stamp, world_frame),
+                        "child_frame_id": frame.frame_id,
+                        "transform": {
+                            "translation": {"x": x, "y": y, "z": z},
+                            "rotation": {"x": qx, "y": qy, "z": qz, "w": qw},
+                        },
+                    }
+                ]
+            }
+            self._put(
+                self._tf,
+                t_ns,
+                "tf2_msgs/msg/TFMessage",
+                build_message(self.ts, "tf2_msgs/msg/TFMessage", spec),
+            )
         return True
 
     def commit(self) -> Path:

@@ -46,18 +46,30 @@ def laser_scan_to_frame(msg, fallback_stamp: float | None = None, pose=None) -> 
     with np.errstate(invalid="ignore", over="ignore"):
         ranges = np.array(msg.ranges, dtype=np.float64)
     frame_id = str(msg.header.frame_id).strip().lstrip("/") or "laser"
-    return ScanFrame(stamp=stamp_of(msg.header, fallback_stamp), ranges=ranges, geometry=geometry,
-                     pose=pose, frame_id=frame_id)
+    return ScanFrame(
+        stamp=stamp_of(msg.header, fallback_stamp),
+        ranges=ranges,
+        geometry=geometry,
+        pose=pose,
+        frame_id=frame_id,
+    )
 
 
 def frame_to_laser_scan_spec(frame: ScanFrame, frame_id: str | None = None) -> dict:
     """A ``ScanFrame`` as the fields of a ``sensor_msgs/LaserScan`` (NaN for misses)."""
     g = frame.geometry
-    return {"header": header_spec(frame.stamp, frame_id or frame.frame_id),
-            "angle_min": float(g.angle_min), "angle_max": float(g.angle_max),
-            "angle_increment": float(g.angle_increment), "time_increment": 0.0, "scan_time": 0.0,
-            "range_min": float(g.range_min), "range_max": float(g.range_max),
-            "ranges": np.asarray(frame.ranges, dtype=np.float32), "intensities": np.zeros(0, np.float32)}
+    return {
+        "header": header_spec(frame.stamp, frame_id or frame.frame_id),
+        "angle_min": float(g.angle_min),
+        "angle_max": float(g.angle_max),
+        "angle_increment": float(g.angle_increment),
+        "time_increment": 0.0,
+        "scan_time": 0.0,
+        "range_min": float(g.range_min),
+        "range_max": float(g.range_max),
+        "ranges": np.asarray(frame.ranges, dtype=np.float32),
+        "intensities": np.zeros(0, np.float32),
+    }
 
 
 # --- the map -------------------------------------------------------------------------------------
@@ -79,8 +91,9 @@ def _get(e, name):
     return e[name] if isinstance(e, dict) else getattr(e, name)
 
 
-def marker_specs(elements, stamp: float, frame_id: str, height: float = 0.5, text_size: float = 0.3,
-                 ns: str = "ellipsemap") -> list[dict]:
+def marker_specs(
+    elements, stamp: float, frame_id: str, height: float = 0.5, text_size: float = 0.3, ns: str = "ellipsemap"
+) -> list[dict]:
     """The map as ``visualization_msgs/Marker`` fields (plain dicts, Python ints and floats)."""
     header = header_spec(stamp, frame_id)
     specs = [{"header": header, "ns": ns, "id": 0, "action": DELETEALL}]
@@ -91,18 +104,37 @@ def marker_specs(elements, stamp: float, frame_id: str, height: float = 0.5, tex
         tx, ty, rx, ry = float(t[0]), float(t[1]), float(r[0]), float(r[1])
         if not all(math.isfinite(v) for v in (tx, ty, rx, ry, psi)):
             continue
-        specs.append({
-            "header": header, "ns": f"{ns}/ellipses", "id": ident, "type": CYLINDER, "action": ADD,
-            "pose": {"position": {"x": tx, "y": ty, "z": height / 2},
-                     "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(psi / 2), "w": math.cos(psi / 2)}},
-            "scale": {"x": 2.0 * rx, "y": 2.0 * ry, "z": float(height)},
-            "color": _rgba(CONFIRMED_RGBA if confirmed else TENTATIVE_RGBA)})
-        specs.append({
-            "header": header, "ns": f"{ns}/ids", "id": ident, "type": TEXT_VIEW_FACING, "action": ADD,
-            "pose": {"position": {"x": tx, "y": ty, "z": height + text_size},
-                     "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
-            "scale": {"x": 0.0, "y": 0.0, "z": float(text_size)},
-            "color": _rgba(TEXT_RGBA), "text": str(ident) if confirmed else f"{ident}?"})
+        specs.append(
+            {
+                "header": header,
+                "ns": f"{ns}/ellipses",
+                "id": ident,
+                "type": CYLINDER,
+                "action": ADD,
+                "pose": {
+                    "position": {"x": tx, "y": ty, "z": height / 2},
+                    "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(psi / 2), "w": math.cos(psi / 2)},
+                },
+                "scale": {"x": 2.0 * rx, "y": 2.0 * ry, "z": float(height)},
+                "color": _rgba(CONFIRMED_RGBA if confirmed else TENTATIVE_RGBA),
+            }
+        )
+        specs.append(
+            {
+                "header": header,
+                "ns": f"{ns}/ids",
+                "id": ident,
+                "type": TEXT_VIEW_FACING,
+                "action": ADD,
+                "pose": {
+                    "position": {"x": tx, "y": ty, "z": height + text_size},
+                    "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                },
+                "scale": {"x": 0.0, "y": 0.0, "z": float(text_size)},
+                "color": _rgba(TEXT_RGBA),
+                "text": str(ident) if confirmed else f"{ident}?",
+            }
+        )
     return specs
 
 
@@ -115,19 +147,31 @@ def typestore(store: str = "ROS2_HUMBLE"):
     return get_typestore(getattr(Stores, store))
 
 
-_NUMPY = {"bool": np.bool_, "byte": np.uint8, "char": np.uint8, "octet": np.uint8,
-          "float32": np.float32, "float64": np.float64, "int8": np.int8, "uint8": np.uint8,
-          "int16": np.int16, "uint16": np.uint16, "int32": np.int32, "uint32": np.uint32,
-          "int64": np.int64, "uint64": np.uint64}
+_NUMPY = {
+    "bool": np.bool_,
+    "byte": np.uint8,
+    "char": np.uint8,
+    "octet": np.uint8,
+    "float32": np.float32,
+    "float64": np.float64,
+    "int8": np.int8,
+    "uint8": np.uint8,
+    "int16": np.int16,
+    "uint16": np.uint16,
+    "int32": np.int32,
+    "uint32": np.uint32,
+    "int64": np.int64,
+    "uint64": np.uint64,
+}
 
 
 def _value(ts, nodetype: int, desc, spec):
     """A field's value from its ``rosbags`` field description, filled from ``spec``."""
-    if nodetype == 1:                                   # BASE
+    if nodetype == 1:  # BASE
         return spec
-    if nodetype == 2:                                   # NAME: a nested message
+    if nodetype == 2:  # NAME: a nested message
         return build_message(ts, desc, spec)
-    (subtype, subdesc), _ = desc                        # ARRAY (3) or SEQUENCE (4)
+    (subtype, subdesc), _ = desc  # ARRAY (3) or SEQUENCE (4)
     if subtype == 1 and subdesc[0] in _NUMPY:
         return np.asarray(spec, dtype=_NUMPY[subdesc[0]])
     return [_value(ts, subtype, subdesc, item) for item in spec]
@@ -136,8 +180,11 @@ def _value(ts, nodetype: int, desc, spec):
 def _default(ts, nodetype: int, desc):
     if nodetype == 1:
         name = desc[0]
-        return "" if name in ("string", "wstring") else (False if name == "bool" else
-                                                         (0.0 if name.startswith("float") else 0))
+        return (
+            ""
+            if name in ("string", "wstring")
+            else (False if name == "bool" else (0.0 if name.startswith("float") else 0))
+        )
     if nodetype == 2:
         return build_message(ts, desc, {})
     (subtype, subdesc), length = desc
@@ -166,8 +213,10 @@ def build_message(ts, typename: str, spec: dict | None = None):
     unknown = set(spec) - set(defaults)
     if unknown:
         raise ValueError(f"{typename} has no field(s) {sorted(unknown)}")
-    values = {name: (_value(ts, nt, desc, spec[name]) if name in spec else defaults[name])
-              for name, (nt, desc) in fields}
+    values = {
+        name: (_value(ts, nt, desc, spec[name]) if name in spec else defaults[name])
+        for name, (nt, desc) in fields
+    }
     return ts.types[typename](**values)
 
 
@@ -175,6 +224,8 @@ def map_to_marker_array(elements, stamp: float, frame_id: str, ts=None, **style)
     """The map as a ``rosbags`` ``visualization_msgs/msg/MarkerArray`` (serialise it with
     ``ts.serialize_cdr(msg, MARKER_TYPE)``). ``style``: ``height``, ``text_size``, ``ns``."""
     ts = ts or typestore()
-    markers = [build_message(ts, "visualization_msgs/msg/Marker", s)
-               for s in marker_specs(elements, stamp, frame_id, **style)]
+    markers = [
+        build_message(ts, "visualization_msgs/msg/Marker", s)
+        for s in marker_specs(elements, stamp, frame_id, **style)
+    ]
     return ts.types[MARKER_TYPE](markers=markers)

@@ -15,10 +15,11 @@ from ellipsemap.runtime.ros.messages import laser_scan_to_frame, marker_specs, s
 from ellipsemap.runtime.ros.serialise import map_to_json
 from ellipsemap.runtime.situation_awareness import SituationAwareness
 
-
-POSE_MESSAGES = {"pose": ("geometry_msgs.msg", "PoseStamped"),
-                 "pose_cov": ("geometry_msgs.msg", "PoseWithCovarianceStamped"),
-                 "odometry": ("nav_msgs.msg", "Odometry")}
+POSE_MESSAGES = {
+    "pose": ("geometry_msgs.msg", "PoseStamped"),
+    "pose_cov": ("geometry_msgs.msg", "PoseWithCovarianceStamped"),
+    "odometry": ("nav_msgs.msg", "Odometry"),
+}
 
 
 def _pose_msg_to_pose6(msg):
@@ -47,7 +48,7 @@ def _flatten_config(config: dict) -> dict:
                     if v is not None:
                         out[f"{section}.{key}.{sub}"] = v
             elif isinstance(value, (list, tuple)):
-                if value:   # an empty list has no parameter type
+                if value:  # an empty list has no parameter type
                     out[f"{section}.{key}"] = list(value)
             elif value is not None:
                 out[f"{section}.{key}"] = value
@@ -107,7 +108,9 @@ class SituationAwarenessNode:
         self.marker_height = float(p("marker_height", 0.5))
         if self.pose_type not in (*POSE_MESSAGES, "tf", "none"):
             raise ValueError(f"pose_type={self.pose_type!r}: one of {sorted(POSE_MESSAGES)}, tf, none")
-        self.sa = sa or self._build(p("model", "exports/vgg.onnx"), p("classical", ""), config_dir, overrides, log)
+        self.sa = sa or self._build(
+            p("model", "exports/vgg.onnx"), p("classical", ""), config_dir, overrides, log
+        )
 
         self.markers_pub = self.node.create_publisher(MarkerArray, self.markers_topic, 10)
         self.json_pub = self.node.create_publisher(String, self.json_topic, 10)
@@ -126,8 +129,11 @@ class SituationAwarenessNode:
             self._tf = Buffer()
             self._tf_listener = TransformListener(self._tf, self.node)
         self.bad_scans = 0
-        log.info(f"ellipsemap: {self.scan_topic} + {self.pose_type} {self.pose_topic if self.pose_type in POSE_MESSAGES else ''}"
-                 f" -> {self.markers_topic}, {self.json_topic}")
+        log.info(
+            f"ellipsemap: {self.scan_topic} + {self.pose_type} "
+            f"{self.pose_topic if self.pose_type in POSE_MESSAGES else ''}"
+            f" -> {self.markers_topic}, {self.json_topic}"
+        )
 
     def _param(self, name, default):
         if not self.node.has_parameter(name):
@@ -152,7 +158,8 @@ class SituationAwarenessNode:
                     merged[parts[2]] = value
                     out[f"{parts[0]}__{parts[1]}"] = merged
             elif (list(current) if isinstance(current, (list, tuple)) else current) != (
-                    list(value) if isinstance(value, (list, tuple)) else value):
+                list(value) if isinstance(value, (list, tuple)) else value
+            ):
                 out[f"{parts[0]}__{parts[1]}"] = value
         return out
 
@@ -162,7 +169,9 @@ class SituationAwarenessNode:
             return SituationAwareness.from_model(model, config_dir=config_dir, **overrides)
         if not classical:
             log.warning(f"no model at {model}: the classical sensor_aware fit stands in for the CNN")
-        return SituationAwareness.with_classical(classical or "sensor_aware", config_dir=config_dir, **overrides)
+        return SituationAwareness.with_classical(
+            classical or "sensor_aware", config_dir=config_dir, **overrides
+        )
 
     # --- callbacks -----------------------------------------------------------------------------
     def on_pose(self, msg) -> None:
@@ -177,7 +186,7 @@ class SituationAwarenessNode:
         target = self.world_frame or "map"
         try:
             t = self._tf.lookup_transform(target, frame.frame_id, Time(seconds=frame.stamp))
-        except Exception:   # tf2's LookupException, ExtrapolationException, ...
+        except Exception:  # tf2's LookupException, ExtrapolationException, ...
             return None
         tr, rot = t.transform.translation, t.transform.rotation
         return pose6((tr.x, tr.y, tr.z), (rot.x, rot.y, rot.z, rot.w))
@@ -196,7 +205,7 @@ class SituationAwarenessNode:
         elif self.pose_type == "tf":
             pose = self._tf_pose(frame)
             if pose is None:
-                pose = (math.nan,) * 3   # counted by the runtime as skipped_bad_pose
+                pose = (math.nan,) * 3  # counted by the runtime as skipped_bad_pose
         if not self.sa.process(frame.stamp, frame.ranges, robot_pose=pose, geometry=frame.geometry):
             return False
         self.publish(frame)
@@ -204,10 +213,14 @@ class SituationAwarenessNode:
 
     def publish(self, frame: ScanFrame) -> None:
         elements = self.sa.map(frame.stamp)
-        world = self.world_frame or (frame.frame_id if self.pose_type == "none" else self._pose_frame) or "map"
+        world = (
+            self.world_frame or (frame.frame_id if self.pose_type == "none" else self._pose_frame) or "map"
+        )
         arr = self._MarkerArray()
-        arr.markers = [_fill(self._Marker(), s) for s in marker_specs(elements, frame.stamp, world,
-                                                                         height=self.marker_height)]
+        arr.markers = [
+            _fill(self._Marker(), s)
+            for s in marker_specs(elements, frame.stamp, world, height=self.marker_height)
+        ]
         self.markers_pub.publish(arr)
         text = self._String()
         text.data = map_to_json(elements, frame.stamp)
@@ -219,8 +232,10 @@ def node_main(args=None) -> int:
     try:
         import rclpy
     except ImportError:
-        print("error: rclpy not found: the node runs on a ROS 2 machine (source /opt/ros/<distro>/setup.bash)",
-              file=sys.stderr)
+        print(
+            "error: rclpy not found: the node runs on a ROS 2 machine (source /opt/ros/<distro>/setup.bash)",
+            file=sys.stderr,
+        )
         return 2
     rclpy.init(args=args)
     node = SituationAwarenessNode()
@@ -232,4 +247,3 @@ def node_main(args=None) -> int:
         node.node.destroy_node()
         rclpy.try_shutdown()
     return 0
-

@@ -43,9 +43,13 @@ def map_to_json(elements, stamp: float | None = None) -> str:
     """One line of JSON: ``{"stamp", "n", "n_confirmed", "elements": [MapElement.as_dict()...]}``;
     numpy scalars as numbers, non-finite numbers as null."""
     items = [element_dict(e) for e in elements]
-    record = {"stamp": stamp, "n": len(items),
-              "n_confirmed": sum(1 for e in items if e.get("confirmed")), "elements": items}
+    record = {
+        "stamp": stamp,
+        "n": len(items),
+        "n_confirmed": sum(1 for e in items if e.get("confirmed")),
+        "elements": items,
+    }
     try:
         return json.dumps(record, separators=(",", ":"), allow_nan=False)
-    except (ValueError, TypeError):   # a NaN / inf, or a numpy bool or int: the slow, careful way
+    except (ValueError, TypeError):  # a NaN / inf, or a numpy bool or int: the slow, careful way
         return json.dumps(_plain(record), separators=(",", ":"), allow_nan=False)
