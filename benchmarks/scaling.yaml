@@ -5,8 +5,11 @@ target_loss: 0.01408     # the paper's VGG-like test loss (the paper's Table IV)
 runs:
   # batch 64; warm-up 0.1 (AlexNet-like) / 0.3 (VGG-like): the laptop recipe
   - {net: vgg, recipe: batch 64, label: "ablation 7 min, 1 thread", metrics: models/ablation/fp32_batch64/metrics/train_vgg.json}
-  - {net: vgg, recipe: batch 64, label: "pipeline (this checkout)", metrics: metrics/train_vgg.json}
+  - {net: vgg, recipe: batch 64, label: "pipeline fp32, AVX2 CPU", precision: 32-true, samples: 392896, loss: 0.0813}
+  - {net: vgg, recipe: "batch 64, lr 5e-4", label: "pipeline (this checkout)", metrics: metrics/train_vgg.json}
+  - {net: vgg, recipe: "batch 64, lr 5e-4", label: "ablation 7 min, 1 thread, shared", metrics: models/ablation/fp32_batch64_lr5e-4/metrics/train_vgg.json}
   - {net: alexnet, recipe: batch 64, label: "ablation 7 min, 1 thread", metrics: models/ablation/alexnet_fp32_batch64_warmup0.1/metrics/train_alexnet.json}
+  - {net: alexnet, recipe: batch 64, label: "pipeline fp32, AVX2 CPU", precision: 32-true, samples: 145984, loss: 0.0871}
   - {net: alexnet, recipe: batch 64, label: "pipeline (this checkout)", metrics: metrics/train_alexnet.json}
   # batch 128, warm-up 0.3: the recipe before, recorded from its runs
   - {net: vgg, recipe: batch 128, label: "ablation 7 min, 1 thread", precision: 32-true, samples: 65792, loss: 0.1948}
