@@ -10,7 +10,8 @@ Names are loaded on first use, so that importing this package needs neither ``ro
 nor ``rich``.
 """
 
-from ellipsemap.runtime.replay.types import ReadCounts, Recording, ReplayError, ScanFrame
+from ellipsemap.runtime.frames import ScanFrame
+from ellipsemap.runtime.replay.types import ReadCounts, Recording, ReplayError
 
 _LAZY = {
     "replay": "loop",

@@ -15,8 +15,10 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from ellipsemap.runtime.replay.poses import PoseTrack, TfTree, pose6
-from ellipsemap.runtime.replay.types import Recording, ScanFrame
+from ellipsemap.runtime.frames import ScanFrame
+from ellipsemap.runtime.poses import pose6
+from ellipsemap.runtime.replay.poses import PoseTrack, TfTree
+from ellipsemap.runtime.replay.types import Recording
 from ellipsemap.runtime.ros import laser_scan_to_frame
 from ellipsemap.runtime.ros import stamp_of as header_stamp
 

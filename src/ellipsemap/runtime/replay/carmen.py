@@ -26,7 +26,8 @@ import zlib
 
 import numpy as np
 
-from ellipsemap.runtime.replay.types import Recording, ScanFrame
+from ellipsemap.runtime.frames import ScanFrame
+from ellipsemap.runtime.replay.types import Recording
 from ellipsemap.sensor import LidarGeometry
 
 NO_RETURN = 80.0  # m: CARMEN's maximum_range for a SICK LMS; ~81.9 in the logs = no return

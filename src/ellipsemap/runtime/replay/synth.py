@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from ellipsemap.geometry import ellipse_to_child
-from ellipsemap.runtime.replay.poses import yaw_to_quat
-from ellipsemap.runtime.replay.types import ScanFrame
+from ellipsemap.runtime.frames import ScanFrame
+from ellipsemap.runtime.poses import yaw_to_quat
 from ellipsemap.runtime.ros import build_message, frame_to_laser_scan_spec, header_spec
 from ellipsemap.sensor import LidarGeometry
 

@@ -1,4 +1,7 @@
-"""What the readers hand to the replay loop: one scan with its sensor geometry and pose."""
+"""What the readers hand to the replay loop: ``Recording`` (an opened file yielding
+``ScanFrame``s), ``ReadCounts`` (what it saw) and ``ReplayError`` (a file that cannot be replayed).
+``ScanFrame`` lives in ``ellipsemap.runtime.frames`` (the ROS glue builds them too) and is
+re-exported here."""
 
 from __future__ import annotations
 
@@ -6,9 +9,10 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
+from ellipsemap.runtime.frames import ScanFrame
 from ellipsemap.sensor import LidarGeometry
+
+__all__ = ["ReadCounts", "Recording", "ReplayError", "ScanFrame"]
 
 
 class ReplayError(Exception):
@@ -18,19 +22,6 @@ class ReplayError(Exception):
         self.path = str(path)
         self.problem = " ".join(str(problem).split())  # one line, whatever the reader said
         super().__init__(f"{self.path}: {self.problem}")
-
-
-@dataclass(frozen=True)
-class ScanFrame:
-    """One scan: ``stamp`` (s), ranges as recorded (float64, inf/NaN/0 kept), the sensor's
-    geometry, the robot pose ``(x, y, yaw)`` or ``(x, y, z, roll, pitch, yaw)`` in the world
-    (None: none known at this stamp), and the sensor's frame id."""
-
-    stamp: float
-    ranges: np.ndarray
-    geometry: LidarGeometry
-    pose: tuple | None
-    frame_id: str = "laser"
 
 
 @dataclass

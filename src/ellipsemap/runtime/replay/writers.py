@@ -15,7 +15,7 @@ import secrets
 import shutil
 from pathlib import Path
 
-from ellipsemap.runtime.replay.poses import rpy_to_quat
+from ellipsemap.runtime.poses import rpy_to_quat
 from ellipsemap.runtime.ros.messages import (
     MARKER_TYPE,
     build_message,

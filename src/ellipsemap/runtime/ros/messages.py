@@ -21,7 +21,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ellipsemap.runtime.replay.types import ScanFrame
+from ellipsemap.runtime.frames import ScanFrame
 from ellipsemap.sensor import LidarGeometry
 
 # visualization_msgs/Marker constants

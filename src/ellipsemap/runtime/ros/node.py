@@ -9,8 +9,8 @@ import sys
 from pathlib import Path
 
 from ellipsemap.runtime.config import load_runtime_config
-from ellipsemap.runtime.replay.poses import pose6
-from ellipsemap.runtime.replay.types import ScanFrame
+from ellipsemap.runtime.frames import ScanFrame
+from ellipsemap.runtime.poses import pose6
 from ellipsemap.runtime.ros.messages import laser_scan_to_frame, marker_specs, stamp_of
 from ellipsemap.runtime.ros.serialise import map_to_json
 from ellipsemap.runtime.situation_awareness import SituationAwareness
