@@ -15,7 +15,7 @@ import secrets
 import shutil
 from pathlib import Path
 
-from ellipsemap.runtime.replay.poses import rpy_to_quat
+from ellipsemap.runtime.poses import rpy_to_quat
 from ellipsemap.runtime.ros.messages import (
     MARKER_TYPE,
     build_message,
@@ -77,7 +77,7 @@ class MarkerBagWriter:
         scan_topic: str = "/scan",
         **style,
     ):
-        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.rosbag2 import StoragePlugin, Writer  # the replay extra: JsonlWriter needs none
 
         self.path = Path(path)
         self.ts = typestore(store)
