@@ -31,7 +31,8 @@ def test_every_folder_and_package_is_in_the_readme():
     for top in tracked_dirs() - {"src", "reports", "metrics", "exports", "data", "models", "constraints"}:
         assert top in named, f"{top}/ is missing from the README's layout"
     for pkg in sorted(p for p in (REPO / "src" / "ellipsemap").iterdir() if (p / "__init__.py").exists()):
-        assert f"src/ellipsemap/{pkg.name}" in named, f"src/ellipsemap/{pkg.name}/ is missing from the README's layout"
+        name = f"src/ellipsemap/{pkg.name}"
+        assert name in named, f"{name}/ is missing from the README's layout"
 
 
 def test_no_round_of_work_is_named_in_the_docs_code_or_config():
