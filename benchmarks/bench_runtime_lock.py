@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import threading
 import time
 
 import numpy as np
@@ -50,8 +51,6 @@ def main(argv=None):
 
 
 def threading_lock_cost(n: int = 200000) -> float:
-    import threading
-
     lock = threading.RLock()
     t0 = time.perf_counter()
     for _ in range(n):

@@ -12,6 +12,7 @@ Include it from a robot's own launch file with ``IncludeLaunchDescription``. Und
 use ellipsemap.service instead (the same node, settings in /etc/default/ellipsemap).
 """
 
+import json
 import os
 import shlex
 from pathlib import Path
@@ -64,9 +65,6 @@ NODE_PARAMETERS = (
 
 def default_model(prefix: str) -> str:
     """The bundle's default model (MANIFEST.json written by install.sh), else models/vgg.onnx."""
-    import json
-    from pathlib import Path
-
     try:
         return json.loads((Path(prefix) / "MANIFEST.json").read_text())["default_model"]
     except (OSError, ValueError, KeyError):

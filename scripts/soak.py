@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -105,8 +106,6 @@ def build_runtime(args, tmp: str):
 
     overrides = {"threads": args.threads} if args.threads is not None else {}
     if args.untrained:  # exported in a child process: torch stays out of the memory measured here
-        import subprocess
-
         subprocess.run(
             [
                 sys.executable,

@@ -50,8 +50,11 @@ def test_a_stage_depends_on_the_code_it_runs_and_nothing_else(name):
 
 
 def test_the_import_walk_follows_lazy_imports_and_packages():
-    """The sitl stage imports the runtime inside a function (sim/campaign.py); the walk still
-    finds it, and the packages' __init__ files that importing it runs."""
+    """The train stage imports the trainer inside functions (stages/train.py imports learn/fit.py,
+    which imports learn/module.py, each in a function); the walk still finds them. The sitl stage
+    runs the runtime and the packages' __init__ files that importing it runs, and no torch."""
+    train = rel(closure("ellipsemap.stages.train"))
+    assert "src/ellipsemap/learn/fit.py" in train and "src/ellipsemap/learn/module.py" in train
     found = rel(closure("ellipsemap.stages.sitl"))
     assert "src/ellipsemap/runtime/situation_awareness.py" in found
     assert "src/ellipsemap/runtime/__init__.py" in found and "src/ellipsemap/sim/campaign.py" in found

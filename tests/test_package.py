@@ -5,6 +5,7 @@ install.sh into a fresh virtual environment (dependencies from the package index
 minute), and replay a real recording there, where torch cannot be imported.
 """
 
+import importlib.util
 import json
 import os
 import shutil
@@ -99,8 +100,6 @@ def _fake_launch(monkeypatch):
 
 
 def test_launch_file_starts_the_node_from_the_install(monkeypatch, tmp_path):
-    import importlib.util
-
     _fake_launch(monkeypatch)
     monkeypatch.setattr(sys, "dont_write_bytecode", True)  # no __pycache__ in deploy/
     spec = importlib.util.spec_from_file_location("ellipsemap_launch", DEPLOY / "ellipsemap.launch.py")

@@ -2,6 +2,7 @@
 occlusion, walls, determinism, and the shipped scenarios (seconds in all)."""
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -349,8 +350,6 @@ def test_from_config():
 
 
 def test_speed_of_a_minute_of_the_multi_object_scene():
-    import time
-
     sim = Simulation(load_scenario("multi"))
     t = time.perf_counter()
     rec = sim.run(60.0, 20.0)

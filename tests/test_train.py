@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -246,8 +247,6 @@ def test_model_name_picks_the_architecture():
 
 
 def test_model_config_has_every_key_of_the_yaml_and_names_a_missing_one(dataset, tmp_path):
-    from dataclasses import fields
-
     from omegaconf import open_dict
 
     from ellipsemap.learn.fit import ModelConfig

@@ -8,6 +8,9 @@ import json
 import sys
 from pathlib import Path
 
+from ellipsemap.compose import compose_params
+from ellipsemap.data.store import atomic_write_bytes, read_card
+
 # name -> (module whose main() is a Hydra stage, one-line help)
 STAGES = {
     "generate": (
@@ -26,8 +29,6 @@ STAGES = {
 
 
 def _params(args) -> int:
-    from ellipsemap.compose import compose_params
-
     text = compose_params(args.overrides)
     if args.check:
         current = Path(args.output).read_text() if Path(args.output).exists() else ""
@@ -36,16 +37,12 @@ def _params(args) -> int:
             return 1
         print(f"{args.output} is up to date")
         return 0
-    from ellipsemap.data.store import atomic_write_bytes
-
     atomic_write_bytes(Path(args.output), lambda f: f.write(text.encode()))
     print(f"wrote {args.output}")
     return 0
 
 
 def _card(args) -> int:
-    from ellipsemap.data.store import read_card
-
     try:
         card = read_card(args.root)
     except FileNotFoundError as err:

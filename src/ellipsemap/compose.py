@@ -42,7 +42,7 @@ def stage(task):
 
     @functools.wraps(task)
     def main():
-        import hydra
+        import hydra  # the train extra: the runtime imports this module (conf_dir) without it
 
         given = {a.split("=", 1)[0].lstrip("+~") for a in sys.argv[1:] if "=" in a}
         sys.argv += [f"{k}={v}" for k, v in _HYDRA_DEFAULTS.items() if k not in given]
@@ -140,7 +140,7 @@ def validate_data(cfg) -> None:
 
 def compose_params(overrides=()) -> str:
     """``conf/`` composed with ``overrides`` as YAML: what ``dvc exp run`` writes to params.yaml."""
-    from hydra import compose, initialize_config_dir
+    from hydra import compose, initialize_config_dir  # the train extra, as in stage()
     from omegaconf import OmegaConf
 
     with initialize_config_dir(str(conf_dir()), version_base=None):

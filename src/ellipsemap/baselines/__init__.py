@@ -1,6 +1,7 @@
 """Classical ellipse detectors: one segmented scan in, one ellipse ``[tx, ty, psi, rx, ry]`` out.
 
-numpy / scipy only (the runtime half may use them; nothing here imports torch or ``learn``).
+numpy / scipy only, and PyYAML for ``load_detector_config`` (the runtime half may use them; nothing
+here imports torch or ``learn``).
 
 Every detector is a small dataclass whose keyword arguments are its tunable numbers; the
 values used by the pipeline live in ``conf/detector/<name>.yaml`` (plain dicts of these
@@ -24,6 +25,10 @@ API::
 """
 
 from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
 
 
 class NoFit(ValueError):
@@ -62,12 +67,8 @@ def build_detector(name: str, **cfg) -> Detector:
 def load_detector_config(name: str, conf_dir="conf/detector") -> dict:
     """The keyword arguments in ``<conf_dir>/<name>.yaml`` (an empty file means the defaults).
 
-    A convenience for scripts outside Hydra; needs PyYAML (Hydra stages already have it).
+    A convenience for scripts outside Hydra.
     """
-    from pathlib import Path
-
-    import yaml  # only here: not a runtime dependency
-
     path = Path(conf_dir) / f"{name}.yaml"
     cfg = yaml.safe_load(path.read_text()) or {}
     if not isinstance(cfg, dict):

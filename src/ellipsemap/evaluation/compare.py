@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ellipsemap.data import SparseSplit
 from ellipsemap.evaluation import errors
 
 # The paper's numbers (docs/paper.md): Table V (loss on test), and Table IV (test) for the CNNs.
@@ -93,8 +94,6 @@ class ScanCache:
     classical fits are slow and see a subsample; the CNNs see more)."""
 
     def __init__(self, root, splits, limits: dict):
-        from ellipsemap.data import SparseSplit
-
         self.root, self.splits, self.limits, self._data = Path(root), list(splits), dict(limits), {}
         self._open = SparseSplit.open
         self.geometry = SparseSplit.open(self.root, "test", limit=1).geometry

@@ -47,7 +47,7 @@ def _outline(params, n=100):
 
 def figure_examples(path, scored: list[Scored], segments, geometry, n=6):
     """The paper's Fig. 7: test scans with the true and every fitted ellipse."""
-    import matplotlib
+    import matplotlib  # the train extra; markdown_table needs none of it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -85,7 +85,7 @@ def figure_examples(path, scored: list[Scored], segments, geometry, n=6):
 
 def figure_breakdown(path, scored: list[Scored], segments):
     """Median eq. (1) loss per detector by distance, size, axis ratio, psi and number of hits."""
-    import matplotlib
+    import matplotlib  # the train extra; markdown_table needs none of it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -113,7 +113,7 @@ class EpochCurves(L.Callback):
 
 def plot_loss_curves(curves: dict, path, title: str = "Loss per epoch (Fig. 5)") -> Path:
     """``curves = {net: rows}`` -> PNG of the train and val eq. (1) loss per epoch, per net."""
-    import matplotlib
+    import matplotlib  # the Agg backend chosen here, where the figure is drawn, not on import
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -38,7 +38,7 @@ def export_onnx(
     scaled: bool = False,
 ) -> dict:
     """Write ``path`` (ONNX) and ``path.with_suffix('.json')`` (card) atomically; returns the card."""
-    import onnx
+    import onnx  # slow to import: only the export itself needs it
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -123,7 +123,7 @@ def parity(
 ) -> float:
     """Max abs difference (m, :func:`ellipse_difference`) between ONNX Runtime and a float64
     torch run of the same model."""
-    import onnxruntime as ort
+    import onnxruntime as ort  # slow to import: only the parity check needs it
 
     model = with_normalizer(net, lo, hi, miss, relative, scaled).eval().double()
     with torch.no_grad():

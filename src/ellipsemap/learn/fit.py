@@ -27,10 +27,19 @@ from dataclasses import dataclass, fields
 from datetime import timedelta
 from pathlib import Path
 
+import torch
 from omegaconf import OmegaConf
+from rich.console import Console
+from rich.table import Table
 
 from ellipsemap.compose import ConfigError
+from ellipsemap.data.store import atomic_write_json, read_card
+from ellipsemap.learn import normalization
+from ellipsemap.learn.loss import OBJECTIVES
+from ellipsemap.learn.models import FRAMES, HEADS, INITS, MODEL_NAMES, NORMS, PSI_FRAMES
+from ellipsemap.learn.normalization import KINDS, MISSES
 from ellipsemap.learn.precision import choose_precision
+from ellipsemap.learn.schedule import SCHEDULES
 
 log = logging.getLogger("ellipsemap.train")
 
@@ -121,9 +130,6 @@ class ModelConfig:
     relative: tuple
 
     def __post_init__(self):
-        from ellipsemap.learn.models import FRAMES, HEADS, INITS, MODEL_NAMES, NORMS, PSI_FRAMES
-        from ellipsemap.learn.normalization import KINDS, MISSES
-
         for key, allowed in (
             ("name", MODEL_NAMES),
             ("head", HEADS),
@@ -219,9 +225,6 @@ def _positive_or_null(t, key, *, integer=True):
 def validate_train(cfg) -> dict:
     """The resolved ``cfg.train`` of this net as a plain dict, or a :class:`ConfigError`; ``cfg.model``
     is checked too (:class:`ModelConfig`), and the choices that tie the two."""
-    from ellipsemap.learn.loss import OBJECTIVES
-    from ellipsemap.learn.schedule import SCHEDULES
-
     if "model" not in cfg or "train" not in cfg:
         raise ConfigError("the config has no `model` or `train` node (conf/config.yaml defaults)")
     m = ModelConfig.from_dict(cfg.model)  # the model's own checks; what follows is the recipe's
@@ -330,8 +333,6 @@ def fingerprint(model: dict, train: dict, seed: int, dataset_checksum: str) -> s
 
 def checkpoint_info(path) -> tuple[str | None, int | None]:
     """``(fingerprint, global_step)`` of a checkpoint; ``(None, None)`` when it cannot be read."""
-    import torch
-
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=False)
         return ckpt.get("hyper_parameters", {}).get("fingerprint"), int(ckpt["global_step"])
@@ -378,7 +379,7 @@ def resume_point(
 
 def build_datamodule(cfg, t: dict):
     """The data of a run: ``t`` the :func:`validate_train` dict, the input choices ``cfg.model``'s."""
-    from ellipsemap.learn.datamodule import ScanDataModule
+    from ellipsemap.learn.datamodule import ScanDataModule  # Lightning: validate_train runs without it
 
     m = ModelConfig.from_dict(cfg.model)
     return ScanDataModule(
@@ -400,7 +401,7 @@ def build_datamodule(cfg, t: dict):
 
 def build_trainer(t: dict, out_dir: Path | None, callbacks=(), logger=True, **overrides):
     """Lightning's Trainer from the train config (``overrides`` win, e.g. in the benchmark)."""
-    import lightning as L
+    import lightning as L  # seconds to import: the config checks and resume helpers run without it
     from lightning.pytorch.loggers import TensorBoardLogger
 
     from ellipsemap.learn.budget import max_steps_for
@@ -472,12 +473,9 @@ def fit(cfg) -> dict:
     choice = choose_precision(t["precision"], t["accelerator"])
     t["precision"] = choice.precision  # resolved before the fingerprint: the run is what it ran as
 
-    import lightning as L
-    import torch
+    import lightning as L  # seconds to import, as in build_trainer
     from lightning.pytorch.callbacks import ModelCheckpoint
 
-    from ellipsemap.data.store import atomic_write_json, read_card
-    from ellipsemap.learn import normalization
     from ellipsemap.learn.budget import BudgetWatch
     from ellipsemap.learn.curves import EpochCurves, plot_loss_curves, read_csv, write_csv
     from ellipsemap.learn.module import EllipseModule
@@ -611,7 +609,7 @@ def _rate(watch, samples: int, seconds: float) -> float | None:
 
 def _final_metrics(results) -> dict:
     """``{split: {metric: value}}`` from ``trainer.test``'s list of dicts (one per dataloader)."""
-    from ellipsemap.learn.datamodule import EVAL_SPLITS
+    from ellipsemap.learn.datamodule import EVAL_SPLITS  # Lightning, as in build_trainer
     from ellipsemap.learn.module import METRICS
 
     merged = {k: float(v) for r in results for k, v in r.items()}
@@ -632,9 +630,6 @@ def _budget(t):
 
 
 def _summary(out: dict, metrics_path: Path, out_dir: Path) -> None:
-    from rich.console import Console
-    from rich.table import Table
-
     rate = f", {out['samples_per_s']:.0f} scans/s" if out.get("samples_per_s") else ""
     table = Table(
         title=f"{out['net']}: {out['params']:,} parameters, {out['epochs']:g} epochs, "

@@ -8,8 +8,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from ellipsemap.compose import ConfigError
+from ellipsemap.data import SparseSplit
+from ellipsemap.learn import loss as losses
+from ellipsemap.learn import qat
+from ellipsemap.learn.export import ellipse_difference
 
 log = logging.getLogger("ellipsemap.export")
 
@@ -27,7 +32,7 @@ def latency_ms(session_run, x, repeats=50) -> float:
 def quantize_int8(src: Path, dst: Path, calibration: np.ndarray, batch: int = 64) -> None:
     """Static int8 quantisation (QDQ, per-channel int8 weights, uint8 activations) calibrated on
     ``calibration`` scans: the integer kernels of ONNX Runtime on x86 (VNNI)."""
-    from onnxruntime.quantization import (
+    from onnxruntime.quantization import (  # slow to import: only a quantisation needs it
         CalibrationDataReader,
         QuantFormat,
         QuantType,
@@ -93,14 +98,9 @@ def quantize_aware(ckpt: Path, dst: Path, cfg, n_beams: int, check_scans: np.nda
     ``dst`` (atomically); returns the run's summary (:func:`ellipsemap.learn.qat.finetune`) with,
     on ``check_scans``, the max abs difference of the QDQ graph run in float from the
     fake-quantised torch model, and the median one of ONNX Runtime's integer kernels."""
-    import onnxruntime as ort
-    import torch
+    import onnxruntime as ort  # slow to import, as in quantize_int8
 
-    from ellipsemap.data import SparseSplit
-    from ellipsemap.learn import loss as losses
-    from ellipsemap.learn import qat
-    from ellipsemap.learn.export import ellipse_difference
-    from ellipsemap.learn.module import load_detector
+    from ellipsemap.learn.module import load_detector  # Lightning and Hydra: int8_mode runs without them
 
     q = cfg.export.qat
     missing = [k for k in QAT_KEYS if k not in q]

@@ -11,6 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import torch
+
 # CPU feature flags (Linux /proc/cpuinfo names) that mean native bf16 matrix arithmetic
 NATIVE_BF16_FLAGS = ("amx_bf16", "avx512_bf16")
 
@@ -36,8 +38,6 @@ def cpu_flags(cpuinfo: str | Path = "/proc/cpuinfo") -> frozenset[str]:
 
 def _cuda_state() -> tuple[bool, bool]:
     """(a CUDA device is usable, it supports bf16)."""
-    import torch
-
     if not torch.cuda.is_available():
         return False, False
     return True, bool(torch.cuda.is_bf16_supported())

@@ -20,7 +20,12 @@ import time
 
 import numpy as np
 import torch
+import torch.ao.nn.intrinsic as nni
+import torch.ao.nn.intrinsic.qat as nniqat
+import torch.ao.nn.qat as nnqat
+import torch.ao.quantization as tq
 from torch import nn
+from torch.ao.quantization.quantization_mappings import get_default_qat_module_mappings
 
 log = logging.getLogger("ellipsemap.qat")
 
@@ -30,8 +35,6 @@ class Quantised(nn.Module):
 
     def __init__(self, seq: nn.Sequential):
         super().__init__()
-        import torch.ao.quantization as tq
-
         self.quant, self.seq, self.dequant = tq.QuantStub(), seq, tq.DeQuantStub()
 
     def forward(self, x):
@@ -42,8 +45,6 @@ def qconfig():
     """uint8 activations (moving-average min / max), per-channel symmetric int8 weights (running
     min / max: a weight is never clamped, the range grows with it): the plain FakeQuantize
     modules, which the ONNX exporter writes as QuantizeLinear / DequantizeLinear."""
-    import torch.ao.quantization as tq
-
     return tq.QConfig(
         activation=tq.FakeQuantize.with_args(
             observer=tq.MovingAverageMinMaxObserver,
@@ -82,8 +83,6 @@ def narrow_weights(module: nn.Module, weight_bits: int) -> int:
 
 
 def _weight_quantisers(module: nn.Module):
-    import torch.ao.quantization as tq
-
     return [m for m in module.modules() if isinstance(m, tq.FakeQuantize) and m.dtype == torch.qint8]
 
 
@@ -92,8 +91,6 @@ def freeze_activations(module: nn.Module) -> None:
     that grows widens its channel's range instead of being clamped: frozen weight ranges cost the
     integer kernels accuracy, likely because Adam moves a small weight by about lr per step whatever
     its size, pushing channels of small weights to the clamp, where they saturate."""
-    import torch.ao.quantization as tq
-
     for m in module.modules():
         if isinstance(m, tq.FakeQuantize) and m.dtype != torch.qint8:
             m.disable_observer()
@@ -105,8 +102,6 @@ def freeze(module: nn.Module) -> None:
     (see :func:`narrow_weights`): the weights are inside their ranges, so what they compute
     changes by at most one step, where a channel's largest weight (63.5 steps) was clamped to 63
     in training and is exported as 64 (still clear of the int16 saturation). Idempotent."""
-    import torch.ao.quantization as tq
-
     with torch.no_grad():
         for m in module.modules():
             if getattr(m, "weight_fake_quant", None) is not None and m.weight_fake_quant.observer_enabled[0]:
@@ -121,17 +116,10 @@ def qat_modules() -> dict:
     ``Conv1d``): without them the convs keep float weights, which ONNX Runtime then quantises by
     itself when it loads the graph, per tensor and unseen by the fine-tuning. With them the integer
     kernels compute what the fine-tuned torch model does (the int8 card's ``check``)."""
-    import torch.ao.nn.intrinsic as nni
-    import torch.ao.nn.intrinsic.qat as nniqat
-    import torch.ao.nn.qat as nnqat
-    from torch.ao.quantization.quantization_mappings import get_default_qat_module_mappings
-
     return {**get_default_qat_module_mappings(), nni.ConvReLU1d: nniqat.ConvReLU1d, nn.Conv1d: nnqat.Conv1d}
 
 
 def _fused(seq: nn.Sequential) -> nn.Sequential:
-    import torch.ao.quantization as tq
-
     pairs = [
         [str(i), str(i + 1)]
         for i in range(len(seq) - 1)
@@ -144,8 +132,6 @@ def prepare(detector: nn.Sequential, weight_bits: int = 7) -> nn.Sequential:
     """``detector`` (a ``ScanDetector``: normaliser, EllipseNet) with fake quantisation on its conv
     stack and regressor (conv + ReLU and linear + ReLU fused), in place, in training mode;
     ``weight_bits``: see :func:`narrow_weights`."""
-    import torch.ao.quantization as tq
-
     net = detector[1]
     net.features, net.regressor = Quantised(_fused(net.features)), Quantised(_fused(net.regressor))
     net.features.qconfig = net.regressor.qconfig = qconfig()
@@ -206,7 +192,7 @@ def export_qdq(detector: nn.Sequential, path, n_beams: int, opset: int = 17) -> 
     (batch, n_beams) in metres, output ``ellipse`` (batch, 5). The exporter's intermediate shapes
     (``value_info``) are dropped: some of its per-channel bias-scale shapes disagree with what
     ONNX Runtime infers (its ``MergeShapeInfo`` warnings), and the runtime needs none of them."""
-    import onnx
+    import onnx  # slow to import: only the export needs it
 
     freeze(detector)  # int8's clamp: ONNX allows no narrower signed range
     detector.eval()

@@ -45,7 +45,7 @@ def lr_factor(
 
 def budget_progress(trainer) -> float:
     """How far ``trainer`` is through its budget: max(time fraction, step fraction), in [0, 1]."""
-    from lightning.pytorch.callbacks import Timer
+    from lightning.pytorch.callbacks import Timer  # seconds to import: lr_factor runs without it
 
     fractions = []
     for cb in trainer.callbacks:

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
+import yaml
 
 
 @dataclass(frozen=True)
@@ -126,9 +127,7 @@ class MappingConfig:
 
     @classmethod
     def from_yaml(cls, path: str | Path, **overrides) -> "MappingConfig":
-        """From a YAML file such as ``conf/runtime/mapping.yaml`` (needs PyYAML)."""
-        import yaml  # only here: the runtime itself never needs it
-
+        """From a YAML file such as ``conf/runtime/mapping.yaml``."""
         with open(path) as fh:
             return cls.from_dict(yaml.safe_load(fh) or {}, **overrides)
 

@@ -8,14 +8,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+import yaml
+
+from ellipsemap.compose import conf_dir
+
 SECTIONS = ("perception", "mapping", "detector", "input")
 
 
 def default_runtime_dir() -> Path:
     """``<conf>/runtime`` (``$ELLIPSEMAP_CONF``, ``./conf`` or the checkout's), else the deployed
     bundle's ``config/runtime`` beside its virtual environment (``/opt/ellipsemap``)."""
-    from ellipsemap.compose import conf_dir  # plain path logic, no Hydra import
-
     here = conf_dir() / "runtime"
     bundle = Path(sys.prefix).parent / "config" / "runtime"
     return here if here.is_dir() or not bundle.is_dir() else bundle
@@ -24,8 +26,6 @@ def default_runtime_dir() -> Path:
 def load_runtime_config(directory=None) -> dict:
     """``{section: dict}`` for every ``<section>.yaml`` in ``directory`` (a missing file: an empty
     section). A directory that does not exist is an error: the code holds no defaults."""
-    import yaml
-
     directory = Path(directory) if directory else default_runtime_dir()
     if not directory.is_dir():
         raise FileNotFoundError(

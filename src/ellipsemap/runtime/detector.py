@@ -92,7 +92,7 @@ class Detector:
         segments per ONNX Runtime call (a larger batch is split: memory stays bounded);
         ``log_severity``: ONNX Runtime's own log level (0 verbose ... 3 errors only).
         """
-        import onnxruntime as ort
+        import onnxruntime as ort  # slow to import: a runtime with a classical fit never needs it
 
         path = Path(path)
         if not path.exists():

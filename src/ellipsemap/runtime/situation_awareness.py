@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ellipsemap.baselines import build_detector
 from ellipsemap.geometry import rot3, wrap_angle
 from ellipsemap.mapping import MappingConfig, SemanticMap
 from ellipsemap.mapping.frames import Calibration
@@ -25,6 +26,7 @@ from ellipsemap.mapping.lifecycle import OcclusionTest
 from ellipsemap.perception import FrontEnd, FrontEndConfig
 from ellipsemap.runtime.clock import DUPLICATE, GLITCH, RESET, STALE, ClockPolicy
 from ellipsemap.runtime.config import InputConfig, apply_overrides, default_runtime_dir, load_runtime_config
+from ellipsemap.runtime.detector import Detector
 from ellipsemap.runtime.inputs import InputError, as_pose6, as_ranges, as_stamp, valid_beams
 from ellipsemap.runtime.resample import Resampler
 from ellipsemap.sensor import LidarGeometry
@@ -186,8 +188,6 @@ class SituationAwareness:
         Overrides are keyword arguments naming a setting of any section (``min_hits=4``,
         ``gate_probability=0.99``, ``threads=1``), or ``section__key`` to be explicit.
         """
-        from ellipsemap.runtime.detector import Detector
-
         config = cls._config(config_dir, overrides)
         d = config["detector"]
         missing = sorted(DETECTOR_KEYS - set(d))
@@ -229,8 +229,6 @@ class SituationAwareness:
         **overrides,
     ) -> "SituationAwareness":
         """A classical fit stands in for the CNN (no model needed)."""
-        from ellipsemap.baselines import build_detector
-
         geometry = geometry or LidarGeometry()
         fit = build_detector(name, **(detector_config or {}))
 

@@ -12,6 +12,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
+from ellipsemap.runtime import SituationAwareness
+from ellipsemap.sim import report
 from ellipsemap.sim.scenario import Scenario
 from ellipsemap.sim.sitl import run, single_object_row
 
@@ -28,8 +30,6 @@ class DetectorSpec:
     threads: int | None = None
 
     def __call__(self):
-        from ellipsemap.runtime import SituationAwareness
-
         if self.classical is not None:
             return SituationAwareness.with_classical(self.name, detector_config=dict(self.classical))
         overrides = {} if self.threads is None else {"threads": self.threads}
@@ -50,8 +50,6 @@ def run_job(job: Job, kw: dict) -> tuple[Job, dict, list]:
     r = run(job.scenario, job.detector, keep_frames=job.keep_frames, **kw)
     if not job.scene:
         if job.figure is not None:
-            from ellipsemap.sim import report
-
             report.figure_trace(
                 job.figure, r.traces[min(r.traces)], f"{job.scenario.name} ({job.detector.name})"
             )

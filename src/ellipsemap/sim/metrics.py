@@ -84,7 +84,7 @@ class ClearMot:
     """CLEAR-MOT through ``motmetrics``: truth objects vs map elements by centre distance."""
 
     def __init__(self, max_distance: float):
-        import motmetrics as mm
+        import motmetrics as mm  # the train extra: the single-object metrics need none
 
         self.mm = mm
         self.max_d2 = max_distance**2

@@ -117,7 +117,7 @@ def sitl_markdown(results: dict, max_age: float) -> str:
 
 
 def figure_trace(path, trace, title: str):
-    import matplotlib
+    import matplotlib  # the train extra: the tables need none of it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -147,7 +147,7 @@ def figure_trace(path, trace, title: str):
 
 def animation(path, frames, geometry, fps: int, every: int, title: str):
     """GIF of a multi-object scene: scan points, true outlines (grey), map elements with ids."""
-    import matplotlib
+    import matplotlib  # the train extra: the tables need none of it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

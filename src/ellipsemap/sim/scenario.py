@@ -23,6 +23,9 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import yaml
+
+from ellipsemap.compose import conf_dir
 from ellipsemap.sensor import LidarGeometry
 from ellipsemap.sim.world import World
 
@@ -66,26 +69,16 @@ class Scenario:
     spec: dict = field(default_factory=dict, repr=False)
 
 
-def _yaml():
-    try:
-        import yaml
-    except ImportError as err:  # pragma: no cover - PyYAML comes with Hydra / OmegaConf
-        raise ImportError("reading scenario files needs PyYAML (pip install pyyaml)") from err
-    return yaml
-
-
 def scenario_dir() -> Path:
     """``$ELLIPSEMAP_SCENARIOS``, else ``<conf>/sim/scenario`` (see ``ellipsemap.compose.conf_dir``)."""
     if os.environ.get("ELLIPSEMAP_SCENARIOS"):
         return Path(os.environ["ELLIPSEMAP_SCENARIOS"]).resolve()
-    from ellipsemap.compose import conf_dir
-
     return conf_dir() / "sim" / "scenario"
 
 
 def _read(path: Path) -> dict:
     with open(path) as f:
-        d = _yaml().safe_load(f) or {}
+        d = yaml.safe_load(f) or {}
     if not isinstance(d, dict):
         raise ValueError(f"{path}: a scenario file must be a mapping")
     return d
@@ -186,7 +179,7 @@ def load_scenario(
                 raise KeyError(f"scenario {text!r}: sweep {family!r} sets {spec['label']!r}, not {label!r}")
             d = _read(path)
             d.pop("sweeps", None)
-            parsed = _yaml().safe_load(value)
+            parsed = yaml.safe_load(value)
             _set(d, spec["set"], parsed)
             return scenario_from_dict(
                 d, f"{family}/{label}={_fmt(parsed)}", geometry=geometry, overrides=overrides

@@ -20,6 +20,7 @@ from typing import Iterator
 import numpy as np
 
 from ellipsemap.sensor import LidarGeometry
+from ellipsemap.sim.scenario import load_scenario
 from ellipsemap.sim.world import MISS, TRUTH_FIELDS, World
 
 __all__ = ["ObjectTruth", "Frame", "Recording", "Simulation", "run"]
@@ -295,8 +296,6 @@ class Simulation:
         """From a composed config with the ``sim`` group (``conf/sim/default.yaml``), the
         ``sensor`` group and the top-level ``seed``; ``sim.duration`` / ``rate_hz`` stay on the
         scenario (``Simulation.scenario``) for :meth:`run` to default to."""
-        from ellipsemap.sim.scenario import load_scenario
-
         sim = cfg["sim"]
         geometry = LidarGeometry.from_config(cfg["sensor"]) if "sensor" in cfg else None
         scenario = load_scenario(str(sim["scenario"]), geometry=geometry)
@@ -321,7 +320,5 @@ def run(
     """Simulate a scenario (a name from ``list_scenarios()``, a YAML path, a mapping, a
     ``Scenario`` or a ``World``) for ``duration`` s at ``rate_hz`` (defaults: the scenario's)."""
     if not isinstance(scenario, World) and not hasattr(scenario, "world"):
-        from ellipsemap.sim.scenario import load_scenario
-
         scenario = load_scenario(scenario, geometry=geometry)
     return Simulation(scenario, seed, noise_sd=noise_sd).run(duration, rate_hz)

@@ -21,12 +21,19 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+from ellipsemap.data.store import atomic_write_json
+from ellipsemap.sensor import LidarGeometry
+from ellipsemap.sim import Simulation, load_scenario
 
 DEFAULT_MODEL = "exports/vgg.onnx"
 TARGET_SCANS_PER_S = 200.0  # with 10 objects in view: 10x the UTM-30LX's 20 Hz, headroom for the laptop
@@ -87,8 +94,6 @@ def scene(n_objects: int, *, noise_sd: float = 0.01) -> dict:
 
 def simulate(n_objects: int, n_scans: int, seed: int = 0):
     """``Recording`` of ``n_scans`` scans at 20 Hz of :func:`scene` ``(n_objects)``."""
-    from ellipsemap.sim import Simulation, load_scenario
-
     sc = load_scenario(scene(n_objects))
     return Simulation(sc, seed=seed).run(duration=n_scans / sc.rate_hz)
 
@@ -107,8 +112,6 @@ def untrained_model(directory, name: str = "vgg") -> Path:
             f"torch (the `train` extra): {err}. Pass --model PATH."
         ) from None
     import torch
-
-    from ellipsemap.sensor import LidarGeometry
 
     torch.manual_seed(0)
     geometry = LidarGeometry()
@@ -166,7 +169,7 @@ def bench_scene(
     seed: int = 0,
 ) -> dict:
     """Time the four stages on the same ``n_scans`` simulated scans of ``n_objects`` objects."""
-    import onnxruntime as ort
+    import onnxruntime as ort  # slow to import, like the runtime below (scipy): only a timing needs them
 
     from ellipsemap.runtime import SituationAwareness
 
@@ -284,9 +287,6 @@ def build_parser(prog: str = "ellipsemap bench") -> argparse.ArgumentParser:
 
 
 def print_results(results: dict, console=None) -> None:
-    from rich.console import Console
-    from rich.table import Table
-
     console = console or Console()
     for sc in results["scenes"]:
         table = Table(
@@ -323,8 +323,6 @@ def print_results(results: dict, console=None) -> None:
 
 def bench_main(argv=None) -> int:
     """Run ``ellipsemap bench``; 0 on success (1 with ``--check`` when the target is missed)."""
-    import os
-
     args = build_parser().parse_args(sys.argv[1:] if argv is None else list(argv))
     if args.scans <= 0 or args.warmup < 0:
         print("error: --scans must be > 0 and --warmup >= 0", file=sys.stderr)
@@ -381,8 +379,6 @@ def bench_main(argv=None) -> int:
     }
     print_results(results)
     if args.json:
-        from ellipsemap.data.store import atomic_write_json
-
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         atomic_write_json(Path(args.json), results)
         print(f"wrote {args.json}")

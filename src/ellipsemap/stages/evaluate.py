@@ -6,29 +6,28 @@ python -m ellipsemap.stages.evaluate profile=smoke evaluate.n_classical=100
 from __future__ import annotations
 
 import logging
+import os
 import platform
 from pathlib import Path
 
+from rich.console import Console
+from rich.progress import track
+
 from ellipsemap.compose import ConfigError, stage
+from ellipsemap.data import read_card
+from ellipsemap.data.store import atomic_write_bytes, atomic_write_json
+from ellipsemap.evaluation import compare, errors, report
 
 log = logging.getLogger("ellipsemap.evaluate")
 
 
 def machine() -> str:
-    import os
-
     return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
 
 
 @stage
 def main(cfg):
-    from rich.console import Console
-    from rich.progress import track
-
-    from ellipsemap.baselines import build_detector
-    from ellipsemap.data import read_card
-    from ellipsemap.data.store import atomic_write_bytes, atomic_write_json
-    from ellipsemap.evaluation import compare, errors, report
+    from ellipsemap.baselines import build_detector  # scipy (so does the runtime): only a run needs it
     from ellipsemap.runtime import Detector
 
     ev = cfg.evaluate

@@ -19,6 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from ellipsemap.compose import ConfigError, stage
+from ellipsemap.data import SparseSplit, read_card
+from ellipsemap.data.store import atomic_write_json
+from ellipsemap.evaluation import errors as detection_metrics
+from ellipsemap.learn.export import export_onnx, parity
 from ellipsemap.learn.int8 import int8_mode, latency_ms, quantize_aware, quantize_int8
 
 log = logging.getLogger("ellipsemap.export")
@@ -26,13 +30,9 @@ log = logging.getLogger("ellipsemap.export")
 
 @stage
 def main(cfg):
-    import onnxruntime as ort
+    import onnxruntime as ort  # slow to import: only a run needs it
 
-    from ellipsemap.data import SparseSplit, read_card
-    from ellipsemap.data.store import atomic_write_json
-    from ellipsemap.evaluation import errors as detection_metrics
-    from ellipsemap.learn.export import export_onnx, parity
-    from ellipsemap.learn.module import load_trained
+    from ellipsemap.learn.module import load_trained  # Lightning and Hydra: only a run needs them
 
     e = cfg.export
     card_data = read_card(cfg.paths.data)

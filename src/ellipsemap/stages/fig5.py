@@ -31,7 +31,7 @@ def main(argv=None) -> int:
     if missing:
         print(f"fig5: no curve at {', '.join(missing)}: run `dvc repro train` first", file=sys.stderr)
         return 2
-    from ellipsemap.learn.curves import plot_loss_curves, read_csv
+    from ellipsemap.learn.curves import plot_loss_curves, read_csv  # torch, Lightning: after the quick checks
 
     curves = {net_name(Path(p)): read_csv(p) for p in args.csv}
     empty = [net for net, rows in curves.items() if not rows]

@@ -7,7 +7,12 @@ from __future__ import annotations
 
 import logging
 
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+from rich.table import Table
+
 from ellipsemap.compose import stage, validate_data, validate_sensor
+from ellipsemap.data.build import build, plan, spec_from_config
 
 log = logging.getLogger("ellipsemap.generate")
 
@@ -16,12 +21,6 @@ log = logging.getLogger("ellipsemap.generate")
 def main(cfg):
     validate_sensor(cfg)
     validate_data(cfg)
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
-    from rich.table import Table
-
-    from ellipsemap.data.build import build, plan, spec_from_config
-
     spec = spec_from_config(cfg)
     console = Console(stderr=True)
     log.info(

@@ -8,7 +8,13 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+from rich.console import Console
+from rich.progress import Progress
+
 from ellipsemap.compose import ConfigError, stage
+from ellipsemap.data.store import atomic_write_bytes, atomic_write_json
+from ellipsemap.runtime.config import load_runtime_config
+from ellipsemap.sim import load_scenario, report, sweep
 from ellipsemap.sim.campaign import DetectorSpec, Job, figure_name, run_campaign
 
 log = logging.getLogger("ellipsemap.sitl")
@@ -30,13 +36,6 @@ def detector_spec(name: str, cfg) -> DetectorSpec:
 
 @stage
 def main(cfg):
-    from rich.console import Console
-    from rich.progress import Progress
-
-    from ellipsemap.data.store import atomic_write_bytes, atomic_write_json
-    from ellipsemap.runtime.config import load_runtime_config
-    from ellipsemap.sim import load_scenario, report, sweep
-
     s = cfg.sitl
     workers = int(s.workers)
     if workers < 1:

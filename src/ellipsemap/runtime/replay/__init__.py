@@ -10,6 +10,8 @@ Names are loaded on first use, so that importing this package needs neither ``ro
 nor ``rich``.
 """
 
+import importlib
+
 from ellipsemap.runtime.frames import ScanFrame
 from ellipsemap.runtime.replay.types import ReadCounts, Recording, ReplayError
 
@@ -34,8 +36,6 @@ __all__ = ["ReadCounts", "Recording", "ReplayError", "ScanFrame", *_LAZY]
 
 def __getattr__(name):
     if name in _LAZY:
-        import importlib
-
         module = importlib.import_module(f"ellipsemap.runtime.replay.{_LAZY[name]}")
         return getattr(module, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

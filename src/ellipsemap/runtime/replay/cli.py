@@ -3,9 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import sys
 from pathlib import Path
+
+import yaml
+from rich.console import Console
+from rich.markup import escape
+
+from ellipsemap.runtime.replay.loop import open_recording, print_summary, replay
+from ellipsemap.runtime.replay.types import ReplayError
+from ellipsemap.runtime.situation_awareness import SituationAwareness
 
 DEFAULT_MODEL = "exports/vgg.onnx"
 
@@ -69,8 +78,6 @@ def build_parser(prog: str = "ellipsemap replay") -> argparse.ArgumentParser:
 
 
 def _overrides(items) -> dict:
-    import yaml
-
     out = {}
     for item in items:
         key, sep, value = item.partition("=")
@@ -81,8 +88,6 @@ def _overrides(items) -> dict:
 
 
 def _build_sa(args, rec, console):
-    from ellipsemap.runtime.situation_awareness import SituationAwareness
-
     overrides = _overrides(args.set)
     if args.model:
         if not Path(args.model).exists():
@@ -112,19 +117,12 @@ def _build_sa(args, rec, console):
 def replay_main(argv=None) -> int:
     """Run ``ellipsemap replay``; 0 on success, 2 for a recording or an option that cannot be used, or
     a recording none of whose scans could be used (the summary says why)."""
-    from rich.console import Console
-
-    from ellipsemap.runtime.replay.loop import open_recording, print_summary, replay
-    from ellipsemap.runtime.replay.types import ReplayError
-
     args = build_parser().parse_args(sys.argv[1:] if argv is None else list(argv))
     console, err = Console(), Console(stderr=True)
     # quiet unless -v: what the runtime skips (even an internal error on one scan) is counted in the summary
     logging.basicConfig(
         level=logging.WARNING if args.verbose else logging.CRITICAL, format="%(levelname)s %(message)s"
     )
-
-    from rich.markup import escape
 
     def fail(message: str) -> int:
         err.print(f"[red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
@@ -176,8 +174,6 @@ def replay_main(argv=None) -> int:
         rec.close()
     summary.notices.insert(0, f"detector: {detector}")
     if args.json:
-        import json
-
         print(json.dumps(summary.as_dict(), indent=2, default=str))
     else:
         print_summary(summary, console)

@@ -11,7 +11,13 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rich.console import Console
+from rich.table import Table
+
+from ellipsemap.runtime.replay.bag import RosBag
+from ellipsemap.runtime.replay.carmen import CarmenLog
 from ellipsemap.runtime.replay.types import Recording, ReplayError
+from ellipsemap.runtime.replay.writers import JsonlWriter, MarkerBagWriter
 
 CARMEN_SUFFIXES = (".log", ".log.gz", ".clf", ".clf.gz", ".gfs", ".txt", ".txt.gz")
 BAG_SUFFIXES = (".bag", ".db3", ".mcap")
@@ -63,8 +69,6 @@ def open_recording(
     path = Path(path)
     kind = detect_format(path)
     if kind == "carmen":
-        from ellipsemap.runtime.replay.carmen import CarmenLog
-
         if topic and topic not in ("FLASER", "ROBOTLASER1"):
             raise ReplayError(
                 path, f"a CARMEN log has no topic {topic!r} (its scans are FLASER / ROBOTLASER1 lines)"
@@ -76,8 +80,6 @@ def open_recording(
         if pose == "tf":
             raise ReplayError(path, "a CARMEN log has no tf (poses: log, odom or none)")
         return CarmenLog(path, pose=pose or "log", period=period, world_frame=world_frame or "map")
-    from ellipsemap.runtime.replay.bag import RosBag
-
     return RosBag(
         path,
         topic=topic,
@@ -165,14 +167,10 @@ def replay(
     writers = []
     try:
         if out_jsonl:
-            from ellipsemap.runtime.replay.writers import JsonlWriter
-
             writers.append(jsonl := JsonlWriter(out_jsonl))
         else:
             jsonl = None
         if out_bag:
-            from ellipsemap.runtime.replay.writers import MarkerBagWriter
-
             writers.append(bag := MarkerBagWriter(out_bag, storage=bag_storage))
         else:
             bag = None
@@ -271,9 +269,6 @@ def _run(rec: Recording, sa, jsonl, bag, max_scans) -> Summary:
 
 def print_summary(summary: Summary, console=None) -> None:
     """The summary as a table (``rich``)."""
-    from rich.console import Console
-    from rich.table import Table
-
     console = console or Console()
     s = summary
     table = Table(title=f"replay of {s.file}", show_header=False, title_justify="left")

@@ -7,6 +7,7 @@ and CARMEN logs whose scans are ray-cast from world ellipses seen by a moving se
 
 from __future__ import annotations
 
+import gzip
 import math
 from pathlib import Path
 
@@ -128,7 +129,7 @@ def write_ros2_bag(
     """A ROS 2 bag of ``frames`` as LaserScans; ``pose``: None, ``pose`` (PoseStamped),
     ``odometry`` or ``tf`` (world -> ``base`` or the scan frame; with ``base``, a static
     ``base -> scan frame`` identity on /tf_static)."""
-    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2 import StoragePlugin, Writer  # the replay extra: scans and CARMEN logs need none
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
@@ -169,7 +170,7 @@ def write_ros1_bag(
     pose_frames=None,
 ) -> Path:
     """A ROS 1 bag of the same (message definitions from ROS Noetic)."""
-    from rosbags.rosbag1 import Writer
+    from rosbags.rosbag1 import Writer  # the replay extra, as in write_ros2_bag
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     ts = get_typestore(Stores.ROS1_NOETIC)
@@ -214,8 +215,6 @@ def carmen_line(frame: ScanFrame, no_return: float = 81.83) -> str:
 
 def write_carmen_log(path, frames, gz: bool = False) -> Path:
     """A CARMEN log of ``frames`` (their geometry must be CARMEN's: ``carmen_geometry(n)``)."""
-    import gzip
-
     text = "# synthetic CARMEN log\nPARAM robot_frontlaser_offset 0.0 synth 0\n"
     for f in frames:
         text += (

@@ -77,7 +77,7 @@ class MarkerBagWriter:
         scan_topic: str = "/scan",
         **style,
     ):
-        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.rosbag2 import StoragePlugin, Writer  # the replay extra: JsonlWriter needs none
 
         self.path = Path(path)
         self.ts = typestore(store)

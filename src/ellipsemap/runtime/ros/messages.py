@@ -142,7 +142,7 @@ def marker_specs(
 @lru_cache(maxsize=4)
 def typestore(store: str = "ROS2_HUMBLE"):
     """A ``rosbags`` type store (ROS 2 Humble's message definitions by default)."""
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import Stores, get_typestore  # the replay extra: the node needs none
 
     return get_typestore(getattr(Stores, store))
 
