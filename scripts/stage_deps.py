@@ -27,10 +27,11 @@ def module_file(name: str) -> Path | None:
     return None
 
 
-def imported(path: Path) -> set[str]:
-    """ellipsemap modules named by the imports of one file (``from a import b``: ``a.b`` where
-    that is a module, else ``a``)."""
-    tree = ast.parse(path.read_text())
+def imported(path: Path, source: str | None = None) -> set[str]:
+    """ellipsemap modules named by the imports of one file (``source``: its text, else read),
+    anywhere in it (``from a import b``: ``a``, and ``a.b`` where that is a module; relative
+    imports resolved)."""
+    tree = ast.parse(path.read_text() if source is None else source, str(path))
     package = ".".join(path.relative_to(SRC).with_suffix("").parts[:-1])
     names = set()
     for node in ast.walk(tree):

@@ -5,13 +5,17 @@ counts), directly and through whatever else a module imports."""
 
 from __future__ import annotations
 
-import ast
 import functools
+import sys
 from pathlib import Path
 
 import pytest
 
-SRC = Path(__file__).resolve().parents[1] / "src"
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "scripts"))
+
+from stage_deps import SRC, imported, module_file  # noqa: E402
+
 PKG = SRC / "ellipsemap"
 ROS, REPLAY = "ellipsemap.runtime.ros", "ellipsemap.runtime.replay"
 
@@ -21,32 +25,8 @@ def module_name(path: Path) -> str:
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
-def module_file(name: str) -> Path | None:
-    base = SRC / Path(*name.split("."))
-    for path in (base.with_suffix(".py"), base / "__init__.py"):
-        if path.exists():
-            return path
-    return None
-
-
 def imports(path: Path, source: str | None = None) -> set[str]:
-    """The ellipsemap modules one file (``source``: its text, else read) names in an import,
-    anywhere in it (``from a import b``: ``a``, and ``a.b`` where that is a module; relative
-    imports resolved)."""
-    package = module_name(path) if path.name == "__init__.py" else module_name(path).rpartition(".")[0]
-    names = set()
-    source = path.read_text() if source is None else source
-    for node in ast.walk(ast.parse(source, str(path))):
-        if isinstance(node, ast.Import):
-            names.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:
-                parent = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
-                base = f"{parent}.{base}" if base else parent
-            names.add(base)
-            names.update(f"{base}.{a.name}" for a in node.names)
-    return {n for n in names if n.split(".")[0] == "ellipsemap" and module_file(n) is not None}
+    return imported(path, source)
 
 
 @functools.lru_cache(maxsize=None)
