@@ -61,18 +61,19 @@ def closure(module: str) -> set[Path]:
     return seen
 
 
-def stage_sources(deps: list[str]) -> set[Path]:
-    out = set()
-    for dep in deps:
-        path = REPO / dep
-        if dep.startswith("src/"):
-            out.update(path.rglob("*.py") if path.is_dir() else [path])
-    return out
-
-
 def nonempty(path: Path) -> bool:
     """An empty __init__.py changes nothing a stage computes; it is not listed."""
     return path.name != "__init__.py" or bool(path.read_text().strip())
+
+
+def listed_sources(deps: list[str]) -> set[Path]:
+    """The (non-empty) source files a stage's ``deps`` name, folders expanded."""
+    out = set()
+    for dep in deps:
+        if dep.startswith("src/"):
+            path = REPO / dep
+            out.update(path.rglob("*.py") if path.is_dir() else [path])
+    return {p for p in out if nonempty(p)}
 
 
 def stage_deps(module: str) -> list[str]:

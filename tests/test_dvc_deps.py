@@ -13,18 +13,9 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "scripts"))
 
-from stage_deps import closure, nonempty  # noqa: E402
+from stage_deps import closure, listed_sources, nonempty  # noqa: E402
 
 STAGES = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
-
-
-def stage_sources(deps: list[str]) -> set[Path]:
-    out = set()
-    for dep in deps:
-        path = REPO / dep
-        if dep.startswith("src/"):
-            out.update(path.rglob("*.py") if path.is_dir() else [path])
-    return {p for p in out if nonempty(p)}
 
 
 def entry(stage: dict) -> str:
@@ -40,7 +31,7 @@ def rel(paths) -> list[str]:
 def test_a_stage_depends_on_the_code_it_runs_and_nothing_else(name):
     stage = STAGES[name]
     wanted = {p for p in closure(entry(stage)) if nonempty(p)}
-    listed = stage_sources(stage.get("deps") or stage["do"]["deps"])
+    listed = listed_sources(stage.get("deps") or stage["do"]["deps"])
     assert rel(wanted - listed) == [], (
         f"{name}: missing from its deps: run python scripts/stage_deps.py --write"
     )
