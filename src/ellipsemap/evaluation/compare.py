@@ -95,21 +95,20 @@ class ScanCache:
 
     def __init__(self, root, splits, limits: dict):
         self.root, self.splits, self.limits, self._data = Path(root), list(splits), dict(limits), {}
-        self._open = SparseSplit.open
         self.geometry = SparseSplit.open(self.root, "test", limit=1).geometry
 
     def __call__(self, kind: str) -> dict:
         if kind not in self._data:
             out = {}
             for split in self.splits:
-                ds = self._open(self.root, split, limit=self.limits[kind])
+                ds = SparseSplit.open(self.root, split, limit=self.limits[kind])
                 out[split] = ds.gather(np.arange(len(ds)), fill=np.nan)
             self._data[kind] = out
         return self._data[kind]
 
     def mean_radii(self, n: int) -> np.ndarray:
         """The fallback's radii: the mean of the first ``n`` training labels."""
-        return self._open(self.root, "train", limit=n).params[:, 3:].mean(0)
+        return SparseSplit.open(self.root, "train", limit=n).params[:, 3:].mean(0)
 
     def figure_cut(self, scored: list[Scored]) -> tuple[list[Scored], np.ndarray]:
         """Every detector's test predictions cut to the scans all of them saw, and those scans."""
