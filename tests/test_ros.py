@@ -1,5 +1,6 @@
-"""ROS message conversion (with the rosbags message types) and the ROS 2 node (against a stand-in
-for rclpy: the real one is not installable here)."""
+"""ROS message conversion (with the rosbags message types) and the ROS 2 node's callbacks against a
+stand-in for rclpy (fast, and each callback called directly); tests/test_ros_node.py runs the node
+for real."""
 
 import json
 import math
@@ -215,6 +216,7 @@ def fake_rclpy(monkeypatch):
         module(mod, **{n.rsplit("/", 1)[-1]: _fake_msg_class(n) for n in names})
     module("rclpy")
     module("rclpy.node", Node=_Node)
+    module("rclpy.parameter", Parameter=lambda name, value=None: (name, value))
     module("rclpy.qos", qos_profile_sensor_data="sensor_data")
     module("rcl_interfaces")
     module("rcl_interfaces.msg", ParameterDescriptor=lambda **kw: kw)
@@ -269,9 +271,23 @@ def test_node_static_scanner(fake_rclpy):
     assert node.node.pubs["ellipsemap/markers"].sent[-1].markers[1].header.frame_id == "laser"
 
 
-def test_node_needs_rclpy():
-    if "rclpy" in sys.modules:
-        pytest.skip("rclpy is importable here")
+def test_node_needs_rclpy(monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "rclpy", None)  # as where neither ROS nor the wheels are
     with pytest.raises(ImportError):
         ros.SituationAwarenessNode()
     assert ros.node_main([]) == 2
+    assert "rclpy not found" in capsys.readouterr().err
+
+
+def test_bad_pose_messages_are_counted(fake_rclpy):
+    node = ros.SituationAwarenessNode(parameter_overrides={"classical": "direct", "pose_type": "pose"})
+    _, on_pose = node.node.subs["pose"]
+
+    def pose_msg(stamp, w):
+        spec = {"header": ros.header_spec(stamp, "map"), "pose": {"orientation": {"w": w}}}
+        return ros.build_message(TS, "geometry_msgs/msg/PoseStamped", spec)
+
+    assert on_pose(pose_msg(5.0, 1.0))
+    assert not on_pose(pose_msg(5.1, 0.0))  # an all-zero quaternion
+    assert node.counts["poses"] == 2 and node.counts["pose_messages_refused"] == 1
+    assert "2 poses received, 1 refused" in node.summary()
