@@ -4,7 +4,6 @@ runtime that adopts a glitched stamp, associates before it deletes, trusts a car
 hash, erases the map on a dead sensor, lets overflow through, races, or never maps an object
 that stays partly hidden."""
 
-import hashlib
 import itertools
 import json
 import math
@@ -14,6 +13,7 @@ import threading
 import numpy as np
 import pytest
 import yaml
+from helpers.onnx_models import tiny_model
 
 from ellipsemap.runtime import SituationAwareness
 from ellipsemap.runtime.detector import Detector, GeometryMismatch
@@ -100,29 +100,6 @@ def test_after_a_long_gap_an_old_id_is_not_handed_to_another_object():
 
 
 # --- 3, 4. the model card -----------------------------------------------------------------------
-
-
-def tiny_model(tmp_path, n_beams=1081, name="m"):
-    """A real ONNX graph ``(N, n_beams) -> (N, 5)`` (a constant ellipse) and its card."""
-    onnx = pytest.importorskip("onnx")
-    from onnx import TensorProto, helper, numpy_helper
-
-    w = numpy_helper.from_array(np.zeros((n_beams, 5), np.float32), "w")
-    b = numpy_helper.from_array(np.array([3.0, 0.0, 0.0, 0.3, 0.2], np.float32), "b")
-    graph = helper.make_graph(
-        [helper.make_node("Gemm", ["ranges", "w", "b"], ["ellipse"])],
-        "tiny",
-        [helper.make_tensor_value_info("ranges", TensorProto.FLOAT, ["N", n_beams])],
-        [helper.make_tensor_value_info("ellipse", TensorProto.FLOAT, ["N", 5])],
-        [w, b],
-    )
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
-    model.ir_version = 8
-    path = tmp_path / f"{name}.onnx"
-    onnx.save(model, path)
-    card = {"sensor": G.as_dict(), "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
-    path.with_suffix(".json").write_text(json.dumps(card))
-    return path, card
 
 
 def test_a_good_card_loads(tmp_path):

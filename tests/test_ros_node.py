@@ -1,0 +1,420 @@
+"""The ROS 2 node for real: ``python -m ellipsemap.runtime.ros --ros-args -p ...`` as a process,
+fed LaserScan and robot poses of a simulated scene at 20 Hz through rclpy (the pip wheels of the
+``ros2`` extra), its MarkerArray and JSON read back, stopped with SIGINT.
+
+Each test has its own ROS domain and topic names (parallel workers do not hear each other) and
+discovery limited to this machine. Stand-ins for ``tf2_ros`` and ``launch`` that record any import
+are first on the node's path: the pose-topic path must never import them.
+"""
+
+from __future__ import annotations
+
+import array
+import dataclasses
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy", reason="rclpy: the ros2 extra (pip install -e '.[ros2]')")
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from helpers.onnx_models import tiny_model  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
+from sensor_msgs.msg import LaserScan  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+from visualization_msgs.msg import MarkerArray  # noqa: E402
+
+from ellipsemap.runtime.poses import rpy_to_quat  # noqa: E402
+from ellipsemap.sensor import LidarGeometry  # noqa: E402
+from ellipsemap.sim import Simulation, load_scenario  # noqa: E402
+
+RATE = 20.0
+START = 100.0  # s: the first stamp (a zero stamp reads as unset)
+
+
+def scene(robot_velocity=(0.1, 0.0), objects=None) -> dict:
+    """Two static objects and a walker in front of a slowly moving robot, none hiding another."""
+    return {
+        "duration": 10.0,
+        "rate_hz": RATE,
+        "noise_sd": 0.01,
+        "robot": {
+            "trajectory": {"type": "linear", "start": [0.0, 0.0], "velocity": list(robot_velocity)},
+            "yaw_deg": 5.0,
+            "z": 1.0,
+        },
+        "objects": objects
+        or [
+            {"id": 0, "rx": 0.3, "ry": 0.3, "trajectory": {"type": "static", "position": [4.0, 0.0]}},
+            {
+                "id": 1,
+                "rx": 0.5,
+                "ry": 0.25,
+                "psi_deg": 30,
+                "trajectory": {"type": "static", "position": [3.0, -2.0]},
+            },
+            {
+                "id": 2,
+                "rx": 0.3,
+                "ry": 0.2,
+                "trajectory": {
+                    "type": "linear",
+                    "start": [2.0, 1.5],
+                    "velocity": [0.3, 0.3],
+                    "orientation": "path",
+                },
+            },
+        ],
+    }
+
+
+def frames(spec, seconds):
+    """The scene's frames from its time 0, stamped from ``START`` on."""
+    sim = Simulation(load_scenario(spec), seed=0)
+    return [dataclasses.replace(f, stamp=START + f.stamp) for f in sim.frames(duration=seconds, rate_hz=RATE)]
+
+
+def set_stamp(header, stamp, frame_id):
+    header.stamp.sec = int(math.floor(stamp))
+    header.stamp.nanosec = min(int(round((stamp - math.floor(stamp)) * 1e9)), 999_999_999)
+    header.frame_id = frame_id
+
+
+def laser_scan(stamp, ranges, g: LidarGeometry, **fields) -> LaserScan:
+    msg = LaserScan()
+    set_stamp(msg.header, stamp, "laser")
+    msg.angle_min, msg.angle_increment = float(g.angle_min), float(g.angle_increment)
+    msg.angle_max = float(g.angle_max)
+    msg.range_min, msg.range_max = float(g.range_min), float(g.range_max)
+    for k, v in fields.items():
+        setattr(msg, k, v)
+    r = np.where(np.isnan(ranges), np.inf, ranges).astype(np.float32)  # a driver's "no return"
+    msg.ranges = array.array("f", r.tobytes())
+    return msg
+
+
+def fill_pose(pose, robot_pose):
+    x, y, z, roll, pitch, yaw = (float(v) for v in robot_pose)
+    pose.position.x, pose.position.y, pose.position.z = x, y, z
+    q = rpy_to_quat(roll, pitch, yaw)
+    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = (float(v) for v in q)
+
+
+def pose_stamped(stamp, robot_pose, frame_id="map") -> PoseStamped:
+    msg = PoseStamped()
+    set_stamp(msg.header, stamp, frame_id)
+    fill_pose(msg.pose, robot_pose)
+    return msg
+
+
+def odometry(stamp, robot_pose, frame_id="odom") -> Odometry:
+    msg = Odometry()
+    set_stamp(msg.header, stamp, frame_id)
+    msg.child_frame_id = "base_link"
+    fill_pose(msg.pose.pose, robot_pose)
+    return msg
+
+
+def stamp_of(header) -> float:
+    return header.stamp.sec + 1e-9 * header.stamp.nanosec
+
+
+def blocked_modules(tmp_path) -> Path:
+    """A folder of stand-ins for tf2_ros and launch: importing one writes its name to a file of
+    ``imports/`` and fails as where the module is missing (the pip wheels)."""
+    root = tmp_path / "blocked"
+    for name in ("tf2_ros", "launch"):
+        (root / name).mkdir(parents=True)
+        (root / name / "__init__.py").write_text(
+            "import os, pathlib\n"
+            f"pathlib.Path(os.environ['BLOCKED_IMPORTS'], {name!r}).write_text('imported')\n"
+            f"raise ImportError('no module named {name} (a stand-in of the test)')\n"
+        )
+    (tmp_path / "imports").mkdir()
+    return root
+
+
+class Rig:
+    """The node as a process plus a feeder node here, on a domain and topics of their own."""
+
+    def __init__(self, tmp_path, monkeypatch, params: dict, *, k: int, pose_qos=None, pose_type="pose"):
+        self.domain = 1 + (os.getpid() % 50) * 4 + k  # 1..200: unique per worker and test
+        self.prefix = f"/t{os.getpid()}_{k}"
+        self.topics = {
+            "scan": f"{self.prefix}/scan",
+            "pose": f"{self.prefix}/pose",
+            "markers": f"{self.prefix}/markers",
+            "json": f"{self.prefix}/map_json",
+        }
+        self.node_name = f"ellipsemap_{os.getpid()}_{k}"
+        for var in ("ROS_LOCALHOST_ONLY", "ROS_STATIC_PEERS", "ROS_DISCOVERY_SERVER"):
+            monkeypatch.delenv(var, raising=False)
+        monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "ros_log"))
+        params = {
+            "scan_topic": self.topics["scan"],
+            "pose_topic": self.topics["pose"],
+            "pose_type": pose_type,
+            "markers_topic": self.topics["markers"],
+            "json_topic": self.topics["json"],
+            **params,
+        }
+        cmd = [
+            sys.executable,
+            "-m",
+            "ellipsemap.runtime.ros",
+            "--ros-args",
+            "-r",
+            f"__node:={self.node_name}",
+        ]
+        for name, value in params.items():
+            cmd += ["-p", f"{name}:={value}"]
+        self.imports = tmp_path / "imports"
+        blocked = blocked_modules(tmp_path)
+        env = dict(
+            os.environ,
+            ROS_DOMAIN_ID=str(self.domain),
+            PYTHONUNBUFFERED="1",
+            BLOCKED_IMPORTS=str(self.imports),
+            PYTHONPATH=os.pathsep.join([str(blocked), *sys.path]),
+        )
+        self.log = tmp_path / "node.log"
+        self._log_file = open(self.log, "w")
+        self.proc = subprocess.Popen(cmd, stdout=self._log_file, stderr=subprocess.STDOUT, env=env)
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=self.domain)
+        self.node = rclpy.create_node(f"feeder_{os.getpid()}_{k}", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.maps, self.markers = [], []
+        reliable = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+        self.node.create_subscription(
+            String, self.topics["json"], lambda m: self.maps.append(json.loads(m.data)), reliable
+        )
+        self.node.create_subscription(MarkerArray, self.topics["markers"], self.markers.append, reliable)
+        self.scan_pub = self.node.create_publisher(LaserScan, self.topics["scan"], qos_profile_sensor_data)
+        pose_cls = Odometry if pose_type == "odometry" else PoseStamped
+        self.pose_pub = self.node.create_publisher(pose_cls, self.topics["pose"], pose_qos or 10)
+
+    def output(self) -> str:
+        return self.log.read_text()
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=max(0.0, min(0.01, end - time.monotonic())))
+
+    def wait_until(self, predicate, timeout: float, what: str) -> None:
+        end = time.monotonic() + timeout
+        while not predicate():
+            assert self.proc.poll() is None, f"the node exited ({self.proc.returncode}):\n{self.output()}"
+            assert time.monotonic() < end, f"timed out waiting for {what}:\n{self.output()}"
+            self.spin(0.05)
+
+    def wait_for_node(self, timeout: float = 60.0) -> None:
+        """Until the node's subscriptions and publishers are matched with ours."""
+        self.wait_until(
+            lambda: (
+                self.scan_pub.get_subscription_count() >= 1
+                and self.pose_pub.get_subscription_count() >= 1
+                and self.node.count_publishers(self.topics["json"]) >= 1
+                and self.node.count_publishers(self.topics["markers"]) >= 1
+            ),
+            timeout,
+            "the node's topics",
+        )
+        self.spin(0.5)  # discovery seen here; let the matching settle on the node's side too
+
+    def stop(self, timeout: float = 20.0) -> tuple[int, str]:
+        """SIGINT, then the exit status and the node's output."""
+        self.proc.send_signal(signal.SIGINT)
+        try:
+            rc = self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+            rc = None
+        self._log_file.close()
+        return rc, self.output()
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+        if not self._log_file.closed:
+            self._log_file.close()
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    def get_parameters(self, names):
+        from rcl_interfaces.srv import GetParameters
+
+        client = self.node.create_client(GetParameters, f"/{self.node_name}/get_parameters")
+        self.wait_until(lambda: client.service_is_ready(), 20.0, "the parameter service")
+        future = client.call_async(GetParameters.Request(names=list(names)))
+        self.wait_until(future.done, 20.0, "the parameter values")
+        return future.result().values
+
+
+@pytest.fixture
+def rig(tmp_path, monkeypatch):
+    made = []
+
+    def make(*args, **kwargs):
+        made.append(Rig(tmp_path, monkeypatch, *args, **kwargs))
+        return made[-1]
+
+    yield make
+    for r in made:
+        r.close()
+
+
+def nearest(element, truth) -> tuple[int, float]:
+    d = np.hypot(truth[:, 0] - element["t"][0], truth[:, 1] - element["t"][1])
+    return int(np.argmin(d)), float(d.min())
+
+
+def test_node_maps_a_simulated_scene_from_scans_and_pose_stamped(rig):
+    """PoseStamped from a best-effort publisher (as MAVROS sends it); bad messages midway."""
+    best_effort_pose = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+    confirm_hits = 6  # the default is 3: the parameter shows in when elements are confirmed
+    r = rig(
+        {
+            "classical": "sensor_aware",
+            "mapping.confirm_hits": confirm_hits,
+            "mapping.confirm_window": 8,
+        },
+        k=0,
+        pose_qos=best_effort_pose,
+    )
+    sim = frames(scene(), 6.0)
+    g = LidarGeometry()
+    r.wait_for_node()
+
+    # runtime settings are ROS parameters: given on the command line, or the runtime config's
+    values = r.get_parameters(["mapping.confirm_hits", "mapping.max_age", "pose_type"])
+    assert values[0].integer_value == confirm_hits and values[1].double_value == 1.0
+    assert values[2].string_value == "pose"
+    # the scan subscription is best effort (sensor-data QoS)
+    (sub,) = r.node.get_subscriptions_info_by_topic(r.topics["scan"])
+    assert sub.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+
+    no_pose = range(70, 80)  # 0.5 s without a pose: scans beyond input.pose_max_age are skipped
+    bad = {
+        60: ("beams", lambda f: laser_scan(f.stamp, f.ranges[:-40], g)),  # angle_max disagrees
+        61: ("increment", lambda f: laser_scan(f.stamp, f.ranges, g, angle_increment=0.0)),
+        62: ("nan", lambda f: laser_scan(f.stamp, np.full_like(f.ranges, np.nan), g)),
+    }
+    sent = 0
+    next_tick = time.monotonic()
+    for k, f in enumerate(sim):
+        if k not in no_pose:
+            r.pose_pub.publish(pose_stamped(f.stamp, f.robot_pose))
+        msg = bad[k][1](f) if k in bad else laser_scan(f.stamp, f.ranges, g)
+        r.scan_pub.publish(msg)
+        sent += 1
+        next_tick += 1.0 / RATE
+        r.spin(max(0.0, next_tick - time.monotonic()))
+    r.wait_until(lambda: r.maps and r.maps[-1]["stamp"] >= sim[-1].stamp - 1e-6, 20.0, "the last map")
+    truth = {round(f.stamp, 6): f for f in sim}
+
+    # the parameter: no element is confirmed before its confirm_hits-th scan
+    first = next(i for i, m in enumerate(r.maps) if m["n_confirmed"])
+    assert first == confirm_hits - 1, [m["n_confirmed"] for m in r.maps[: first + 1]]
+
+    # the objects, where they are, with the same id throughout once confirmed
+    ids = {}
+    settled = [m for m in r.maps if m["stamp"] >= START + 1.0]
+    for m in settled:
+        f = truth[round(m["stamp"], 6)]
+        confirmed = [e for e in m["elements"] if e["confirmed"]]
+        assert len(confirmed) == 3, (m["stamp"], m["elements"])
+        for e in confirmed:
+            obj, dist = nearest(e, f.ellipses)
+            assert dist < 0.15, (m["stamp"], obj, e["t"], f.ellipses[obj])
+            assert ids.setdefault(obj, e["id"]) == e["id"], f"object {obj} changed id at {m['stamp']}"
+    assert sorted(ids) == [0, 1, 2] and len(set(ids.values())) == 3
+    moving = truth[round(settled[-1]["stamp"], 6)].truth[2]
+    walker = next(e for e in settled[-1]["elements"] if e["id"] == ids[2])
+    assert np.allclose(walker["v"], moving[2:4], atol=0.15), (walker["v"], moving[2:4])
+
+    # the markers say the same: a DELETEALL, then a cylinder and a label per element
+    last = next(a for a in reversed(r.markers) if stamp_of(a.markers[0].header) == settled[-1]["stamp"])
+    assert last.markers[0].action == 3
+    cylinders = {m.id: m for m in last.markers if m.type == 3}
+    labels = {m.id: m.text for m in last.markers if m.type == 9}
+    assert set(cylinders) == set(labels) == {e["id"] for e in settled[-1]["elements"]}
+    for e in settled[-1]["elements"]:
+        c = cylinders[e["id"]]
+        assert c.header.frame_id == "map"  # the pose messages' frame
+        assert (c.pose.position.x, c.pose.position.y) == pytest.approx(tuple(e["t"]), abs=1e-6)
+        assert (c.scale.x, c.scale.y) == pytest.approx((2 * e["r"][0], 2 * e["r"][1]), abs=1e-6)
+        assert labels[e["id"]] == (str(e["id"]) if e["confirmed"] else f"{e['id']}?")
+
+    # bad messages: counted, logged, and the node went on
+    stamps = [m["stamp"] for m in r.maps]
+    assert not {sim[60].stamp, sim[61].stamp} & set(stamps)  # refused as messages
+    assert sim[62].stamp in stamps  # misses only: a view of nothing, processed
+    assert not any(sim[k].stamp in stamps for k in range(75, 80))  # no pose within 0.2 s
+    assert max(stamps) > sim[80].stamp
+    rc, out = r.stop()
+    assert rc == 0, out
+    assert out.count("LaserScan skipped") == 2 and "scan skipped (bad_pose" in out, out
+    summary = [line for line in out.splitlines() if "scans received" in line]
+    assert len(summary) == 1, out
+    received = int(summary[0].split("ellipsemap: ")[1].split()[0])
+    assert 0.95 * sent <= received <= sent, summary
+    assert "2 refused as messages" in summary[0] and "bad_pose=" in summary[0], summary
+    assert f"{len(r.maps)} maps published" in summary[0], summary
+    assert not list(r.imports.iterdir()), "the pose-topic path imported tf2_ros or launch"
+
+
+def test_node_runs_an_onnx_model_on_odometry(rig, tmp_path):
+    """nav_msgs/Odometry from a reliable publisher; the detector an ONNX model given by ``-p``.
+    The fixture's graph sees every segment as one ellipse 3 m ahead: the map must put it 3 m
+    ahead of the odometry pose, however the robot moves."""
+    model, _ = tiny_model(tmp_path, name="tiny")
+    r = rig({"model": str(model), "detector.threads": 1}, k=1, pose_type="odometry")
+    one = [{"id": 0, "rx": 0.3, "ry": 0.3, "trajectory": {"type": "static", "position": [5.0, 1.0]}}]
+    sim = frames(scene(robot_velocity=(0.2, 0.1), objects=one), 3.0)
+    g = LidarGeometry()
+    r.wait_for_node()
+    next_tick = time.monotonic()
+    for f in sim:
+        r.pose_pub.publish(odometry(f.stamp, f.robot_pose))
+        r.scan_pub.publish(laser_scan(f.stamp, f.ranges, g))
+        next_tick += 1.0 / RATE
+        r.spin(max(0.0, next_tick - time.monotonic()))
+    r.wait_until(lambda: r.maps and r.maps[-1]["stamp"] >= sim[-1].stamp - 1e-6, 20.0, "the last map")
+    poses = {round(f.stamp, 6): f.robot_pose for f in sim}
+    settled = [m for m in r.maps if m["stamp"] >= START + 1.0]
+    assert len(settled) >= 0.9 * (len(sim) - RATE), len(settled)
+    for m in settled:
+        (e,) = m["elements"]
+        x, y, _, _, _, yaw = poses[round(m["stamp"], 6)]
+        ahead = (x + 3.0 * math.cos(yaw), y + 3.0 * math.sin(yaw))
+        assert e["confirmed"] and e["t"] == pytest.approx(ahead, abs=0.15), (m["stamp"], e["t"], ahead)
+    assert r.markers[-1].markers[1].header.frame_id == "odom"
+    rc, out = r.stop()
+    assert rc == 0 and "scans received" in out, out
+    assert "stands in for the CNN" not in out  # the model was used, not the classical fallback
+
+
+def test_pose_type_tf_without_tf2_is_a_setup_error(rig):
+    """tf2_ros is not among the wheels: pose_type=tf stops at once with exit status 2 (no restart)."""
+    r = rig({"classical": "direct"}, k=2, pose_type="tf")
+    rc = r.proc.wait(60)
+    out = r.output()
+    assert rc == 2 and "tf2_ros" in out and "pose_type=pose" in out, out
+    assert "Traceback" not in out, out
