@@ -3,17 +3,29 @@
 # <prefix>/bin/ellipsemap-node). Its settings are environment variables, from
 # /etc/default/ellipsemap under systemd (see ellipsemap.env and RUNBOOK.md); by hand:
 #   ELLIPSEMAP_SCAN_TOPIC=/scan ELLIPSEMAP_POSE_TYPE=none /opt/ellipsemap/bin/ellipsemap-node
-# Exit 2: a setup error (no ROS environment, no rclpy, no model) that a restart does not cure.
+# Exit 2: a setup error (no rclpy, no model, a bad setting) that a restart does not cure.
 set -eo pipefail
 
 PREFIX="${ELLIPSEMAP_PREFIX:-@PREFIX@}"
-ROS_SETUP="${ELLIPSEMAP_ROS_SETUP:-/opt/ros/${ROS_DISTRO:-humble}/setup.bash}"
-if [[ ! -f "$ROS_SETUP" ]]; then
-  echo "ellipsemap-node: no ROS 2 environment at $ROS_SETUP (set ROS_DISTRO or ELLIPSEMAP_ROS_SETUP in /etc/default/ellipsemap)" >&2
-  exit 2
+VPY="$PREFIX/venv/bin/python"
+# rclpy: a ROS 2 setup file named in ELLIPSEMAP_ROS_SETUP; else the venv's own (the pip wheels of
+# install.sh --ros2: nothing to source, and sourcing ROS would mix two rclpy builds); else ROS_DISTRO's
+if [[ -n "${ELLIPSEMAP_ROS_SETUP:-}" ]]; then
+  if [[ ! -f "$ELLIPSEMAP_ROS_SETUP" ]]; then
+    echo "ellipsemap-node: no ROS 2 setup file at $ELLIPSEMAP_ROS_SETUP (ELLIPSEMAP_ROS_SETUP in /etc/default/ellipsemap)" >&2
+    exit 2
+  fi
+  # shellcheck disable=SC1090
+  source "$ELLIPSEMAP_ROS_SETUP"
+elif ! "$VPY" -c 'import rclpy' >/dev/null 2>&1; then
+  ROS_SETUP="/opt/ros/${ROS_DISTRO:-humble}/setup.bash"
+  if [[ ! -f "$ROS_SETUP" ]]; then
+    echo "ellipsemap-node: no rclpy in $PREFIX/venv and no ROS 2 environment at $ROS_SETUP: reinstall with install.sh --ros2 (pip wheels), or install ROS 2 (set ROS_DISTRO or ELLIPSEMAP_ROS_SETUP in /etc/default/ellipsemap)" >&2
+    exit 2
+  fi
+  # shellcheck disable=SC1090
+  source "$ROS_SETUP"
 fi
-# shellcheck disable=SC1090
-source "$ROS_SETUP"
 
 MODEL="${ELLIPSEMAP_MODEL:-@MODEL@}"   # install.sh: the bundle's default model
 CONFIG_DIR="${ELLIPSEMAP_CONFIG_DIR:-$PREFIX/config/runtime}"
@@ -40,5 +52,5 @@ if [[ -n "${ELLIPSEMAP_PARAMS_FILE:-}" ]]; then args+=(--params-file "$ELLIPSEMA
 # shellcheck disable=SC2206  # word splitting wanted: free-form extra --ros-args
 extra=(${ELLIPSEMAP_ROS_ARGS:-})
 
-echo "ellipsemap-node: $PREFIX/venv/bin/python -m ellipsemap.runtime.ros ${args[*]} ${extra[*]}" >&2
-exec "$PREFIX/venv/bin/python" -m ellipsemap.runtime.ros "${args[@]}" "${extra[@]}"
+echo "ellipsemap-node: $VPY -m ellipsemap.runtime.ros ${args[*]} ${extra[*]}" >&2
+exec "$VPY" -m ellipsemap.runtime.ros "${args[@]}" "${extra[@]}"

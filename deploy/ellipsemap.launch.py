@@ -10,6 +10,8 @@ is started as a process of that environment's Python::
 
 Include it from a robot's own launch file with ``IncludeLaunchDescription``. Under systemd
 use ellipsemap.service instead (the same node, settings in /etc/default/ellipsemap).
+``launch`` comes with a ROS 2 install only (the pip wheels of ``install.sh --ros2`` have none):
+without one, start the node with the service or <prefix>/bin/ellipsemap-node.
 """
 
 import json

@@ -13,7 +13,8 @@ What goes in (``dist/``)::
                                              the wheel's run-time requirements, the source commit
 
 The wheel's run-time requirements are checked: numpy, scipy, onnxruntime, rich, pyyaml (and
-rosbags with the `replay` extra), never torch, Lightning or Hydra. The bundle is built in a
+rosbags with the `replay` extra, rclpy's wheels with `ros2`: install.sh --ros2), never torch,
+Lightning or Hydra. The bundle is built in a
 folder beside `out` and renamed into place, so `out` is always a whole bundle or absent.
 """
 
@@ -248,7 +249,7 @@ def build_bundle(
         info = source_info(root)
         wheel = build_wheel(root, staging, epoch=info.get("commit_time"))
         reqs = wheel_requirements(wheel)
-        check_runtime_requirements(reqs)
+        check_runtime_requirements(reqs, extras=("replay", "ros2"))
         models = {net: _copy_model(Path(exports), net, staging / "models") for net in nets}
         (staging / "config" / "runtime").mkdir(parents=True)
         for c in configs:
@@ -267,7 +268,7 @@ def build_bundle(
             "wheel": wheel.name,
             "python_requires": reqs["python"],
             "requires": reqs["core"],
-            "extras": {"replay": reqs["extras"].get("replay", [])},
+            "extras": {e: reqs["extras"].get(e, []) for e in ("replay", "ros2")},
             "install_extras": ["replay"],
             "models": models,
             "default_model": models[default_net]["onnx"],
