@@ -418,3 +418,47 @@ def test_pose_type_tf_without_tf2_is_a_setup_error(rig):
     out = r.output()
     assert rc == 2 and "tf2_ros" in out and "pose_type=pose" in out, out
     assert "Traceback" not in out, out
+
+
+def test_service_wrapper_starts_the_node_from_the_wheels(tmp_path, monkeypatch):
+    """deploy/ellipsemap-node.sh (what ellipsemap.service runs) in an install whose venv holds
+    rclpy: nothing under /opt/ros is sourced, the node comes up, SIGINT stops it with exit 0."""
+    repo = Path(__file__).resolve().parents[1]
+    prefix = tmp_path / "opt"
+    (prefix / "bin").mkdir(parents=True)
+    (prefix / "venv").symlink_to(Path(sys.prefix))  # this venv: rclpy from the wheels
+    wrapper = prefix / "bin" / "ellipsemap-node"
+    text = (repo / "deploy" / "ellipsemap-node.sh").read_text()
+    wrapper.write_text(text.replace("@PREFIX@", str(prefix)).replace("@MODEL@", str(prefix / "none.onnx")))
+    wrapper.chmod(0o755)
+    env = dict(
+        os.environ,
+        ROS_DISTRO="no-such-distro",  # no /opt/ros/<distro>/setup.bash to source
+        ROS_DOMAIN_ID=str(1 + (os.getpid() % 50) * 4 + 3),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        ROS_LOG_DIR=str(tmp_path / "ros_log"),
+        ELLIPSEMAP_CLASSICAL="direct",
+        ELLIPSEMAP_POSE_TYPE="none",
+        ELLIPSEMAP_CONFIG_DIR=str(repo / "conf" / "runtime"),
+        ELLIPSEMAP_SCAN_TOPIC=f"/t{os.getpid()}_3/scan",
+        PYTHONUNBUFFERED="1",
+    )
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    env.pop("ELLIPSEMAP_ROS_SETUP", None)
+    log = tmp_path / "node.log"
+    with open(log, "w") as out:
+        proc = subprocess.Popen([str(wrapper)], stdout=out, stderr=subprocess.STDOUT, env=env)
+        try:
+            end = time.monotonic() + 60
+            while " -> " not in log.read_text():  # the node's "up" line: its topics
+                assert proc.poll() is None and time.monotonic() < end, log.read_text()
+                time.sleep(0.1)
+            proc.send_signal(signal.SIGINT)
+            rc = proc.wait(20)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    text = log.read_text()
+    assert rc == 0 and "0 scans received" in text, text
+    assert "/opt/ros" not in text and "classical:=direct" in text, text
