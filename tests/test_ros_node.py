@@ -14,6 +14,7 @@ import dataclasses
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -316,9 +317,18 @@ def test_node_maps_a_simulated_scene_from_scans_and_pose_stamped(rig):
         61: ("increment", lambda f: laser_scan(f.stamp, f.ranges, g, angle_increment=0.0)),
         62: ("nan", lambda f: laser_scan(f.stamp, np.full_like(f.ranges, np.nan), g)),
     }
+
+    def caught_up(k):
+        """Until the node has mapped scan k: a bad message then meets an empty queue (best effort
+        drops the oldest of a full one, and parallel tests share the cores)."""
+        r.wait_until(lambda: r.maps and r.maps[-1]["stamp"] >= sim[k].stamp - 1e-6, 20.0, f"scan {k}")
+
     sent = 0
     next_tick = time.monotonic()
     for k, f in enumerate(sim):
+        if k in bad or k == 63:
+            caught_up(max(j for j in range(k) if j not in (60, 61)))  # the last scan that maps
+            next_tick = time.monotonic()
         if k not in no_pose:
             r.pose_pub.publish(pose_stamped(f.stamp, f.robot_pose))
         msg = bad[k][1](f) if k in bad else laser_scan(f.stamp, f.ranges, g)
@@ -373,9 +383,11 @@ def test_node_maps_a_simulated_scene_from_scans_and_pose_stamped(rig):
     assert out.count("LaserScan skipped") == 2 and "scan skipped (bad_pose" in out, out
     summary = [line for line in out.splitlines() if "scans received" in line]
     assert len(summary) == 1, out
-    received = int(summary[0].split("ellipsemap: ")[1].split()[0])
-    assert 0.95 * sent <= received <= sent, summary
-    assert "2 refused as messages" in summary[0] and "bad_pose=" in summary[0], summary
+    pattern = r"(\d+) (?:scans received|processed|refused as messages)"
+    received, processed, refused = (int(w) for w in re.findall(pattern, summary[0]))
+    skipped = sum(int(n) for n in re.findall(r"[a-z_]+=(\d+)", summary[0]))
+    assert 0.8 * sent <= received <= sent and received == processed + refused + skipped, summary
+    assert refused == 2 and "bad_pose=" in summary[0], summary
     assert f"{len(r.maps)} maps published" in summary[0], summary
     assert not list(r.imports.iterdir()), "the pose-topic path imported tf2_ros or launch"
 

@@ -138,7 +138,6 @@ class SituationAwarenessNode:
         self.json_pub = self.node.create_publisher(String, self.json_topic, 10)
         from sensor_msgs.msg import LaserScan
 
-        self.node.create_subscription(LaserScan, self.scan_topic, self.on_scan, qos_profile_sensor_data)
         self._pose_frame = None
         self._tf = None
         if self.pose_type in POSE_MESSAGES:
@@ -158,6 +157,9 @@ class SituationAwarenessNode:
                 ) from None
             self._tf = Buffer()
             self._tf_listener = TransformListener(self._tf, self.node)
+        # after the pose: the executor takes ready messages in subscription order, so a pose and
+        # the scan of its stamp that wait together go in that order
+        self.node.create_subscription(LaserScan, self.scan_topic, self.on_scan, qos_profile_sensor_data)
         log.info(
             f"ellipsemap: {self.scan_topic} + {self.pose_type} "
             f"{self.pose_topic if self.pose_type in POSE_MESSAGES else ''}"
