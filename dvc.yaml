@@ -135,7 +135,10 @@ stages:
       - src/ellipsemap/compose.py
       - src/ellipsemap/data/__init__.py
       - src/ellipsemap/data/store.py
-      - src/ellipsemap/evaluation
+      - src/ellipsemap/evaluation/__init__.py
+      - src/ellipsemap/evaluation/compare.py
+      - src/ellipsemap/evaluation/errors.py
+      - src/ellipsemap/evaluation/report.py
       - src/ellipsemap/geometry.py
       - src/ellipsemap/mapping
       - src/ellipsemap/perception
@@ -168,6 +171,60 @@ stages:
       - reports/figures/detectors_examples.png:
           cache: false
       - reports/figures/detectors_breakdown.png:
+          cache: false
+  legs:
+    # leg recall on the labelled real recordings, every detector through the runtime (reports/legs.md)
+    cmd: python -m ellipsemap.stages.legs -cd . -cn params
+    deps:
+      - src/ellipsemap/__init__.py
+      - src/ellipsemap/baselines/__init__.py
+      - src/ellipsemap/baselines/_common.py
+      - src/ellipsemap/baselines/direct.py
+      - src/ellipsemap/baselines/least_squares.py
+      - src/ellipsemap/baselines/ransac.py
+      - src/ellipsemap/baselines/sensor_aware.py
+      - src/ellipsemap/compose.py
+      - src/ellipsemap/data/__init__.py
+      - src/ellipsemap/data/store.py
+      - src/ellipsemap/evaluation
+      - src/ellipsemap/geometry.py
+      - src/ellipsemap/mapping
+      - src/ellipsemap/perception
+      - src/ellipsemap/runtime/__init__.py
+      - src/ellipsemap/runtime/clock.py
+      - src/ellipsemap/runtime/config.py
+      - src/ellipsemap/runtime/detector.py
+      - src/ellipsemap/runtime/frames.py
+      - src/ellipsemap/runtime/inputs.py
+      - src/ellipsemap/runtime/poses.py
+      - src/ellipsemap/runtime/resample.py
+      - src/ellipsemap/runtime/ros/__init__.py
+      - src/ellipsemap/runtime/ros/messages.py
+      - src/ellipsemap/runtime/ros/node.py
+      - src/ellipsemap/runtime/ros/serialise.py
+      - src/ellipsemap/runtime/situation_awareness.py
+      - src/ellipsemap/sensor.py
+      - src/ellipsemap/stages/__init__.py
+      - src/ellipsemap/stages/evaluate.py
+      - src/ellipsemap/stages/legs.py
+      - data/real/labelled
+      - conf/runtime
+      - exports
+    params:
+      - sensor
+      - legs
+      - detectors
+      - paths.exports
+      - paths.metrics
+      - paths.reports
+      - paths.figures
+    metrics:
+      - metrics/legs.json:
+          cache: false
+    outs:
+      - reports/legs.md:
+          cache: false
+      - reports/figures/legs.png:
           cache: false
   sitl:
     cmd: python -m ellipsemap.stages.sitl -cd . -cn params

@@ -204,6 +204,35 @@ evaluate:
   timing_repeats: 200
   n_mean_radii: 100000
   threads: 2
+legs:
+  recordings:
+  - data/real/labelled/legs_positive_1_extracted.bag
+  - data/real/labelled/legs_positive_3_extracted.bag
+  scan_topic: /training_scan
+  label_topic: /leg_cluster_positions
+  nets:
+  - alexnet
+  - vgg
+  int8: true
+  classical:
+  - least_squares
+  - ransac
+  - direct
+  - sensor_aware
+  max_scans: null
+  scan_limit:
+    least_squares: 20
+    ransac: 20
+  models: null
+  runtime: null
+  threads: 2
+  max_offset: 0.12
+  radius_min: 0.02
+  radius_max: 0.15
+  track_gate: 0.3
+  track_max_gap: 1.0
+  min_leg_scans: 5
+  example_scan: 40
 sim:
   scenario: paper
   duration: null

@@ -13,6 +13,7 @@ defaults:
   - detector@detectors.sensor_aware: sensor_aware
   - export: default
   - evaluate: default
+  - legs: default
   - sim: default
   - sitl: default
   - package: default

@@ -77,10 +77,10 @@ def test_dvc_repro_and_exp_run_drive_the_generate_stage(repo_copy):
 
 
 def test_the_whole_smoke_pipeline_runs_every_stage(repo_copy):
-    """`dvc repro` on the smoke profile: generate, train both nets, export, evaluate, sitl."""
+    """`dvc repro` on the smoke profile: generate, train both nets, export, evaluate, legs, sitl."""
     sh("ellipsemap", "params", "profile=smoke", cwd=repo_copy)
     out = sh("dvc", "repro", cwd=repo_copy).stdout
-    for name in ("generate", "train@alexnet", "train@vgg", "export", "evaluate", "sitl", "package"):
+    for name in ("generate", "train@alexnet", "train@vgg", "export", "evaluate", "legs", "sitl", "package"):
         assert f"Running stage '{name}'" in out, name
     train = json.loads((repo_copy / "metrics/train_vgg.json").read_text())
     assert train["params"] == 1_846_505 and set(train) >= {"train", "val", "test"}
@@ -91,6 +91,8 @@ def test_the_whole_smoke_pipeline_runs_every_stage(repo_copy):
     for name in ("least_squares", "ransac", "direct", "sensor_aware", "alexnet", "vgg"):
         assert {"train", "val", "test", "ms_per_scan"} <= set(detectors[name]), name
         assert detectors[name]["test"]["loss"] > 0
+    legs = json.loads((repo_copy / "metrics/legs.json").read_text())
+    assert {"vgg", "vgg.int8", "alexnet", "sensor_aware"} <= set(legs) and legs["vgg"]["all"]["labels"] > 0
     sitl = json.loads((repo_copy / "metrics/sitl.json").read_text())
     assert "table6/psi=45" in sitl["tables"]["vgg"]["table6"]
     assert (repo_copy / "reports/sitl.md").exists() and (repo_copy / "reports/detectors.md").exists()

@@ -23,6 +23,8 @@ evaluate:              # every detector on a few scans
 export:
   n_check: 64
   qat: {minutes: 0.02, n_train: 2000, freeze_after: 2}
+legs:                  # every detector on a few real scans
+  max_scans: 8
 sitl:                  # one sweep and one scene, a few seconds each
   detectors: [vgg, direct]
   families: [table6]

@@ -20,6 +20,10 @@ STAGES = {
     "train": ("ellipsemap.stages.train", "train one CNN (model.name=alexnet|vgg, train.lr=..., profile=...)"),
     "export": ("ellipsemap.stages.export", "export both trained nets to ONNX with their model cards"),
     "evaluate": ("ellipsemap.stages.evaluate", "every detector on the same scans: Table V, figures"),
+    "legs": (
+        "ellipsemap.stages.legs",
+        "leg recall on labelled real scans, every detector through the runtime",
+    ),
     "sitl": ("ellipsemap.stages.sitl", "simulation in the loop: Tables VI-IX, multi-object scenes"),
     "package": (
         "ellipsemap.stages.package",

@@ -1,0 +1,27 @@
+# Leg recall on labelled real scans (DVC stage `legs`, data/real/labelled/): every detector through
+# the runtime's own path (resampling onto the model's beams, front end, detector), then the map.
+recordings:
+  - data/real/labelled/legs_positive_1_extracted.bag
+  - data/real/labelled/legs_positive_3_extracted.bag
+scan_topic: /training_scan
+label_topic: /leg_cluster_positions
+nets: [alexnet, vgg]            # exported CNNs (exports/<net>.onnx) ...
+int8: true                      # ... and their int8 graphs (exports/<net>.int8.onnx)
+classical: [least_squares, ransac, direct, sensor_aware]   # configured in conf/detector/
+max_scans: null                 # the first scans of each recording that every detector sees (null: all)
+scan_limit:                     # fewer for the slow fits (the first scans of each recording)
+  least_squares: 20
+  ransac: 20
+models: null                    # more ONNX models to score, name: path (another sensor's net)
+runtime: null                   # runtime overrides for these recordings (e.g. max_gap: 1), as from_model takes
+threads: 2                      # ONNX Runtime intra-op threads
+# a label is found by a detection whose centre lies within max_offset of it (the label is on the
+# leg's surface, its centre about one radius behind) and whose major radius is leg-sized
+max_offset: 0.12                # m
+radius_min: 0.02                # m: a person's leg is 5-8 cm in radius; twice the largest is ...
+radius_max: 0.15                # ... no longer a leg (two legs seen as one, a body)
+# the labels of successive scans are one leg when within track_gate of each other
+track_gate: 0.3                 # m: a walking leg moves up to ~0.3 m in one scan at 7.5 Hz
+track_max_gap: 1.0              # s: a longer pause in the recording starts every leg anew
+min_leg_scans: 5                # legs labelled in fewer scans are left out of the id count
+example_scan: 40                # the scan of the first recording that the figure draws

@@ -1,0 +1,172 @@
+"""Leg recall on labelled real scans, per detector, through the runtime's own path.
+
+A labelled leg is *found* in a scan when a detection of that scan, matched one to one (the
+assignment of least total distance), has its centre within ``max_offset`` of the label and a
+major radius within ``[radius_min, radius_max]`` (leg-sized). A label lies on the leg's visible
+surface, so a true centre lies about one radius behind it: ``depth`` is the detection's range
+minus the label's, positive when the centre is behind the mark, as it should be.
+
+Over a recording, the labels are linked into legs (a leg moves less than ``track_gate`` between
+scans) and the map is run on every scan: a leg's *ids* are the distinct confirmed map elements
+that found it over its life (one is ideal; zero: the map never confirmed it).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from ellipsemap.evaluation.labelled import LabelledScan
+
+
+@dataclass(frozen=True)
+class LegCriteria:
+    max_offset: float  # m: centre to label
+    radius_min: float  # m: the major radius of a leg-sized ellipse
+    radius_max: float
+
+    @classmethod
+    def from_config(cls, cfg) -> "LegCriteria":
+        return cls(float(cfg["max_offset"]), float(cfg["radius_min"]), float(cfg["radius_max"]))
+
+
+def match(legs: np.ndarray, ellipses: np.ndarray, criteria: LegCriteria) -> np.ndarray:
+    """For each label, the index of the detection that finds it, or -1."""
+    out = np.full(len(legs), -1, dtype=np.int64)
+    if len(legs) == 0 or len(ellipses) == 0:
+        return out
+    major = np.maximum(ellipses[:, 3], ellipses[:, 4])
+    sized = (major >= criteria.radius_min) & (major <= criteria.radius_max)
+    d = np.linalg.norm(legs[:, None, :] - ellipses[None, :, :2], axis=2)
+    ok = sized[None, :] & (d <= criteria.max_offset)
+    cost = np.where(ok, d, 1e6)  # the gate as a cost no real pairing reaches
+    rows, cols = linear_sum_assignment(cost)
+    keep = ok[rows, cols]
+    out[rows[keep]] = cols[keep]
+    return out
+
+
+def link_legs(scans: list[LabelledScan], gate: float, max_gap: float) -> list[np.ndarray]:
+    """A leg number for each label of each scan: labels of consecutive scans within ``gate`` (m)
+    of each other are the same leg (one to one, least total distance); a pause in the recording
+    longer than ``max_gap`` (s) starts every leg anew."""
+    out, prev, prev_stamp, next_id = [], np.zeros((0, 2)), None, 0
+    prev_ids = np.zeros(0, dtype=np.int64)
+    for scan in scans:
+        ids = np.full(len(scan.legs), -1, dtype=np.int64)
+        if prev_stamp is not None and scan.frame.stamp - prev_stamp <= max_gap and len(prev) and len(ids):
+            d = np.linalg.norm(scan.legs[:, None] - prev[None], axis=2)
+            rows, cols = linear_sum_assignment(np.where(d <= gate, d, 1e6))
+            keep = d[rows, cols] <= gate
+            ids[rows[keep]] = prev_ids[cols[keep]]
+        for i in np.flatnonzero(ids < 0):
+            ids[i], next_id = next_id, next_id + 1
+        out.append(ids)
+        prev, prev_ids, prev_stamp = scan.legs, ids, scan.frame.stamp
+    return out
+
+
+@dataclass
+class LegScore:
+    """One detector on one recording."""
+
+    labels: int = 0
+    found: int = 0
+    offsets: list = field(default_factory=list)  # m, centre to label, found legs
+    depths: list = field(default_factory=list)  # m, detection range minus label range
+    radii: list = field(default_factory=list)  # (major, minor) of found legs
+    detections: int = 0
+    leg_sized: int = 0
+    seconds: float = 0.0
+    scans: int = 0
+    ids_per_leg: list = field(default_factory=list)  # distinct confirmed ids that found each leg
+    leg_scans: list = field(default_factory=list)  # scans each leg was labelled in
+    skipped: dict = field(default_factory=dict)  # the map run's skipped scans, by reason
+
+    @property
+    def recall(self) -> float:
+        return self.found / self.labels if self.labels else float("nan")
+
+    def summary(self, min_leg_scans: int) -> dict:
+        radii = np.array(self.radii).reshape(-1, 2)
+        offsets, depths = np.array(self.offsets), np.array(self.depths)
+        long = [n for n, s in zip(self.ids_per_leg, self.leg_scans) if s >= min_leg_scans]
+
+        def q(a, p):
+            return float(np.percentile(a, p)) if len(a) else float("nan")
+
+        return {
+            "scans": self.scans,
+            "labels": self.labels,
+            "found": self.found,
+            "recall": self.recall,
+            "offset_median": q(offsets, 50),
+            "offset_p90": q(offsets, 90),
+            "depth_median": q(depths, 50),
+            "major_median": q(radii[:, 0], 50),
+            "minor_median": q(radii[:, 1], 50),
+            "detections_per_scan": self.detections / max(self.scans, 1),
+            "leg_sized_per_scan": self.leg_sized / max(self.scans, 1),
+            "scans_per_s": self.scans / self.seconds if self.seconds > 0 else float("nan"),
+            "legs": len(long),
+            "ids_per_leg_mean": float(np.mean(long)) if long else float("nan"),
+            "legs_one_id": float(np.mean([n == 1 for n in long])) if long else float("nan"),
+            "legs_no_id": float(np.mean([n == 0 for n in long])) if long else float("nan"),
+            "skipped": dict(self.skipped),
+        }
+
+
+class _Recorder:
+    """The runtime's detector, keeping what it returned for the scan just processed."""
+
+    def __init__(self, inner):
+        self.inner, self.geometry, self.last = inner, inner.geometry, np.zeros((0, 5))
+
+    def detect(self, segments):
+        self.last = np.asarray(self.inner.detect(segments), dtype=np.float64)
+        return self.last
+
+
+def score(sa, scans: list[LabelledScan], criteria: LegCriteria, leg_ids: list[np.ndarray]) -> LegScore:
+    """One pass of the runtime over a recording (a still scanner: the identity pose): each scan's
+    detections against its labels (recall, offsets, radii), and the map's confirmed elements against
+    the labelled legs (distinct ids per leg). scans/s is the whole step, map included."""
+    s = LegScore()
+    sa.detector = rec = _Recorder(sa.detector)
+    ids: dict[int, set] = {}
+    seen: dict[int, int] = {}
+    for scan, legs in zip(scans, leg_ids):
+        rec.last = np.zeros((0, 5))
+        t = time.perf_counter()
+        sa.process(
+            scan.frame.stamp, scan.frame.ranges, robot_pose=(0.0, 0.0, 0.0), geometry=scan.frame.geometry
+        )
+        s.seconds += time.perf_counter() - t
+        s.scans += 1
+        z = rec.last
+        z = z[np.all(np.isfinite(z), axis=1) & (z[:, 3] > 0) & (z[:, 4] > 0)]  # what the map was given
+        s.detections += len(z)
+        major = np.maximum(z[:, 3], z[:, 4])
+        s.leg_sized += int(((major >= criteria.radius_min) & (major <= criteria.radius_max)).sum())
+        s.labels += len(scan.legs)
+        for leg, j in zip(scan.legs, match(scan.legs, z, criteria)):
+            if j < 0:
+                continue
+            s.found += 1
+            s.offsets.append(float(np.linalg.norm(z[j, :2] - leg)))
+            s.depths.append(float(np.linalg.norm(z[j, :2]) - np.linalg.norm(leg)))
+            s.radii.append((float(max(z[j, 3:5])), float(min(z[j, 3:5]))))
+        elements = sa.map(confirmed_only=True)
+        m = np.array([[*e.t[:2], e.psi, *e.r] for e in elements]).reshape(-1, 5)
+        for leg, j in zip(legs, match(scan.legs, m, criteria)):
+            seen[int(leg)] = seen.get(int(leg), 0) + 1
+            ids.setdefault(int(leg), set())
+            if j >= 0:
+                ids[int(leg)].add(elements[j].id)
+    s.ids_per_leg = [len(ids[k]) for k in sorted(ids)]
+    s.leg_scans = [seen[k] for k in sorted(ids)]
+    s.skipped = {k: v for k, v in sa.stats().items() if k.startswith("skipped_")}
+    return s

@@ -1,0 +1,137 @@
+"""DVC stage `legs`: leg recall on labelled real scans for every detector, through the runtime.
+
+python -m ellipsemap.stages.legs                          # exports/ and conf/detector/
+python -m ellipsemap.stages.legs legs.runtime='{max_gap: 1}'
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from omegaconf import OmegaConf
+from rich.console import Console
+from rich.progress import track
+
+from ellipsemap.compose import ConfigError, stage
+from ellipsemap.data.store import atomic_write_bytes, atomic_write_json
+from ellipsemap.evaluation import legs, legs_report
+from ellipsemap.evaluation.labelled import read_labelled
+from ellipsemap.sensor import LidarGeometry
+from ellipsemap.stages.evaluate import machine
+
+log = logging.getLogger("ellipsemap.legs")
+
+
+def runtime_overrides(lg) -> dict:
+    return OmegaConf.to_container(lg.runtime, resolve=True) if lg.runtime else {}
+
+
+def detectors(cfg) -> dict:
+    """name -> a function that builds a fresh runtime for that detector."""
+    from ellipsemap.runtime import SituationAwareness  # onnxruntime, scipy: only a run needs them
+
+    lg = cfg.legs
+    runtime = runtime_overrides(lg)
+    out = {}
+    models = {}
+    for net in lg.nets:
+        models[net] = Path(cfg.paths.exports) / f"{net}.onnx"
+        if lg.int8:
+            models[f"{net}.int8"] = Path(cfg.paths.exports) / f"{net}.int8.onnx"
+    models.update({k: Path(v) for k, v in (lg.models or {}).items()})
+    for name, path in models.items():
+        if not path.exists():
+            raise ConfigError(
+                f"legs lists the model {name!r}, but {path} does not exist: run `dvc repro export`"
+            )
+        out[name] = lambda p=path: SituationAwareness.from_model(p, threads=int(lg.threads), **runtime)
+    geometry = LidarGeometry.from_config(cfg.sensor)
+    for name in lg.classical:
+        if name not in cfg.detectors:
+            raise ConfigError(
+                f"legs.classical lists {name!r}, but detectors.{name} is not configured "
+                f"(configured: {', '.join(cfg.detectors)})"
+            )
+        dc = OmegaConf.to_container(cfg.detectors[name], resolve=True)
+        out[name] = lambda n=name, d=dc: SituationAwareness.with_classical(
+            n, geometry=geometry, detector_config=d, **runtime
+        )
+    return out
+
+
+@stage
+def main(cfg):
+    lg = cfg.legs
+    console = Console(stderr=True)
+    criteria = legs.LegCriteria.from_config(lg)
+    recordings = {}
+    for path in lg.recordings:
+        scans = read_labelled(path, lg.scan_topic, lg.label_topic)
+        if not scans:
+            raise ConfigError(f"{path} holds no labelled scan on {lg.scan_topic} / {lg.label_topic}")
+        recordings[Path(path).stem] = (
+            scans,
+            legs.link_legs(scans, float(lg.track_gate), float(lg.track_max_gap)),
+        )
+
+    builds = detectors(cfg)
+    results = {}
+    for name, build in track(builds.items(), description="detectors", console=console):
+        per, pooled = {}, legs.LegScore()
+        limits = [x for x in ((lg.scan_limit or {}).get(name), lg.max_scans) if x is not None]
+        for rec, (scans, leg_ids) in recordings.items():
+            n = min([len(scans), *map(int, limits)])
+            s = legs.score(build(), scans[:n], criteria, leg_ids[:n])
+            per[rec] = s.summary(int(lg.min_leg_scans))
+            for f in ("labels", "found", "detections", "leg_sized", "seconds", "scans"):
+                setattr(pooled, f, getattr(pooled, f) + getattr(s, f))
+            for f in ("offsets", "depths", "radii", "ids_per_leg", "leg_scans"):
+                getattr(pooled, f).extend(getattr(s, f))
+        results[name] = {"all": pooled.summary(int(lg.min_leg_scans)), "recordings": per}
+        a = results[name]["all"]
+        console.print(
+            f"{name:>14}: recall {a['recall']:.3f}, centre {a['offset_median']:.3f} m from the label, "
+            f"{a['scans_per_s']:.1f} scans/s, {a['ids_per_leg_mean']:.2f} map ids per leg"
+        )
+
+    crit = {
+        "max_offset": criteria.max_offset,
+        "radius_min": criteria.radius_min,
+        "radius_max": criteria.radius_max,
+    }
+    out = {
+        **results,
+        "_meta": {
+            "machine": machine(),
+            "criteria": crit,
+            "runtime_overrides": runtime_overrides(lg),
+            "recordings": {
+                k: {"scans": len(v[0]), "labels": int(sum(len(s.legs) for s in v[0]))}
+                for k, v in recordings.items()
+            },
+        },
+    }
+    metrics = Path(cfg.paths.metrics)
+    metrics.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(metrics / "legs.json", out)
+    table = legs_report.markdown(results, machine(), crit)
+    reports = Path(cfg.paths.reports)
+    reports.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(reports / "legs.md", lambda f: f.write(table.encode()))
+
+    first = next(iter(recordings.values()))[0]
+    scan = first[min(int(lg.example_scan), len(first) - 1)]
+    shown = {
+        n: builds[n]().detect(scan.frame.ranges, geometry=scan.frame.geometry)
+        for n in ("vgg", "sensor_aware")
+        if n in builds
+    }
+    figures = Path(cfg.paths.figures)
+    figures.mkdir(parents=True, exist_ok=True)
+    legs_report.figure(figures / "legs.png", scan, shown, results)
+    console.print(table)
+
+
+if __name__ == "__main__":
+    main()
