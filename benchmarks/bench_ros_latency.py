@@ -170,7 +170,7 @@ def main(argv=None) -> int:
     ap.add_argument("--warmup", type=int, default=40)
     ap.add_argument("--threads", type=int, help="detector threads (default: conf/runtime/detector.yaml)")
     ap.add_argument("--rate", type=float, default=20.0, help="scans per second sent to the node")
-    ap.add_argument("--domain", type=int, default=1 + os.getpid() % 200, help="ROS_DOMAIN_ID")
+    ap.add_argument("--domain", type=int, default=1 + os.getpid() % 100, help="ROS_DOMAIN_ID")
     args = ap.parse_args(argv)
     from ellipsemap.sim.throughput import simulate
 

@@ -8,8 +8,8 @@
 #
 # 1. checks the bundle against MANIFEST.json (sha256 of every file);
 # 2. creates a virtual environment <prefix>/venv and installs the wheel with [replay]
-#    (numpy, scipy, onnxruntime, rich, pyyaml, rosbags: never torch), with --ros2 (or
-#    ELLIPSEMAP_ROS2=1) also [ros2]: rclpy, Fast DDS and the message packages as pip wheels;
+#    (numpy, scipy, onnxruntime, rich, pyyaml, rosbags: never torch), with --ros2 (or, sudo drops
+#    the caller's, sudo ELLIPSEMAP_ROS2=1 ./install.sh) also [ros2]: rclpy, Fast DDS, the messages;
 # 3. copies the models to <prefix>/models, the runtime config to <prefix>/config/runtime (an
 #    edited one is kept as config/runtime.bak-<time>), the node wrapper to <prefix>/bin, the
 #    launch file and runbook to <prefix>/share/ellipsemap, and checks the copies;
@@ -33,7 +33,7 @@ usage() { sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; cat <<'EOF'
 Options:
   --prefix DIR                 where to install (default /opt/ellipsemap)
   --python PY                  the interpreter of the venv (default python3; 3.10 or newer)
-  --ros2                       rclpy from pip wheels (x86_64 Linux; also ELLIPSEMAP_ROS2=1): no ROS install
+  --ros2                       rclpy from pip wheels (x86_64 Linux; or sudo ELLIPSEMAP_ROS2=1 ./install.sh): no ROS install
   --system-site-packages       let the venv see system packages (default where /opt/ros exists and no --ros2)
   --no-system-site-packages    an isolated venv (no ROS install visible: the node needs --ros2)
   --user NAME                  the user the service runs as (default: $SUDO_USER, else you)
@@ -102,7 +102,10 @@ say "installing $WHEEL[$EXTRAS] and its dependencies"
 "$VPY" -m pip install --quiet --disable-pip-version-check ${PIP_ARGS[@]+"${PIP_ARGS[@]}"} "$HERE/$WHEEL[$EXTRAS]" \
   || die "pip could not install $WHEEL[$EXTRAS] (offline? use --wheelhouse DIR)"
 if [[ "$ROS2" == 1 ]]; then
-  ROS_LOG_DIR="$(mktemp -d)" "$VPY" -c 'import rclpy, sensor_msgs.msg, geometry_msgs.msg, nav_msgs.msg, visualization_msgs.msg
+  # rclpy.init writes a log; a throwaway folder for it, gone however the script ends
+  ROS_CHECK_LOG="$(mktemp -d)"
+  trap 'rm -rf "$ROS_CHECK_LOG"' EXIT
+  ROS_LOG_DIR="$ROS_CHECK_LOG" "$VPY" -c 'import rclpy, sensor_msgs.msg, geometry_msgs.msg, nav_msgs.msg, visualization_msgs.msg
 rclpy.init(args=[]); rclpy.shutdown()' \
     || die "rclpy from the ros2 wheels does not load (the wheels are for x86_64 Linux, glibc 2.28+; elsewhere install ROS 2 and run without --ros2)"
   say "rclpy ok (pip wheels, no ROS install needed)"

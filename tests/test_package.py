@@ -351,7 +351,8 @@ def test_installed_bundle_replays_a_recording_without_torch(bundle):
     )
     assert bench.returncode == 0 and "end to end" in bench.stdout, bench.stdout + bench.stderr
 
-    # the service's wrapper gets as far as rclpy, which only a ROS 2 machine has: exit 2, said why
+    # the service's wrapper gets as far as rclpy, which this install lacks (no --ros2, an isolated
+    # venv): exit 2, said why
     ros_setup = tmp / "fake_ros_setup.bash"
     ros_setup.write_text("export FAKE_ROS=1\n")
     node = subprocess.run(

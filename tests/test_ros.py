@@ -4,6 +4,7 @@ for real."""
 
 import json
 import math
+import re
 import sys
 import types
 
@@ -272,7 +273,10 @@ def test_node_static_scanner(fake_rclpy):
 
 
 def test_node_needs_rclpy(monkeypatch, capsys):
-    monkeypatch.setitem(sys.modules, "rclpy", None)  # as where neither ROS nor the wheels are
+    # as where neither ROS nor the wheels are: an earlier test may have imported rclpy.node and
+    # friends, and a submodule left in sys.modules would import without its parent
+    for name in {"rclpy", *(m for m in sys.modules if m.startswith("rclpy."))}:
+        monkeypatch.setitem(sys.modules, name, None)
     with pytest.raises(ImportError):
         ros.SituationAwarenessNode()
     assert ros.node_main([]) == 2
@@ -283,11 +287,22 @@ def test_bad_pose_messages_are_counted(fake_rclpy):
     node = ros.SituationAwarenessNode(parameter_overrides={"classical": "direct", "pose_type": "pose"})
     _, on_pose = node.node.subs["pose"]
 
-    def pose_msg(stamp, w):
-        spec = {"header": ros.header_spec(stamp, "map"), "pose": {"orientation": {"w": w}}}
+    def pose_msg(stamp, w, x=0.0):
+        spec = {
+            "header": ros.header_spec(stamp, "map"),
+            "pose": {"position": {"x": x}, "orientation": {"w": w}},
+        }
         return ros.build_message(TS, "geometry_msgs/msg/PoseStamped", spec)
 
     assert on_pose(pose_msg(5.0, 1.0))
-    assert not on_pose(pose_msg(5.1, 0.0))  # an all-zero quaternion
+    assert not on_pose(pose_msg(5.1, 0.0))  # an all-zero quaternion: refused by the node
     assert node.counts["poses"] == 2 and node.counts["pose_messages_refused"] == 1
     assert "2 poses received, 1 refused" in node.summary()
+    # finite but beyond input.max_abs_position: refused by the runtime, and counted once
+    assert not on_pose(pose_msg(5.2, 1.0, x=1e9))
+    assert node.sa.stats()["poses_rejected"] == 1 and node.counts["pose_messages_refused"] == 1
+    assert on_pose(pose_msg(5.3, 1.0))
+    summary = node.summary()
+    assert "4 poses received, 2 refused" in summary
+    received, refused = (int(n) for n in re.search(r"(\d+) poses received, (\d+) refused", summary).groups())
+    assert received - refused == 2  # the poses that were taken

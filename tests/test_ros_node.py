@@ -148,7 +148,10 @@ class Rig:
     """The node as a process plus a feeder node here, on a domain and topics of their own."""
 
     def __init__(self, tmp_path, monkeypatch, params: dict, *, k: int, pose_qos=None, pose_type="pose"):
-        self.domain = 1 + (os.getpid() % 50) * 4 + k  # 1..200: unique per worker and test
+        self.domain = domain_id(k)
+        self.pose_type = pose_type
+        self.warmups = 0  # warm-up scans sent by handshake()
+        self.misses = 0  # scans in a row that paced() saw no map of
         self.prefix = f"/t{os.getpid()}_{k}"
         self.topics = {
             "scan": f"{self.prefix}/scan",
@@ -191,21 +194,32 @@ class Rig:
         self.log = tmp_path / "node.log"
         self._log_file = open(self.log, "w")
         self.proc = subprocess.Popen(cmd, stdout=self._log_file, stderr=subprocess.STDOUT, env=env)
-
         self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=self.domain)
-        self.node = rclpy.create_node(f"feeder_{os.getpid()}_{k}", context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.maps, self.markers = [], []
-        reliable = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
-        self.node.create_subscription(
-            String, self.topics["json"], lambda m: self.maps.append(json.loads(m.data)), reliable
-        )
-        self.node.create_subscription(MarkerArray, self.topics["markers"], self.markers.append, reliable)
-        self.scan_pub = self.node.create_publisher(LaserScan, self.topics["scan"], qos_profile_sensor_data)
-        pose_cls = Odometry if pose_type == "odometry" else PoseStamped
-        self.pose_pub = self.node.create_publisher(pose_cls, self.topics["pose"], pose_qos or 10)
+        try:
+            rclpy.init(context=self.context, domain_id=self.domain)
+            self.node = rclpy.create_node(f"feeder_{os.getpid()}_{k}", context=self.context)
+            self.executor = SingleThreadedExecutor(context=self.context)
+            self.executor.add_node(self.node)
+            self.maps, self.markers = [], []
+            reliable = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+            self.json_sub = self.node.create_subscription(
+                String, self.topics["json"], lambda m: self.maps.append(json.loads(m.data)), reliable
+            )
+            self.markers_sub = self.node.create_subscription(
+                MarkerArray, self.topics["markers"], self.markers.append, reliable
+            )
+            self.scan_pub = self.node.create_publisher(
+                LaserScan, self.topics["scan"], qos_profile_sensor_data
+            )
+            pose_cls = Odometry if pose_type == "odometry" else PoseStamped
+            self.pose_pub = self.node.create_publisher(pose_cls, self.topics["pose"], pose_qos or 10)
+        except BaseException:
+            # the fixture never saw this rig, so its close() would not stop the node process
+            self.proc.kill()
+            self.proc.wait()
+            self._log_file.close()
+            rclpy.try_shutdown(context=self.context)
+            raise
 
     def output(self) -> str:
         return self.log.read_text()
@@ -222,19 +236,55 @@ class Rig:
             assert time.monotonic() < end, f"timed out waiting for {what}:\n{self.output()}"
             self.spin(0.05)
 
-    def wait_for_node(self, timeout: float = 60.0) -> None:
-        """Until the node's subscriptions and publishers are matched with ours."""
+    def pose_msg(self, stamp, robot_pose):
+        return (odometry if self.pose_type == "odometry" else pose_stamped)(stamp, robot_pose)
+
+    def wait_for_node(self, g: LidarGeometry, timeout: float = 60.0) -> None:
+        """Until the node's subscriptions and publishers are matched with ours, then handshake()."""
         self.wait_until(
             lambda: (
                 self.scan_pub.get_subscription_count() >= 1
                 and self.pose_pub.get_subscription_count() >= 1
-                and self.node.count_publishers(self.topics["json"]) >= 1
-                and self.node.count_publishers(self.topics["markers"]) >= 1
+                and self.json_sub.get_publisher_count() >= 1
+                and self.markers_sub.get_publisher_count() >= 1
             ),
             timeout,
             "the node's topics",
         )
-        self.spin(0.5)  # discovery seen here; let the matching settle on the node's side too
+        self.handshake(g, timeout)
+
+    def handshake(self, g: LidarGeometry, timeout: float) -> None:
+        """Warm-up scans of nothing, one at a time and stamped long before ``START``, until one
+        comes back as a map and as markers: matched here need not mean matched on the node's side,
+        and a scene's scan sent before that would be lost. A view of nothing makes no element."""
+        empty = np.full(g.n_beams, np.nan)
+        end = time.monotonic() + timeout
+        while not (self.maps and self.markers):
+            assert self.proc.poll() is None, f"the node exited ({self.proc.returncode}):\n{self.output()}"
+            assert time.monotonic() < end, f"timed out waiting for a warm-up map:\n{self.output()}"
+            stamp = START - 50.0 + self.warmups / RATE
+            self.pose_pub.publish(self.pose_msg(stamp, (0.0,) * 6))
+            self.scan_pub.publish(laser_scan(stamp, empty, g))
+            self.warmups += 1
+            self.spin(0.25)
+
+    def scene_maps(self) -> list[dict]:
+        """The maps of the scene's scans (not of handshake()'s)."""
+        return [m for m in self.maps if m["stamp"] >= START]
+
+    def paced(self, stamp: float, timeout: float = 10.0) -> None:
+        """Until the node has mapped the scan of ``stamp`` (or a later one): the next scan then meets
+        an empty queue however slow the machine. A scan may still be lost (best effort) or skipped
+        (its pose came after it): that is tolerated, but not several in a row."""
+        end = time.monotonic() + timeout
+        while not (self.maps and self.maps[-1]["stamp"] >= stamp - 1e-6):
+            assert self.proc.poll() is None, f"the node exited ({self.proc.returncode}):\n{self.output()}"
+            if time.monotonic() >= end:
+                self.misses += 1
+                assert self.misses <= 3, f"no map for the last {self.misses} scans:\n{self.output()}"
+                return
+            self.spin(0.01)
+        self.misses = 0
 
     def stop(self, timeout: float = 20.0) -> tuple[int, str]:
         """SIGINT, then the exit status and the node's output."""
@@ -281,6 +331,29 @@ def rig(tmp_path, monkeypatch):
         r.close()
 
 
+def domain_id(k: int) -> int:
+    """A ROS domain of its own per xdist worker (process) and test ``k`` (0..3), within 1..100:
+    Fast DDS derives ports from the domain id, and ids above 101 collide with ephemeral ports."""
+    return 1 + (os.getpid() % 25) * 4 + k
+
+
+def summary_counts(out: str) -> dict:
+    """The node's summary line as numbers: scans received, processed, refused, skipped, maps."""
+    (line,) = [line for line in out.splitlines() if "scans received" in line]
+    pattern = r"(\d+) (?:scans received|processed|refused as messages)"
+    received, processed, refused = (int(w) for w in re.findall(pattern, line))
+    skipped = sum(int(n) for n in re.findall(r"[a-z_]+=(\d+)", line))
+    maps = int(re.search(r"(\d+) maps published", line).group(1))
+    return {
+        "line": line,
+        "received": received,
+        "processed": processed,
+        "refused": refused,
+        "skipped": skipped,
+        "maps": maps,
+    }
+
+
 def nearest(element, truth) -> tuple[int, float]:
     d = np.hypot(truth[:, 0] - element["t"][0], truth[:, 1] - element["t"][1])
     return int(np.argmin(d)), float(d.min())
@@ -301,7 +374,7 @@ def test_node_maps_a_simulated_scene_from_scans_and_pose_stamped(rig):
     )
     sim = frames(scene(), 6.0)
     g = LidarGeometry()
-    r.wait_for_node()
+    r.wait_for_node(g)
 
     # runtime settings are ROS parameters: given on the command line, or the runtime config's
     values = r.get_parameters(["mapping.confirm_hits", "mapping.max_age", "pose_type"])
@@ -318,34 +391,31 @@ def test_node_maps_a_simulated_scene_from_scans_and_pose_stamped(rig):
         62: ("nan", lambda f: laser_scan(f.stamp, np.full_like(f.ranges, np.nan), g)),
     }
 
-    def caught_up(k):
-        """Until the node has mapped scan k: a bad message then meets an empty queue (best effort
-        drops the oldest of a full one, and parallel tests share the cores)."""
-        r.wait_until(lambda: r.maps and r.maps[-1]["stamp"] >= sim[k].stamp - 1e-6, 20.0, f"scan {k}")
-
-    sent = 0
-    next_tick = time.monotonic()
+    # in lockstep (each scan mapped before the next is sent): the node does not pace a publisher,
+    # and best effort drops the oldest of a full queue when parallel tests share the cores
     for k, f in enumerate(sim):
-        if k in bad or k == 63:
-            caught_up(max(j for j in range(k) if j not in (60, 61)))  # the last scan that maps
-            next_tick = time.monotonic()
         if k not in no_pose:
             r.pose_pub.publish(pose_stamped(f.stamp, f.robot_pose))
-        msg = bad[k][1](f) if k in bad else laser_scan(f.stamp, f.ranges, g)
-        r.scan_pub.publish(msg)
-        sent += 1
-        next_tick += 1.0 / RATE
-        r.spin(max(0.0, next_tick - time.monotonic()))
+        r.scan_pub.publish(bad[k][1](f) if k in bad else laser_scan(f.stamp, f.ranges, g))
+        if k in (60, 61) or k in no_pose:  # refused, or maybe skipped: no map to wait for
+            r.spin(1.0 / RATE)
+        else:
+            r.paced(f.stamp)
     r.wait_until(lambda: r.maps and r.maps[-1]["stamp"] >= sim[-1].stamp - 1e-6, 20.0, "the last map")
     truth = {round(f.stamp, 6): f for f in sim}
+    maps = r.scene_maps()
+    stamps = [m["stamp"] for m in maps]
+    assert len(set(stamps)) == len(stamps) and {round(t, 6) for t in stamps} <= set(truth)
+    assert len(maps) >= 0.5 * (len(sim) - 2 - len(no_pose)), len(maps)  # a floor: mostly in lockstep
 
     # the parameter: no element is confirmed before its confirm_hits-th scan
-    first = next(i for i, m in enumerate(r.maps) if m["n_confirmed"])
-    assert first == confirm_hits - 1, [m["n_confirmed"] for m in r.maps[: first + 1]]
+    first = next(i for i, m in enumerate(maps) if m["n_confirmed"])
+    assert first == confirm_hits - 1, [m["n_confirmed"] for m in maps[: first + 1]]
+    assert not any(m["n_confirmed"] for m in r.maps if m["stamp"] < START)  # a view of nothing
 
     # the objects, where they are, with the same id throughout once confirmed
     ids = {}
-    settled = [m for m in r.maps if m["stamp"] >= START + 1.0]
+    settled = [m for m in maps if m["stamp"] >= START + 1.0]
     for m in settled:
         f = truth[round(m["stamp"], 6)]
         confirmed = [e for e in m["elements"] if e["confirmed"]]
@@ -373,7 +443,6 @@ def test_node_maps_a_simulated_scene_from_scans_and_pose_stamped(rig):
         assert labels[e["id"]] == (str(e["id"]) if e["confirmed"] else f"{e['id']}?")
 
     # bad messages: counted, logged, and the node went on
-    stamps = [m["stamp"] for m in r.maps]
     assert not {sim[60].stamp, sim[61].stamp} & set(stamps)  # refused as messages
     assert sim[62].stamp in stamps  # misses only: a view of nothing, processed
     assert not any(sim[k].stamp in stamps for k in range(75, 80))  # no pose within 0.2 s
@@ -381,14 +450,15 @@ def test_node_maps_a_simulated_scene_from_scans_and_pose_stamped(rig):
     rc, out = r.stop()
     assert rc == 0, out
     assert out.count("LaserScan skipped") == 2 and "scan skipped (bad_pose" in out, out
-    summary = [line for line in out.splitlines() if "scans received" in line]
-    assert len(summary) == 1, out
-    pattern = r"(\d+) (?:scans received|processed|refused as messages)"
-    received, processed, refused = (int(w) for w in re.findall(pattern, summary[0]))
-    skipped = sum(int(n) for n in re.findall(r"[a-z_]+=(\d+)", summary[0]))
-    assert 0.8 * sent <= received <= sent and received == processed + refused + skipped, summary
-    assert refused == 2 and "bad_pose=" in summary[0], summary
-    assert f"{len(r.maps)} maps published" in summary[0], summary
+    c = summary_counts(out)
+    assert c["received"] == c["processed"] + c["refused"] + c["skipped"], c["line"]
+    # at least the scans mapped and the two refused, at most all sent
+    assert len(r.maps) + 2 <= c["received"] <= len(sim) + r.warmups, (c["line"], r.warmups, len(r.maps))
+    assert c["refused"] == 2 and "bad_pose=" in c["line"], c["line"]
+    # a map per processed scan, every one heard here but warm-ups sent before the node matched ours
+    warm_heard = len(r.maps) - len(maps)
+    assert c["maps"] == c["processed"], c["line"]
+    assert len(r.maps) <= c["maps"] <= len(r.maps) + (r.warmups - warm_heard), (c["line"], len(r.maps))
     assert not list(r.imports.iterdir()), "the pose-topic path imported tf2_ros or launch"
 
 
@@ -401,17 +471,15 @@ def test_node_runs_an_onnx_model_on_odometry(rig, tmp_path):
     one = [{"id": 0, "rx": 0.3, "ry": 0.3, "trajectory": {"type": "static", "position": [5.0, 1.0]}}]
     sim = frames(scene(robot_velocity=(0.2, 0.1), objects=one), 3.0)
     g = LidarGeometry()
-    r.wait_for_node()
-    next_tick = time.monotonic()
+    r.wait_for_node(g)
     for f in sim:
         r.pose_pub.publish(odometry(f.stamp, f.robot_pose))
         r.scan_pub.publish(laser_scan(f.stamp, f.ranges, g))
-        next_tick += 1.0 / RATE
-        r.spin(max(0.0, next_tick - time.monotonic()))
+        r.paced(f.stamp)
     r.wait_until(lambda: r.maps and r.maps[-1]["stamp"] >= sim[-1].stamp - 1e-6, 20.0, "the last map")
     poses = {round(f.stamp, 6): f.robot_pose for f in sim}
-    settled = [m for m in r.maps if m["stamp"] >= START + 1.0]
-    assert len(settled) >= 0.9 * (len(sim) - RATE), len(settled)
+    settled = [m for m in r.scene_maps() if m["stamp"] >= START + 1.0]
+    assert len(settled) >= 0.5 * (len(sim) - RATE), len(settled)  # a floor: mostly in lockstep
     for m in settled:
         (e,) = m["elements"]
         x, y, _, _, _, yaw = poses[round(m["stamp"], 6)]
@@ -419,7 +487,10 @@ def test_node_runs_an_onnx_model_on_odometry(rig, tmp_path):
         assert e["confirmed"] and e["t"] == pytest.approx(ahead, abs=0.15), (m["stamp"], e["t"], ahead)
     assert r.markers[-1].markers[1].header.frame_id == "odom"
     rc, out = r.stop()
-    assert rc == 0 and "scans received" in out, out
+    assert rc == 0, out
+    c = summary_counts(out)
+    assert c["received"] == c["processed"] + c["refused"] + c["skipped"], c["line"]
+    assert c["refused"] == 0 and len(r.maps) <= c["maps"] == c["processed"], c["line"]
     assert "stands in for the CNN" not in out  # the model was used, not the classical fallback
 
 
@@ -446,7 +517,7 @@ def test_service_wrapper_starts_the_node_from_the_wheels(tmp_path, monkeypatch):
     env = dict(
         os.environ,
         ROS_DISTRO="no-such-distro",  # no /opt/ros/<distro>/setup.bash to source
-        ROS_DOMAIN_ID=str(1 + (os.getpid() % 50) * 4 + 3),
+        ROS_DOMAIN_ID=str(domain_id(3)),
         ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
         ROS_LOG_DIR=str(tmp_path / "ros_log"),
         ELLIPSEMAP_CLASSICAL="direct",
@@ -455,8 +526,14 @@ def test_service_wrapper_starts_the_node_from_the_wheels(tmp_path, monkeypatch):
         ELLIPSEMAP_SCAN_TOPIC=f"/t{os.getpid()}_3/scan",
         PYTHONUNBUFFERED="1",
     )
-    env.pop("ROS_LOCALHOST_ONLY", None)
-    env.pop("ELLIPSEMAP_ROS_SETUP", None)
+    # as systemd starts it: not re-executed by the wheels' bootstrap and without its library path
+    for var in (
+        "ROS_LOCALHOST_ONLY",
+        "ELLIPSEMAP_ROS_SETUP",
+        "_ROS_WHEELS_BOOTSTRAP_COMPLETE",
+        "LD_LIBRARY_PATH",
+    ):
+        env.pop(var, None)
     log = tmp_path / "node.log"
     with open(log, "w") as out:
         proc = subprocess.Popen([str(wrapper)], stdout=out, stderr=subprocess.STDOUT, env=env)

@@ -201,9 +201,10 @@ class SituationAwarenessNode:
         """LaserScan messages refused before the runtime saw them (inconsistent fields)."""
         return self.counts["scan_messages_refused"]
 
-    def _warn(self, kind: str, text: str) -> None:
-        """Log the first 3 of a kind, then every 1000th (a broken publisher floods no log)."""
-        n = self.counts[kind]
+    def _warn(self, kind: str, text: str, n: int | None = None) -> None:
+        """Log the first 3 of a kind, then every 1000th (a broken publisher floods no log); ``n``: the
+        count so far where it is not ``counts[kind]``."""
+        n = self.counts[kind] if n is None else n
         if n <= 3 or n % 1000 == 0:
             self.node.get_logger().warning(f"{text} ({n} so far)")
 
@@ -233,9 +234,15 @@ class SituationAwarenessNode:
     def on_pose(self, msg) -> bool:
         self.counts["poses"] += 1
         pose = _pose_msg_to_pose6(msg)
-        if pose is None or not self.sa.add_pose(stamp_of(msg.header), pose):
+        if pose is None:
             self.counts["pose_messages_refused"] += 1
-            self._warn("pose_messages_refused", "pose skipped: not finite, or a bad stamp")
+            self._warn("pose_messages_refused", "pose skipped: not finite, or an all-zero quaternion")
+            return False
+        if not self.sa.add_pose(stamp_of(msg.header), pose):
+            # the runtime counts this one (poses_rejected): the node's own count stays as it is, so
+            # the summary counts each refused pose once
+            n = self.sa.stats().get("poses_rejected", 0)
+            self._warn("poses_rejected", "pose skipped: position or stamp out of range", n=n)
             return False
         self._pose_frame = str(msg.header.frame_id).lstrip("/") or self._pose_frame
         return True
