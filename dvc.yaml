@@ -186,7 +186,10 @@ stages:
       - src/ellipsemap/compose.py
       - src/ellipsemap/data/__init__.py
       - src/ellipsemap/data/store.py
-      - src/ellipsemap/evaluation
+      - src/ellipsemap/evaluation/__init__.py
+      - src/ellipsemap/evaluation/labelled.py
+      - src/ellipsemap/evaluation/legs.py
+      - src/ellipsemap/evaluation/legs_report.py
       - src/ellipsemap/geometry.py
       - src/ellipsemap/mapping
       - src/ellipsemap/perception
@@ -205,7 +208,6 @@ stages:
       - src/ellipsemap/runtime/situation_awareness.py
       - src/ellipsemap/sensor.py
       - src/ellipsemap/stages/__init__.py
-      - src/ellipsemap/stages/evaluate.py
       - src/ellipsemap/stages/legs.py
       - data/real/labelled
       - conf/runtime

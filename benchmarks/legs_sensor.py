@@ -11,6 +11,7 @@ models on the labelled recordings (``reports/legs_sensor/``: legs.md, legs.json,
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -77,6 +78,26 @@ def main() -> None:
         f"paths.reports={REPORT}",
         f"paths.figures={REPORT}",
     )
+    legs = json.loads((REPORT / "legs.json").read_text())
+    lines = [
+        "# A net for the recordings' own LIDAR against the UTM-30LX net resampled onto it",
+        "",
+        f"`python benchmarks/legs_sensor.py` ({legs['_meta']['machine']}): one {spec['net']} per sensor, "
+        f"the laptop recipe, {int(spec['max_samples']):,} scans seen each; leg recall as in "
+        "`reports/legs.md` (the full table: `legs_sensor/legs.md`).",
+        "",
+        "| model | sensor | beams | train scans/s | test eq. (1) (m) | leg recall | map ids per leg |",
+        "|---|---|---:|---:|---:|---:|---:|",
+    ]
+    for (name, path), sensor in zip(models.items(), spec["sensors"]):
+        train = json.loads((WORK / sensor / "metrics" / f"train_{spec['net']}.json").read_text())
+        card = json.loads(path.with_suffix(".json").read_text())
+        a = legs[name]["all"]
+        lines.append(
+            f"| {name} | {sensor} | {card['sensor']['n_beams']} | {train['samples_per_s']:.0f} | "
+            f"{train['test']['loss']:.4f} | {a['recall']:.3f} | {a['ids_per_leg_mean']:.2f} |"
+        )
+    (REPORT.parent / "legs_sensor.md").write_text("\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":

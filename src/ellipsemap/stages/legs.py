@@ -7,6 +7,8 @@ python -m ellipsemap.stages.legs legs.runtime='{max_gap: 1}'
 from __future__ import annotations
 
 import logging
+import os
+import platform
 from pathlib import Path
 
 from omegaconf import OmegaConf
@@ -18,9 +20,18 @@ from ellipsemap.data.store import atomic_write_bytes, atomic_write_json
 from ellipsemap.evaluation import legs, legs_report
 from ellipsemap.evaluation.labelled import read_labelled
 from ellipsemap.sensor import LidarGeometry
-from ellipsemap.stages.evaluate import machine
 
 log = logging.getLogger("ellipsemap.legs")
+
+
+def machine() -> str:
+    """The CPU's model name (``/proc/cpuinfo``, else the platform's) and its core count."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            name = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        name = platform.processor() or platform.machine()
+    return f"{name}, {os.cpu_count()} cores"
 
 
 def runtime_overrides(lg) -> dict:
