@@ -95,9 +95,9 @@ def figure(path, scan: LabelledScan, detections: dict, results: dict) -> None:
     a.plot(pts[:, 0], pts[:, 1], ".", color="0.5", ms=3, label="returns")
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for k, (name, z) in enumerate(detections.items()):
-        for i, e in enumerate(z):
-            if np.min(np.linalg.norm(scan.legs - e[:2], axis=1)) < 0.5:
-                _ellipse(a, e, color=colours[k % len(colours)], lw=1.2, label=name if i == 0 else None)
+        near = [e for e in z if np.min(np.linalg.norm(scan.legs - e[:2], axis=1)) < 0.5]
+        for i, e in enumerate(near):
+            _ellipse(a, e, color=colours[k % len(colours)], lw=1.2, label=name if i == 0 else None)
     a.plot(scan.legs[:, 0], scan.legs[:, 1], "x", color="red", ms=9, mew=2, label="labelled legs")
     lo, hi = scan.legs.min(0) - 0.6, scan.legs.max(0) + 0.6
     a.set_xlim(lo[0], hi[0])
