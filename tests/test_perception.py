@@ -108,6 +108,41 @@ def test_a_missing_beam_inside_an_object_does_not_split_it():
     assert len(AdaptiveBreakpointSegmenter(G)(scan).segments) == 1
 
 
+@pytest.mark.parametrize("reading", [0.01, 0.0, -np.inf])
+def test_a_reading_nearer_than_the_window_splits_a_cluster_that_a_miss_would_not(reading):
+    """Two legs 0.19 m apart in depth with two beams between: as misses they are bridged (one
+    cluster); as a Hokuyo's error codes (or REP 117's -inf) they are an edge (two clusters)."""
+    scan = np.full(G.n_beams, np.inf)
+    scan[500:508], scan[510:518] = 3.09, 2.90
+    missing, coded = scan.copy(), scan.copy()
+    missing[508:510], coded[508:510] = np.nan, reading
+    front = FrontEnd(G, FrontEndConfig())
+    assert len(front(missing, np.zeros(6)).segmentation.segments) == 1
+    assert [(s.first, s.last) for s in front(coded, np.zeros(6)).segmentation.segments] == [
+        (500, 507),
+        (510, 517),
+    ]
+    bridged = FrontEnd(G, FrontEndConfig(near_breaks=False))
+    assert len(bridged(coded, np.zeros(6)).segmentation.segments) == 1
+
+
+def test_resampling_keeps_a_too_close_reading_as_minus_inf():
+    from ellipsemap.runtime.resample import Resampler
+
+    source = LidarGeometry(
+        n_beams=768, angle_increment=math.radians(360 / 1024), range_min=0.03, range_max=11.0
+    )
+    r = np.full(768, 2.0)
+    r[100], r[200], r[300] = 0.01, np.nan, 12.0
+    out = Resampler(source, G)(r)
+    k = np.rint(
+        (source.angle_min + np.array([100, 200, 300]) * source.angle_increment - G.angle_min)
+        / G.angle_increment
+    )
+    near, miss, far = out[k.astype(int)]
+    assert near == -np.inf and np.isnan(miss) and np.isnan(far)
+
+
 def test_refusals_are_counted():
     wall = [4.0, 0.0, 0.0, 0.02, 2.5]
     tiny = [4.85, -8.4, 0.0, 0.05, 0.05]  # 2-3 beams at 9.7 m, -60 deg

@@ -29,6 +29,7 @@ class FrontEndConfig:
     max_extent: float = 1.2
     drop_fov_edge: bool = True
     max_segments: int = 32
+    near_breaks: bool = True
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "FrontEndConfig":
@@ -83,6 +84,9 @@ class FrontEnd:
         x, y, z, roll, pitch, yaw = robot_pose
         raw = np.asarray(ranges, dtype=np.float64)
         limited = self.limiter(raw)
+        with np.errstate(invalid="ignore"):
+            # nearer than the window (error codes, -inf, a near obstacle): seen, so not a miss
+            barriers = raw < self.cfg.range_min if self.cfg.near_breaks else None
         dropped = {"range": int(np.isfinite(raw).sum() - np.isfinite(limited).sum())}
         if self.projection.is_level(roll, pitch) and not self.arena.active:
             level = limited
@@ -95,4 +99,6 @@ class FrontEnd:
                 points_h[outside] = np.nan
             level, _ = self.projection.rebin(points_h, origin_h)
             level = self.limiter(level)  # the level scan is a measurement too: inside the window
-        return FrontEndResult(level, self.segmenter(level), dropped, self.projection.sensor_in_h(roll, pitch))
+        # the level scan keeps the sensor's bearings closely enough for the barriers to stay put
+        segmentation = self.segmenter(level, barriers)
+        return FrontEndResult(level, segmentation, dropped, self.projection.sensor_in_h(roll, pitch))

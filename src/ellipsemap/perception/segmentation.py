@@ -6,7 +6,10 @@ same cluster when their distance is below
 
     D_max = r_{n-1} sin(dphi) / sin(lambda - dphi) + 3 sigma_r,
 
-the gap a surface at incidence ``lambda`` would leave, plus the range noise. Each cluster is
+the gap a surface at incidence ``lambda`` would leave, plus the range noise. A *barrier* beam between
+them (``near_breaks``: a reading nearer than the range window, such as a Hokuyo's error code at
+an object's edge or REP 117's -inf, "too close") splits them whatever their distance: it is no
+miss, something was seen there, so the gap is not a dropout inside one object. Each cluster is
 returned as a full-length scan, NaN outside it (what the detector takes). Clusters with too
 few returns, larger than the largest ellipse the detector knows (walls), or cut by the edge
 of the field of view are refused and counted. A cluster whose neighbouring return (across
@@ -54,8 +57,9 @@ class AdaptiveBreakpointSegmenter:
     drop_fov_edge: bool = True  # refuse clusters touching the first or last beam
     max_segments: int = 32  # keep the nearest ones
 
-    def breaks(self, ranges: np.ndarray):
-        """Indices of the returns and a boolean per return: does a new cluster start here?"""
+    def breaks(self, ranges: np.ndarray, barriers: np.ndarray | None = None):
+        """Indices of the returns and a boolean per return: does a new cluster start here?
+        ``barriers`` (n_beams,): beams that split any cluster across them."""
         g = self.geometry
         idx = np.flatnonzero(np.isfinite(ranges))
         if len(idx) == 0:
@@ -70,12 +74,15 @@ class AdaptiveBreakpointSegmenter:
             d_max = r[:-1] * np.sin(dphi) / np.sin(lam - dphi) + 3.0 * self.sigma_r
         dist = np.hypot(np.diff(x), np.diff(y))
         split = (gap > self.max_gap + 1) | (dphi >= lam) | ~(dist <= d_max)
+        if barriers is not None and len(idx) > 1:
+            seen = np.concatenate([[0], np.cumsum(barriers)])  # barriers in beams [0, k)
+            split |= seen[idx[1:]] - seen[idx[:-1] + 1] > 0
         return idx, np.concatenate([[True], split])
 
-    def __call__(self, ranges: np.ndarray) -> Segmentation:
+    def __call__(self, ranges: np.ndarray, barriers: np.ndarray | None = None) -> Segmentation:
         g = self.geometry
         ranges = np.asarray(ranges, dtype=np.float64)
-        idx, start = self.breaks(ranges)
+        idx, start = self.breaks(ranges, barriers)
         refused = dict.fromkeys(REFUSALS, 0)
         kept = []
         if len(idx):

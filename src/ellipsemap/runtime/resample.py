@@ -30,7 +30,10 @@ class Resampler:
         if r.shape[-1] != self.source.n_beams:
             raise ValueError(f"a scan of {r.shape[-1]} beams does not fit {self.source.describe()}")
         out = np.where(self.valid, r[..., self.index], np.nan)
-        # the source's own window: its misses stay misses
+        # the source's own window: its misses stay misses; a reading nearer than it (an error
+        # code, a zero) becomes REP 117's -inf, "too close", which the front end does not bridge
         with np.errstate(invalid="ignore"):
+            near = out < self.source.range_min
             out[~((out >= self.source.range_min) & (out <= self.source.range_max))] = np.nan
+        out[near] = -np.inf
         return out

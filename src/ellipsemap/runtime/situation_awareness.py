@@ -304,7 +304,7 @@ class SituationAwareness:
             )
         with np.errstate(invalid="ignore"):
             self._stats["beams_nan"] += int(np.isnan(r).sum())
-            self._stats["beams_inf"] += int(np.isinf(r).sum())
+            self._stats["beams_inf"] += int((r == np.inf).sum())  # -inf: with the non-positive
             self._stats["beams_nonpositive"] += int((r <= 0).sum())
         return r
 
