@@ -233,6 +233,11 @@ legs:
   track_max_gap: 1.0
   min_leg_scans: 5
   example_scan: 40
+  figure_detectors:
+  - vgg
+  - sensor_aware
+  figure_near: 0.5
+  figure_margin: 0.6
 sim:
   scenario: paper
   duration: null

@@ -35,6 +35,11 @@ def model_for(sensor: str, spec: dict) -> Path:
     work = WORK / sensor
     onnx = work / "exports" / f"{net}.onnx"
     if onnx.exists():
+        seen = json.loads((work / "metrics" / f"train_{net}.json").read_text())["samples_seen"]
+        if seen < int(spec["max_samples"]):
+            sys.exit(
+                f"{onnx} was trained on {seen:,} scans, the spec asks {spec['max_samples']:,}: delete {work}"
+            )
         return onnx
     data = s.get("data") or str(work / "data")
     common = [

@@ -72,7 +72,7 @@ def _scan(stamp, legs):
     return LabelledScan(ScanFrame(stamp, np.full(g.n_beams, np.inf), g, None), np.array(legs, float))
 
 
-def test_link_legs_follows_walking_legs_and_starts_anew_after_a_jump_or_a_pause():
+def test_link_legs_follows_walking_legs_through_a_gap_and_starts_anew_after_a_jump_or_a_pause():
     scans = [_scan(0.1 * k, [[1 + 0.1 * k, 0.0], [1.0, 1.0 - 0.1 * k]]) for k in range(5)]
     scans.append(_scan(0.5, [[1.5, 0.0], [1.0, 0.2]]))  # the second leg jumps 0.4 m (> gate)
     scans.append(_scan(5.0, [[1.5, 0.0], [1.0, 0.2]]))  # a pause of 4.5 s
@@ -80,6 +80,13 @@ def test_link_legs_follows_walking_legs_and_starts_anew_after_a_jump_or_a_pause(
     assert all(list(i) == [0, 1] for i in ids[:5])
     assert list(ids[5]) == [0, 2]
     assert set(ids[6]).isdisjoint({0, 1, 2})
+    # a leg left unlabelled for a scan keeps its number when it comes back within the gate
+    hidden = [
+        _scan(0.0, [[1.0, 0.0], [2.0, 0.0]]),
+        _scan(0.13, [[1.0, 0.0]]),
+        _scan(0.27, [[1.0, 0.0], [2.1, 0.0]]),
+    ]
+    assert [list(i) for i in link_legs(hidden, gate=0.3, max_gap=1.0)] == [[0, 1], [0], [0, 1]]
 
 
 def test_score_counts_what_the_runtime_detected_and_one_id_per_followed_leg(recording):
@@ -95,7 +102,7 @@ def test_score_counts_what_the_runtime_detected_and_one_id_per_followed_leg(reco
         for x in scans
     )
     assert s.found == found and s.labels == sum(len(x.legs) for x in scans) and s.scans == 30
-    assert s.recall > 0.6  # the direct fit finds most legs of these scans (about 0.85 on all)
+    assert s.recall > 0.6  # the direct fit finds most legs
     assert len(s.ids_per_leg) == len({int(i) for ids in leg_ids for i in ids})
     summary = s.summary(min_leg_scans=5)
     assert summary["legs"] >= 1 and 1.0 <= summary["ids_per_leg_mean"] <= 3.0
@@ -137,3 +144,16 @@ def test_the_legs_stage_names_a_missing_model(tmp_path):
         check=False,
     )
     assert proc.returncode == 2 and "dvc repro export" in proc.stdout + proc.stderr
+
+
+@pytest.mark.parametrize(
+    "override, named",
+    [
+        ("legs.radius_min=0.2", "radius_min"),
+        ("legs.recordings=[data/real/labelled/none.bag]", "none.bag"),
+        ("+legs.scan_limit.ransca=3", "ransca"),
+    ],
+)
+def test_an_impossible_legs_setting_is_a_clear_error(override, named):
+    proc = run_stage("ellipsemap.stages.legs", "profile=smoke", "legs.nets=[]", override, check=False)
+    assert proc.returncode == 2 and named in proc.stdout + proc.stderr, proc.stdout + proc.stderr

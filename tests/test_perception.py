@@ -124,6 +124,12 @@ def test_a_reading_nearer_than_the_window_splits_a_cluster_that_a_miss_would_not
     ]
     bridged = FrontEnd(G, FrontEndConfig(near_breaks=False))
     assert len(bridged(coded, np.zeros(6)).segmentation.segments) == 1
+    # a sensor mounted upside down mirrors its beams in the level scan: the barriers move with them
+    flipped = FrontEnd(G, FrontEndConfig(), rot3(math.pi, 0.0, 0.0), np.zeros(3))
+    mirror = G.n_beams - 1 - np.arange(G.n_beams)
+    for scan, n in ((missing, 1), (coded, 2)):
+        segments = flipped(scan[mirror], np.zeros(6)).segmentation.segments
+        assert len(segments) == n
 
 
 def test_resampling_keeps_a_too_close_reading_as_minus_inf():

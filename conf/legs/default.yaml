@@ -20,8 +20,11 @@ threads: 2                      # ONNX Runtime intra-op threads
 max_offset: 0.12                # m
 radius_min: 0.02                # m: a person's leg is 5-8 cm in radius; twice the largest is ...
 radius_max: 0.15                # ... no longer a leg (two legs seen as one, a body)
-# the labels of successive scans are one leg when within track_gate of each other
+# a label is the leg last labelled within track_gate of it, at most track_max_gap before
 track_gate: 0.3                 # m: a walking leg moves up to ~0.3 m in one scan at 7.5 Hz
-track_max_gap: 1.0              # s: a longer pause in the recording starts every leg anew
+track_max_gap: 1.0              # s: a leg unlabelled for longer has ended (a pause in the recording too)
 min_leg_scans: 5                # legs labelled in fewer scans are left out of the id count
-example_scan: 40                # the scan of the first recording that the figure draws
+example_scan: 40                # the figure draws this scan of the first recording (or the next with labels) ...
+figure_detectors: [vgg, sensor_aware]   # ... with these detectors' ellipses ...
+figure_near: 0.5                # ... within this of a label (m), in a window this much
+figure_margin: 0.6              # around the labels (m)

@@ -8,7 +8,8 @@ lambda_deg: 10.0      # adaptive breakpoint incidence angle (Borges and Aldon)
 sigma_r: 0.01         # m: range noise sd in the breakpoint threshold
 max_gap: 2            # misses allowed inside one cluster (beams)
 near_breaks: true     # a beam nearer than range_min (a sensor's error code at an edge, REP 117's -inf) ends
-                      # a cluster: it is no miss to bridge (false: bridged like one, up to max_gap)
+                      # a cluster: it is no miss to bridge (false: bridged like one, up to max_gap; set it
+                      # for a driver that reports no return as 0)
 min_hits: 5           # fewer returns: refused (the detector was trained on >= 5)
 max_extent: 1.2       # m: larger clusters (walls) are refused; the largest ellipse is 1 m across
 drop_fov_edge: true   # refuse clusters cut by the edge of the field of view

@@ -46,14 +46,23 @@ def read_labelled(path, scan_topic: str, label_topic: str) -> list[LabelledScan]
                 legs = np.array([(p.position.x, p.position.y) for p in msg.poses], dtype=np.float64)
                 legs = legs.reshape(-1, 2)
                 stamp = stamp_of(msg.header)
-                if stamp == 0.0:
-                    pending = legs
-                else:
+                if stamp != 0.0:
                     by_stamp[stamp] = legs
+                elif pending is not None:
+                    raise ValueError(
+                        f"{path.name}: two unstamped label messages on {label_topic} before one scan: "
+                        "the pairing (a label, then its scan) does not hold"
+                    )
+                else:
+                    pending = legs
                 continue
             frame = laser_scan_to_frame(msg)
             legs = by_stamp.pop(frame.stamp, pending)
             pending = None
             if legs is not None:
                 out.append(LabelledScan(frame, legs))
+    if by_stamp:
+        raise ValueError(
+            f"{path.name}: {len(by_stamp)} stamped label message(s) on {label_topic} match no scan's stamp"
+        )
     return out

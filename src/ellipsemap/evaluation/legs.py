@@ -50,22 +50,26 @@ def match(legs: np.ndarray, ellipses: np.ndarray, criteria: LegCriteria) -> np.n
 
 
 def link_legs(scans: list[LabelledScan], gate: float, max_gap: float) -> list[np.ndarray]:
-    """A leg number for each label of each scan: labels of consecutive scans within ``gate`` (m)
-    of each other are the same leg (one to one, least total distance); a pause in the recording
-    longer than ``max_gap`` (s) starts every leg anew."""
-    out, prev, prev_stamp, next_id = [], np.zeros((0, 2)), None, 0
-    prev_ids = np.zeros(0, dtype=np.int64)
+    """A leg number for each label of each scan: a label within ``gate`` (m) of a leg last
+    labelled at most ``max_gap`` (s) before is that leg (one to one, least total distance), so a
+    leg left unlabelled for a scan or two keeps its number; any other label starts a leg."""
+    out, next_id = [], 0
+    where: dict[int, tuple[np.ndarray, float]] = {}  # leg -> (last mark, its stamp)
     for scan in scans:
+        t = scan.frame.stamp
+        live = [k for k, (_, last) in where.items() if t - last <= max_gap]
         ids = np.full(len(scan.legs), -1, dtype=np.int64)
-        if prev_stamp is not None and scan.frame.stamp - prev_stamp <= max_gap and len(prev) and len(ids):
+        if live and len(ids):
+            prev = np.array([where[k][0] for k in live])
             d = np.linalg.norm(scan.legs[:, None] - prev[None], axis=2)
             rows, cols = linear_sum_assignment(np.where(d <= gate, d, 1e6))
             keep = d[rows, cols] <= gate
-            ids[rows[keep]] = prev_ids[cols[keep]]
+            ids[rows[keep]] = np.array(live)[cols[keep]]
         for i in np.flatnonzero(ids < 0):
             ids[i], next_id = next_id, next_id + 1
+        for leg, k in zip(scan.legs, ids):
+            where[int(k)] = (leg, t)
         out.append(ids)
-        prev, prev_ids, prev_stamp = scan.legs, ids, scan.frame.stamp
     return out
 
 

@@ -39,16 +39,18 @@ def markdown(results: dict, machine: str, criteria: dict) -> str:
         f"Machine: {machine}. A label is found by a detection within {criteria['max_offset']:g} m of it "
         f"with a major radius in [{criteria['radius_min']:g}, {criteria['radius_max']:g}] m, one to one. "
         "Every detector runs through the runtime's path (resampling onto its model's beams, front end, "
-        "detector); scans/s is that path's rate on one scan at a time. Map ids: the distinct confirmed "
-        "map elements that found a labelled leg over its life (1 is ideal).",
+        "detector, map); scans/s is that whole step's rate, one scan at a time. Map ids: the distinct "
+        "confirmed map elements that found a labelled leg over its life (1 is ideal).",
         "",
         "| detector | " + " | ".join(h for _, h, _, _ in COLUMNS) + " |",
         "|---|" + "---:|" * len(COLUMNS),
     ]
     best = {}
+    full = max(results[n]["all"]["scans"] for n in names)  # a detector on fewer scans is not ranked
+    ranked = [n for n in names if results[n]["all"]["scans"] == full]
     for key, _, _, sign in COLUMNS:
-        vals = [results[n]["all"].get(key) for n in names]
-        vals = [(v, n) for v, n in zip(vals, names) if v is not None and not math.isnan(v)]
+        vals = [results[n]["all"].get(key) for n in ranked]
+        vals = [(v, n) for v, n in zip(vals, ranked) if v is not None and not math.isnan(v)]
         if sign and vals:
             best[key] = max(vals)[1] if sign > 0 else min(vals)[1]
     for n in names:
@@ -67,7 +69,7 @@ def markdown(results: dict, machine: str, criteria: dict) -> str:
             + " | ".join(f"{r[k]['recall']:.3f} ({r[k]['found']}/{r[k]['labels']})" for k in recs)
             + " |"
         )
-    lines += ["", "Where each detector is best (bold above):", ""]
+    lines += ["", f"Where each detector is best (bold above; among those that saw all {full} scans):", ""]
     for key, heading, _, sign in COLUMNS:
         if key in best:
             lines.append(f"- {heading}: {best[key]}")
@@ -81,7 +83,7 @@ def _ellipse(ax, z, **kw):
     ax.plot(z[0] + c * x - s * y, z[1] + s * x + c * y, **kw)
 
 
-def figure(path, scan: LabelledScan, detections: dict, results: dict) -> None:
+def figure(path, scan: LabelledScan, detections: dict, results: dict, near: float, margin: float) -> None:
     """Left: one scan, its labels and each listed detector's ellipses near them. Right: recall."""
     import matplotlib
 
@@ -95,13 +97,14 @@ def figure(path, scan: LabelledScan, detections: dict, results: dict) -> None:
     a.plot(pts[:, 0], pts[:, 1], ".", color="0.5", ms=3, label="returns")
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for k, (name, z) in enumerate(detections.items()):
-        near = [e for e in z if np.min(np.linalg.norm(scan.legs - e[:2], axis=1)) < 0.5]
-        for i, e in enumerate(near):
+        shown = [e for e in z if len(scan.legs) and np.min(np.linalg.norm(scan.legs - e[:2], axis=1)) < near]
+        for i, e in enumerate(shown):
             _ellipse(a, e, color=colours[k % len(colours)], lw=1.2, label=name if i == 0 else None)
     a.plot(scan.legs[:, 0], scan.legs[:, 1], "x", color="red", ms=9, mew=2, label="labelled legs")
-    lo, hi = scan.legs.min(0) - 0.6, scan.legs.max(0) + 0.6
-    a.set_xlim(lo[0], hi[0])
-    a.set_ylim(lo[1], hi[1])
+    if len(scan.legs):
+        lo, hi = scan.legs.min(0) - margin, scan.legs.max(0) + margin
+        a.set_xlim(lo[0], hi[0])
+        a.set_ylim(lo[1], hi[1])
     a.set_aspect("equal")
     a.set_xlabel("x (m, laser frame)")
     a.set_ylabel("y (m)")

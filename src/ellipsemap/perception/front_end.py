@@ -99,6 +99,11 @@ class FrontEnd:
                 points_h[outside] = np.nan
             level, _ = self.projection.rebin(points_h, origin_h)
             level = self.limiter(level)  # the level scan is a measurement too: inside the window
-        # the level scan keeps the sensor's bearings closely enough for the barriers to stay put
+            if barriers is not None and barriers.any():
+                # the barriers go where their beams land in the level scan (a turned or flipped
+                # mount reorders the beams), projected at the window's near edge
+                near = np.where(barriers, self.cfg.range_min, np.nan)
+                moved, _ = self.projection.rebin(*self.projection.points(near, roll, pitch))
+                barriers = np.isfinite(moved)
         segmentation = self.segmenter(level, barriers)
         return FrontEndResult(level, segmentation, dropped, self.projection.sensor_in_h(roll, pitch))

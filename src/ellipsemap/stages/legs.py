@@ -71,14 +71,38 @@ def detectors(cfg) -> dict:
     return out
 
 
+def check(lg, builds: dict, known: set) -> None:
+    """Impossible ``legs`` values, named before any work."""
+    if not builds:
+        raise ConfigError("legs.nets, legs.classical and legs.models are all empty: nothing to score")
+    if not float(lg.max_offset) > 0:
+        raise ConfigError(f"legs.max_offset={lg.max_offset} must be > 0 (m)")
+    if not 0 <= float(lg.radius_min) < float(lg.radius_max):
+        raise ConfigError(
+            f"legs.radius_min={lg.radius_min} and radius_max={lg.radius_max}: need 0 <= min < max"
+        )
+    for key, value in {"max_scans": lg.max_scans, **(lg.scan_limit or {})}.items():
+        if value is not None and int(value) < 1:
+            raise ConfigError(f"legs {key}={value} must be >= 1 scan (or null: all)")
+    unknown = sorted(set(lg.scan_limit or {}) - set(builds) - known)
+    if unknown:
+        raise ConfigError(f"legs.scan_limit names {unknown}, no detector (known: {', '.join(sorted(known))})")
+
+
 @stage
 def main(cfg):
     lg = cfg.legs
     console = Console(stderr=True)
     criteria = legs.LegCriteria.from_config(lg)
+    builds = detectors(cfg)
+    nets = {n for net in lg.nets for n in (net, f"{net}.int8")}
+    check(lg, builds, set(cfg.detectors) | nets)
     recordings = {}
     for path in lg.recordings:
-        scans = read_labelled(path, lg.scan_topic, lg.label_topic)
+        try:
+            scans = read_labelled(path, lg.scan_topic, lg.label_topic)
+        except (OSError, ValueError) as err:
+            raise ConfigError(f"legs.recordings: {err}") from err
         if not scans:
             raise ConfigError(f"{path} holds no labelled scan on {lg.scan_topic} / {lg.label_topic}")
         recordings[Path(path).stem] = (
@@ -86,7 +110,6 @@ def main(cfg):
             legs.link_legs(scans, float(lg.track_gate), float(lg.track_max_gap)),
         )
 
-    builds = detectors(cfg)
     results = {}
     for name, build in track(builds.items(), description="detectors", console=console):
         per, pooled = {}, legs.LegScore()
@@ -132,15 +155,18 @@ def main(cfg):
     atomic_write_bytes(reports / "legs.md", lambda f: f.write(table.encode()))
 
     first = next(iter(recordings.values()))[0]
-    scan = first[min(int(lg.example_scan), len(first) - 1)]
+    labelled = [s for s in first[int(lg.example_scan) :] if len(s.legs)] or [s for s in first if len(s.legs)]
+    scan = labelled[0] if labelled else first[0]
     shown = {
         n: builds[n]().detect(scan.frame.ranges, geometry=scan.frame.geometry)
-        for n in ("vgg", "sensor_aware")
+        for n in lg.figure_detectors
         if n in builds
     }
     figures = Path(cfg.paths.figures)
     figures.mkdir(parents=True, exist_ok=True)
-    legs_report.figure(figures / "legs.png", scan, shown, results)
+    legs_report.figure(
+        figures / "legs.png", scan, shown, results, float(lg.figure_near), float(lg.figure_margin)
+    )
     console.print(table)
 
 
