@@ -33,6 +33,7 @@ stages:
         - src/ellipsemap/compose.py
         - src/ellipsemap/data/__init__.py
         - src/ellipsemap/data/store.py
+        - src/ellipsemap/host.py
         - src/ellipsemap/learn/__init__.py
         - src/ellipsemap/learn/budget.py
         - src/ellipsemap/learn/curves.py
@@ -191,6 +192,7 @@ stages:
       - src/ellipsemap/evaluation/legs.py
       - src/ellipsemap/evaluation/legs_report.py
       - src/ellipsemap/geometry.py
+      - src/ellipsemap/host.py
       - src/ellipsemap/mapping
       - src/ellipsemap/perception
       - src/ellipsemap/runtime/__init__.py

@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -43,16 +42,6 @@ VARIANTS = (
     "batch32",
     "bf16",
 )
-
-
-def _cpu_model() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def _child(net: str, variant: str, data: str, steps: int, warmup: int) -> dict:
@@ -150,12 +139,12 @@ def main(argv=None):
     if args.child:
         print(json.dumps(_child(*args.child, args.data, args.steps, args.warmup)))
         return
-    from ellipsemap.learn.precision import NATIVE_BF16_FLAGS, cpu_flags
+    from ellipsemap.host import NATIVE_BF16_FLAGS, cpu_flags, cpu_name
 
     flags = cpu_flags()
     native = [f for f in NATIVE_BF16_FLAGS if f in flags] or ["none"]
     print(
-        f"CPU: {_cpu_model()}, {os.cpu_count()} cores, AVX2 {'avx2' in flags}, "
+        f"CPU: {cpu_name()}, {os.cpu_count()} cores, AVX2 {'avx2' in flags}, "
         f"AVX-512 {'avx512f' in flags}, native bf16: {', '.join(native)}; "
         f"median of {args.steps} steps after {args.warmup}, best of {args.rounds} rounds",
         flush=True,
@@ -186,7 +175,7 @@ def main(argv=None):
             )
     if args.out:
         with open(args.out, "w") as f:
-            json.dump({"cpu": _cpu_model(), "native_bf16": native, "table": table}, f, indent=1)
+            json.dump({"cpu": cpu_name(), "native_bf16": native, "table": table}, f, indent=1)
 
 
 if __name__ == "__main__":

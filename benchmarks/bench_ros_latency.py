@@ -24,17 +24,7 @@ import time
 
 import numpy as np
 
-
-def cpu_model() -> str:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
-    except OSError:
-        return "unknown CPU"
-    info = dict(line.split(":", 1) for line in out.splitlines() if ":" in line)
-    name = info.get("Model name", "unknown CPU").strip()
-    flags = info.get("Flags", "").split()
-    simd = "AVX-512" if "avx512f" in flags else ("AVX2" if "avx2" in flags else "no AVX2")
-    return f"{name}, {os.cpu_count()} cores, {simd}"
+from ellipsemap.host import describe
 
 
 def percentiles(ms) -> tuple[float, float]:
@@ -175,7 +165,7 @@ def main(argv=None) -> int:
     from ellipsemap.sim.throughput import simulate
 
     threads = "from conf/runtime" if args.threads is None else args.threads
-    print(f"CPU: {cpu_model()}; detector threads {threads}; {args.rate:g} Hz; {args.scans} scans")
+    print(f"CPU: {describe()}; detector threads {threads}; {args.rate:g} Hz; {args.scans} scans")
     print(
         f"{'model':24s} {'objects':>7s} {'in-process p50/p99 ms':>22s} {'ROS p50/p99 ms':>16s} "
         f"{'ratio p50/p99':>14s} {'maps':>8s}"

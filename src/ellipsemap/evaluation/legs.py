@@ -14,12 +14,14 @@ that found it over its life (one is ideal; zero: the map never confirmed it).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from collections import Counter
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from ellipsemap.evaluation.labelled import LabelledScan
+from ellipsemap.runtime.situation_awareness import usable
 
 
 @dataclass(frozen=True)
@@ -90,6 +92,17 @@ class LegScore:
     leg_scans: list = field(default_factory=list)  # scans each leg was labelled in
     skipped: dict = field(default_factory=dict)  # the map run's skipped scans, by reason
 
+    def add(self, other: "LegScore") -> None:
+        """Pool ``other`` (another recording) into this score."""
+        for f in fields(self):
+            mine, theirs = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(mine, list):
+                mine.extend(theirs)
+            elif isinstance(mine, dict):
+                setattr(self, f.name, dict(Counter(mine) + Counter(theirs)))
+            else:
+                setattr(self, f.name, mine + theirs)
+
     @property
     def recall(self) -> float:
         return self.found / self.labels if self.labels else float("nan")
@@ -151,7 +164,7 @@ def score(sa, scans: list[LabelledScan], criteria: LegCriteria, leg_ids: list[np
         s.seconds += time.perf_counter() - t
         s.scans += 1
         z = rec.last
-        z = z[np.all(np.isfinite(z), axis=1) & (z[:, 3] > 0) & (z[:, 4] > 0)]  # what the map was given
+        z = z[usable(z)]  # what the map was given
         s.detections += len(z)
         major = np.maximum(z[:, 3], z[:, 4])
         s.leg_sized += int(((major >= criteria.radius_min) & (major <= criteria.radius_max)).sum())

@@ -9,31 +9,16 @@ precision always wins; ``auto`` is resolved once, before the run's fingerprint i
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import torch
 
-# CPU feature flags (Linux /proc/cpuinfo names) that mean native bf16 matrix arithmetic
-NATIVE_BF16_FLAGS = ("amx_bf16", "avx512_bf16")
+from ellipsemap.host import NATIVE_BF16_FLAGS, cpu_flags
 
 
 @dataclass(frozen=True)
 class PrecisionChoice:
     precision: str  # Lightning's precision string
     reason: str  # one line for the log, the metrics and the model card
-
-
-def cpu_flags(cpuinfo: str | Path = "/proc/cpuinfo") -> frozenset[str]:
-    """The CPU's feature flags (empty where ``/proc/cpuinfo`` does not exist: not Linux)."""
-    try:
-        text = Path(cpuinfo).read_text()
-    except OSError:
-        return frozenset()
-    for line in text.splitlines():
-        key, _, value = line.partition(":")
-        if key.strip() in ("flags", "Features"):
-            return frozenset(value.split())
-    return frozenset()
 
 
 def _cuda_state() -> tuple[bool, bool]:

@@ -135,6 +135,11 @@ def card_noise(card: dict, polar: bool = False) -> dict:
     return {}
 
 
+def usable(z: np.ndarray) -> np.ndarray:
+    """Which detections ``(K, 5)`` the map may take: finite, both radii positive."""
+    return np.all(np.isfinite(z), axis=1) & (z[:, 3] > 0) & (z[:, 4] > 0)
+
+
 class SituationAwareness:
     """The runtime. Thread-safe: ``process``, ``add_pose``, ``detect``, ``map`` and ``stats`` take
     one lock, so callbacks of a multi-threaded executor may call them concurrently (they run one
@@ -384,7 +389,7 @@ class SituationAwareness:
         if len(segments) == 0:
             return np.zeros((0, 5)), np.zeros(0, bool)
         z = np.asarray(self.detector.detect(segments), dtype=np.float64)
-        ok = np.all(np.isfinite(z), axis=1) & (z[:, 3] > 0) & (z[:, 4] > 0)
+        ok = usable(z)
         self._stats["detections"] += int(ok.sum())
         self._stats["detections_invalid"] += int((~ok).sum())
         return z[ok], ok

@@ -7,8 +7,6 @@ python -m ellipsemap.stages.legs legs.runtime='{max_gap: 1}'
 from __future__ import annotations
 
 import logging
-import os
-import platform
 from pathlib import Path
 
 from omegaconf import OmegaConf
@@ -19,19 +17,10 @@ from ellipsemap.compose import ConfigError, stage
 from ellipsemap.data.store import atomic_write_bytes, atomic_write_json
 from ellipsemap.evaluation import legs, legs_report
 from ellipsemap.evaluation.labelled import read_labelled
+from ellipsemap.host import describe
 from ellipsemap.sensor import LidarGeometry
 
 log = logging.getLogger("ellipsemap.legs")
-
-
-def machine() -> str:
-    """The CPU's model name (``/proc/cpuinfo``, else the platform's) and its core count."""
-    try:
-        with open("/proc/cpuinfo") as f:
-            name = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        name = platform.processor() or platform.machine()
-    return f"{name}, {os.cpu_count()} cores"
 
 
 def runtime_overrides(lg) -> dict:
@@ -112,16 +101,13 @@ def main(cfg):
 
     results = {}
     for name, build in track(builds.items(), description="detectors", console=console):
-        per, pooled = {}, legs.LegScore()
+        per, pooled = {}, legs.LegScore()  # every recording's scans together
         limits = [x for x in ((lg.scan_limit or {}).get(name), lg.max_scans) if x is not None]
         for rec, (scans, leg_ids) in recordings.items():
             n = min([len(scans), *map(int, limits)])
             s = legs.score(build(), scans[:n], criteria, leg_ids[:n])
             per[rec] = s.summary(int(lg.min_leg_scans))
-            for f in ("labels", "found", "detections", "leg_sized", "seconds", "scans"):
-                setattr(pooled, f, getattr(pooled, f) + getattr(s, f))
-            for f in ("offsets", "depths", "radii", "ids_per_leg", "leg_scans"):
-                getattr(pooled, f).extend(getattr(s, f))
+            pooled.add(s)
         results[name] = {"all": pooled.summary(int(lg.min_leg_scans)), "recordings": per}
         a = results[name]["all"]
         console.print(
@@ -137,7 +123,7 @@ def main(cfg):
     out = {
         **results,
         "_meta": {
-            "machine": machine(),
+            "machine": describe(),
             "criteria": crit,
             "runtime_overrides": runtime_overrides(lg),
             "recordings": {
@@ -149,7 +135,7 @@ def main(cfg):
     metrics = Path(cfg.paths.metrics)
     metrics.mkdir(parents=True, exist_ok=True)
     atomic_write_json(metrics / "legs.json", out)
-    table = legs_report.markdown(results, machine(), crit)
+    table = legs_report.markdown(results, out["_meta"]["machine"], crit)
     reports = Path(cfg.paths.reports)
     reports.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(reports / "legs.md", lambda f: f.write(table.encode()))
