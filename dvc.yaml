@@ -7,7 +7,11 @@ stages:
     deps:
       - src/ellipsemap/__init__.py
       - src/ellipsemap/compose.py
-      - src/ellipsemap/data
+      - src/ellipsemap/data/__init__.py
+      - src/ellipsemap/data/build.py
+      - src/ellipsemap/data/distribution.py
+      - src/ellipsemap/data/store.py
+      - src/ellipsemap/data/synthesize.py
       - src/ellipsemap/sensor.py
       - src/ellipsemap/stages/__init__.py
       - src/ellipsemap/stages/generate.py
@@ -18,6 +22,25 @@ stages:
       - paths.data
     outs:
       - data/synthetic
+  scenes:
+    # multi-object scenes (ellipses, some touching, among walls and boxes) for a one-pass detector
+    cmd: python -m ellipsemap.stages.scenes -cd . -cn params
+    deps:
+      - src/ellipsemap/__init__.py
+      - src/ellipsemap/compose.py
+      - src/ellipsemap/data
+      - src/ellipsemap/geometry.py
+      - src/ellipsemap/sensor.py
+      - src/ellipsemap/stages/__init__.py
+      - src/ellipsemap/stages/scenes.py
+    params:
+      - seed
+      - sensor
+      - data
+      - scenes
+      - paths.scenes
+    outs:
+      - data/scenes
   train:
     # train@alexnet, train@vgg. The composed params.yaml holds one `model` node (conf/config.yaml's
     # default net, conf/model/cnn.yaml); the stage sets its name, the nets share the rest.

@@ -2,6 +2,7 @@ seed: 0
 workers: 0
 paths:
   data: data/synthetic
+  scenes: data/scenes
   models: models
   exports: exports
   metrics: metrics
@@ -30,6 +31,29 @@ data:
   noise_sd: 0.01
   min_hits: 5
   shard_size: 100000
+scenes:
+  n_scenes: 150000
+  split:
+    train: 0.8
+    val: 0.1
+    test: 0.1
+  shard_size: 10000
+  n_min: 0
+  n_max: 12
+  p_touch: 0.4
+  gap_min: 0.005
+  gap_max: 0.1
+  p_wall: 0.5
+  max_walls: 3
+  wall_length:
+  - 1.0
+  - 8.0
+  max_boxes: 4
+  box_side:
+  - 0.1
+  - 1.0
+  max_attempts: 50
+  touching: 0.05
 model:
   _target_: ellipsemap.learn.models.build_model
   name: vgg

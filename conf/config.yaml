@@ -5,6 +5,7 @@ defaults:
   - _self_
   - sensor: utm30lx
   - data: paper
+  - scenes: default
   - model: cnn        # both nets, model.name picks one (vgg by default); DVC's train@<net> sets model.name
   - train: default
   - detector@detectors.least_squares: least_squares
@@ -25,6 +26,7 @@ workers: 0   # processes for data generation, 0 = one per core; the files never 
 
 paths:
   data: data/synthetic
+  scenes: data/scenes
   models: models
   exports: exports
   metrics: metrics

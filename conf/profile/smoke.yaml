@@ -4,6 +4,9 @@ profile_name: smoke
 data:
   n_scans: 6000
   shard_size: 1000
+scenes:                # a few hundred multi-object scenes
+  n_scenes: 600
+  shard_size: 200
 train:                 # a few batches of the real nets, fp32, in seconds
   batch_size: 32
   eval_batch_size: 256
