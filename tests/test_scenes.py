@@ -285,7 +285,7 @@ def test_the_stage_writes_a_readable_dataset(tmp_path):
         "workers=1",
         "scenes.n_scenes=200",
     )
-    assert "scenes/s per worker" in proc.stdout + proc.stderr
+    assert "scenes per CPU second of a worker" in proc.stdout + proc.stderr
     assert len(read_scenes(root, "test")) == 20
     bad = run_stage(
         "ellipsemap.stages.scenes", "profile=smoke", f"paths.scenes={root}", "scenes.p_wall=2", check=False

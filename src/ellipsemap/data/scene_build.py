@@ -85,9 +85,9 @@ def generate_shard(spec: SceneSpec, job: ShardJob, root: str) -> dict:
             pass  # unreadable: generate it again
     ss = np.random.SeedSequence(spec.seed, spawn_key=(SPLITS.index(job.split), job.index, STREAM))
     rng = np.random.Generator(np.random.PCG64(ss))
-    start = time.perf_counter()
+    start = time.process_time()  # CPU time: the rate of one core, however many workers share it
     scenes = synthesize_scenes(rng, job.n, spec.geometry, spec.distribution, spec.scenes, spec.noise_sd)
-    seconds = time.perf_counter() - start
+    seconds = time.process_time() - start
     meta.update(scenes.stats)
     path.parent.mkdir(parents=True, exist_ok=True)
     write_scene_shard(path, meta, scenes, RangeCodec(spec.geometry.range_min, spec.geometry.range_max))
@@ -101,7 +101,7 @@ def _summary(job: ShardJob, path: Path, meta: dict, seconds) -> dict:
         "n": job.n,
         "sha256": sha256_file(path),
         "bytes": path.stat().st_size,
-        "seconds": seconds,
+        "cpu_seconds": seconds,
         "resumed": seconds is None,
         **{
             k: meta[k]
@@ -180,7 +180,7 @@ def make_card(spec: SceneSpec, shards: list[dict], seconds: float, workers: int)
         }
     checksum = hashlib.sha256("".join(f"{s['file']}:{s['sha256']}\n" for s in shards).encode()).hexdigest()
     made = [s for s in shards if not s["resumed"]]
-    synth_seconds = sum(s["seconds"] for s in made)
+    cpu_seconds = sum(s["cpu_seconds"] for s in made)
     total_bytes = sum(s["bytes"] for s in shards)
     objects = sum(v["objects"] for v in splits.values())
     codec = RangeCodec(spec.geometry.range_min, spec.geometry.range_max)
@@ -219,8 +219,9 @@ def make_card(spec: SceneSpec, shards: list[dict], seconds: float, workers: int)
             "seconds": round(seconds, 3),
             "workers": workers,
             "shards_resumed": len(shards) - len(made),
-            "scenes_per_s_per_worker": round(sum(s["n"] for s in made) / synth_seconds, 1)
-            if synth_seconds > 0
+            "synthesis_cpu_seconds": round(cpu_seconds, 3),
+            "scenes_per_cpu_second": round(sum(s["n"] for s in made) / cpu_seconds, 1)
+            if cpu_seconds > 0
             else None,
         },
     }

@@ -42,7 +42,11 @@ def main(cfg):
             spec, cfg.paths.scenes, workers=int(cfg.workers), progress=lambda summary: bar.advance(task)
         )
     table = Table(title=f"scenes {card['checksum'][:12]} in {cfg.paths.scenes}")
-    for col in ("split", "scenes", "ellipses/scene", "touching ellipses", "touching pairs", "MB"):
+    table.caption = (
+        f"touching: a gap under {spec.scenes.touching} m; "
+        "pairs e-e: two ellipses, e-x: an ellipse and a wall or box"
+    )
+    for col in ("split", "scenes", "ellipses/scene", "touching", "pairs e-e", "pairs e-x", "MB"):
         table.add_column(col, justify="right")
     for name, s in card["splits"].items():
         table.add_row(
@@ -50,19 +54,19 @@ def main(cfg):
             f"{s['n']:,}",
             f"{s['objects'] / max(1, s['n']):.2f}",
             f"{s['touching_ellipses'] / max(1, s['objects']):.1%}",
-            f"{s['touching_ellipse_pairs']:,} + {s['touching_clutter_pairs']:,}",
+            f"{s['touching_ellipse_pairs']:,}",
+            f"{s['touching_clutter_pairs']:,}",
             f"{s['bytes'] / 1e6:.1f}",
         )
     console.print(table)
-    rate = card["build"]["scenes_per_s_per_worker"]
+    rate = card["build"]["scenes_per_cpu_second"]
     console.print(
         f"{spec.n_scenes:,} scenes in {card['build']['seconds']:.1f} s on {card['build']['workers']} workers "
-        f"({'all shards resumed' if rate is None else f'{rate:,.0f} scenes/s per worker'}), "
+        f"({'all shards resumed' if rate is None else f'{rate:,.0f} scenes per CPU second of a worker'}), "
         f"{card['storage']['bytes_per_scene']:.0f} bytes/scene, {card['storage']['bytes'] / 1e6:.1f} MB"
     )
     rejected = card["splits"]["train"]["rejected"]
     console.print(
-        f"touching: a gap under {spec.scenes.touching} m (pairs: ellipse-ellipse + ellipse-wall/box); "
         "train draws rejected: "
         + "; ".join(
             f"{kind} " + ", ".join(f"{k} {v:,}" for k, v in r.items() if v) for kind, r in rejected.items()
