@@ -91,6 +91,52 @@ stages:
             cache: false
         - reports/figures/loss_curves_${item}.png:
             cache: false
+  train_scan:
+    # the one-pass detector (learn/scan_net.py) on the multi-object scenes; resumes like train@<net>
+    cmd: python -m ellipsemap.stages.train_scan -cd . -cn params
+    deps:
+      - src/ellipsemap/__init__.py
+      - src/ellipsemap/compose.py
+      - src/ellipsemap/data/__init__.py
+      - src/ellipsemap/data/distribution.py
+      - src/ellipsemap/data/scenes.py
+      - src/ellipsemap/data/store.py
+      - src/ellipsemap/evaluation/__init__.py
+      - src/ellipsemap/evaluation/scenes.py
+      - src/ellipsemap/geometry.py
+      - src/ellipsemap/grouping.py
+      - src/ellipsemap/host.py
+      - src/ellipsemap/learn/__init__.py
+      - src/ellipsemap/learn/budget.py
+      - src/ellipsemap/learn/curves.py
+      - src/ellipsemap/learn/datamodule.py
+      - src/ellipsemap/learn/fit.py
+      - src/ellipsemap/learn/loss.py
+      - src/ellipsemap/learn/models.py
+      - src/ellipsemap/learn/module.py
+      - src/ellipsemap/learn/normalization.py
+      - src/ellipsemap/learn/precision.py
+      - src/ellipsemap/learn/scan_fit.py
+      - src/ellipsemap/learn/scan_loss.py
+      - src/ellipsemap/learn/scan_net.py
+      - src/ellipsemap/learn/schedule.py
+      - src/ellipsemap/sensor.py
+      - src/ellipsemap/stages/__init__.py
+      - src/ellipsemap/stages/train_scan.py
+      - data/scenes
+    params:
+      - seed
+      - scan_net
+      - train
+      - paths.scenes
+      - paths.models
+      - paths.metrics
+    outs:
+      - models/scan:
+          persist: true
+    metrics:
+      - metrics/train_scan.json:
+          cache: false
   fig5:
     # the paper's Fig. 5 as one PNG, both nets (the `plots:` entry below draws it in `dvc plots show`)
     cmd: python -m ellipsemap.stages.fig5
@@ -116,19 +162,32 @@ stages:
       - src/ellipsemap/__init__.py
       - src/ellipsemap/compose.py
       - src/ellipsemap/data/__init__.py
+      - src/ellipsemap/data/distribution.py
+      - src/ellipsemap/data/scenes.py
       - src/ellipsemap/data/store.py
       - src/ellipsemap/evaluation/__init__.py
       - src/ellipsemap/evaluation/errors.py
+      - src/ellipsemap/evaluation/scenes.py
       - src/ellipsemap/geometry.py
+      - src/ellipsemap/grouping.py
+      - src/ellipsemap/host.py
       - src/ellipsemap/learn/__init__.py
+      - src/ellipsemap/learn/budget.py
+      - src/ellipsemap/learn/curves.py
       - src/ellipsemap/learn/datamodule.py
       - src/ellipsemap/learn/export.py
+      - src/ellipsemap/learn/fit.py
       - src/ellipsemap/learn/int8.py
       - src/ellipsemap/learn/loss.py
       - src/ellipsemap/learn/models.py
       - src/ellipsemap/learn/module.py
       - src/ellipsemap/learn/normalization.py
+      - src/ellipsemap/learn/precision.py
       - src/ellipsemap/learn/qat.py
+      - src/ellipsemap/learn/scan_export.py
+      - src/ellipsemap/learn/scan_fit.py
+      - src/ellipsemap/learn/scan_loss.py
+      - src/ellipsemap/learn/scan_net.py
       - src/ellipsemap/learn/schedule.py
       - src/ellipsemap/sensor.py
       - src/ellipsemap/stages/__init__.py
@@ -138,9 +197,13 @@ stages:
       - metrics/train_alexnet.json
       - metrics/train_vgg.json
       - data/synthetic
+      - data/scenes
+      - models/scan
+      - metrics/train_scan.json
     params:
       - export
       - paths.data
+      - paths.scenes
       - paths.models
       - paths.exports
       - paths.metrics
@@ -164,6 +227,7 @@ stages:
       - src/ellipsemap/evaluation/errors.py
       - src/ellipsemap/evaluation/report.py
       - src/ellipsemap/geometry.py
+      - src/ellipsemap/grouping.py
       - src/ellipsemap/mapping
       - src/ellipsemap/perception
       - src/ellipsemap/runtime/__init__.py
@@ -171,6 +235,7 @@ stages:
       - src/ellipsemap/runtime/config.py
       - src/ellipsemap/runtime/detector.py
       - src/ellipsemap/runtime/inputs.py
+      - src/ellipsemap/runtime/one_pass.py
       - src/ellipsemap/runtime/resample.py
       - src/ellipsemap/runtime/situation_awareness.py
       - src/ellipsemap/sensor.py
@@ -215,6 +280,7 @@ stages:
       - src/ellipsemap/evaluation/legs.py
       - src/ellipsemap/evaluation/legs_report.py
       - src/ellipsemap/geometry.py
+      - src/ellipsemap/grouping.py
       - src/ellipsemap/host.py
       - src/ellipsemap/mapping
       - src/ellipsemap/perception
@@ -224,6 +290,7 @@ stages:
       - src/ellipsemap/runtime/detector.py
       - src/ellipsemap/runtime/frames.py
       - src/ellipsemap/runtime/inputs.py
+      - src/ellipsemap/runtime/one_pass.py
       - src/ellipsemap/runtime/poses.py
       - src/ellipsemap/runtime/resample.py
       - src/ellipsemap/runtime/ros/__init__.py
@@ -253,6 +320,68 @@ stages:
           cache: false
       - reports/figures/legs.png:
           cache: false
+  one_pass:
+    # the one-pass detector beside the per-segment VGG and the classical fit (reports/one_pass.md)
+    cmd: python -m ellipsemap.stages.one_pass -cd . -cn params
+    deps:
+      - src/ellipsemap/__init__.py
+      - src/ellipsemap/baselines/__init__.py
+      - src/ellipsemap/baselines/_common.py
+      - src/ellipsemap/baselines/direct.py
+      - src/ellipsemap/baselines/least_squares.py
+      - src/ellipsemap/baselines/ransac.py
+      - src/ellipsemap/baselines/sensor_aware.py
+      - src/ellipsemap/compose.py
+      - src/ellipsemap/data/__init__.py
+      - src/ellipsemap/data/distribution.py
+      - src/ellipsemap/data/scenes.py
+      - src/ellipsemap/data/store.py
+      - src/ellipsemap/evaluation/__init__.py
+      - src/ellipsemap/evaluation/one_pass.py
+      - src/ellipsemap/evaluation/one_pass_report.py
+      - src/ellipsemap/evaluation/scenes.py
+      - src/ellipsemap/geometry.py
+      - src/ellipsemap/grouping.py
+      - src/ellipsemap/host.py
+      - src/ellipsemap/learn/__init__.py
+      - src/ellipsemap/learn/export.py
+      - src/ellipsemap/learn/loss.py
+      - src/ellipsemap/learn/models.py
+      - src/ellipsemap/mapping
+      - src/ellipsemap/perception
+      - src/ellipsemap/runtime/__init__.py
+      - src/ellipsemap/runtime/clock.py
+      - src/ellipsemap/runtime/config.py
+      - src/ellipsemap/runtime/detector.py
+      - src/ellipsemap/runtime/inputs.py
+      - src/ellipsemap/runtime/one_pass.py
+      - src/ellipsemap/runtime/resample.py
+      - src/ellipsemap/runtime/situation_awareness.py
+      - src/ellipsemap/sensor.py
+      - src/ellipsemap/sim
+      - src/ellipsemap/stages/__init__.py
+      - src/ellipsemap/stages/one_pass.py
+      - data/scenes
+      - data/synthetic
+      - conf/runtime
+      - exports
+    params:
+      - one_pass
+      - detectors
+      - paths.scenes
+      - paths.data
+      - paths.exports
+      - paths.metrics
+      - paths.reports
+      - paths.figures
+    metrics:
+      - metrics/one_pass.json:
+          cache: false
+    outs:
+      - reports/one_pass.md:
+          cache: false
+      - reports/figures/one_pass.png:
+          cache: false
   sitl:
     cmd: python -m ellipsemap.stages.sitl -cd . -cn params
     deps:
@@ -267,6 +396,7 @@ stages:
       - src/ellipsemap/data/__init__.py
       - src/ellipsemap/data/store.py
       - src/ellipsemap/geometry.py
+      - src/ellipsemap/grouping.py
       - src/ellipsemap/mapping
       - src/ellipsemap/perception
       - src/ellipsemap/runtime/__init__.py
@@ -274,6 +404,7 @@ stages:
       - src/ellipsemap/runtime/config.py
       - src/ellipsemap/runtime/detector.py
       - src/ellipsemap/runtime/inputs.py
+      - src/ellipsemap/runtime/one_pass.py
       - src/ellipsemap/runtime/resample.py
       - src/ellipsemap/runtime/situation_awareness.py
       - src/ellipsemap/sensor.py

@@ -133,6 +133,43 @@ train:
   resume: true
   log_every_steps: 50
   progress_bar: 10
+scan_net:
+  net:
+    channels:
+    - 16
+    - 24
+    - 32
+    - 48
+    - 64
+    - 96
+    step_clip: 0.5
+    radius_init: 0.2
+  loss:
+    objectness: 1.0
+    aux_radii: 1.0
+  grouping:
+    threshold: 0.5
+    radius: 0.6
+    min_radius: 0.04
+    min_votes: 3
+    max_objects: 32
+    occlusion_beams: 2
+  batch_size: 32
+  eval_batch_size: 256
+  lr: 0.002
+  weight_decay: 0.0
+  schedule:
+    name: onecycle
+    warmup: 0.1
+    div_start: 25.0
+    div_final: 10000.0
+  max_time: 15
+  max_samples: null
+  max_epochs: -1
+  epoch_scenes: 10000
+  n_train: null
+  n_val: 1000
+  n_test: null
 detectors:
   least_squares:
     min_hits: 5
@@ -210,6 +247,8 @@ export:
     seed: 0
     threads: null
   n_calibration: 512
+  one_pass: scan
+  one_pass_check: 2000
 evaluate:
   classical:
   - least_squares
@@ -262,6 +301,31 @@ legs:
   - sensor_aware
   figure_near: 0.5
   figure_margin: 0.6
+one_pass:
+  detectors:
+  - scan
+  - scan.int8
+  - vgg
+  - vgg.int8
+  - sensor_aware
+  reference: vgg
+  one_pass: scan
+  n_scenes: 3000
+  n_single: 3000
+  timing:
+    objects:
+    - 1
+    - 5
+    - 10
+    - 20
+    scans: 200
+    warmup: 20
+    threads: 2
+    models:
+    - scan
+    - scan.int8
+    - vgg
+    - vgg.int8
 sim:
   scenario: paper
   duration: null

@@ -8,6 +8,7 @@ defaults:
   - scenes: default
   - model: cnn        # both nets, model.name picks one (vgg by default); DVC's train@<net> sets model.name
   - train: default
+  - scan_net: default   # the one-pass detector: one net over the whole scan (learn/scan_net.py)
   - detector@detectors.least_squares: least_squares
   - detector@detectors.ransac: ransac
   - detector@detectors.direct: direct
@@ -15,6 +16,7 @@ defaults:
   - export: default
   - evaluate: default
   - legs: default
+  - one_pass: default
   - sim: default
   - sitl: default
   - package: default

@@ -27,3 +27,5 @@ train:                 # time-budgeted on 2 CPU cores; loading and the final eva
   reference_loss:      # test eq. (1) at batch 64 in fp32 at two budgets: the budget warning's expected loss
     alexnet: {samples: [33024, 145984], loss: [0.1130, 0.0871]}
     vgg: {samples: [69248, 392896], loss: [0.1359, 0.0813]}
+scan_net:              # the one-pass detector, time-budgeted like the per-segment nets
+  max_time: 15         # minutes of training

@@ -24,6 +24,7 @@ evaluate:              # every detector on a few scans
   n_cnn: 200
   timing_repeats: 5
 export:
+  one_pass_check: 64
   n_check: 64
   qat: {minutes: 0.02, n_train: 2000, freeze_after: 2}
 legs:                  # every detector on a few real scans
@@ -35,3 +36,16 @@ sitl:                  # one sweep and one scene, a few seconds each
   duration: 3.0
   animation:
     seconds: 2.0
+scan_net:              # a few batches of the one-pass net
+  batch_size: 16
+  eval_batch_size: 64
+  max_epochs: 1
+  max_time: null
+  epoch_scenes: 64
+  n_val: 32
+  n_test: 32
+one_pass:              # every detector on a few scenes and scans
+  detectors: [scan, vgg, sensor_aware]
+  n_scenes: 40
+  n_single: 40
+  timing: {objects: [1, 10], scans: 20, warmup: 5, models: [scan, vgg]}

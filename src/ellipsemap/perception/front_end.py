@@ -79,8 +79,9 @@ class FrontEnd:
             cfg.max_segments,
         )
 
-    def __call__(self, ranges, robot_pose) -> FrontEndResult:
-        """``robot_pose``: ``(x, y, z, roll, pitch, yaw)`` of the robot in the world."""
+    def __call__(self, ranges, robot_pose, segment: bool = True) -> FrontEndResult:
+        """``robot_pose``: ``(x, y, z, roll, pitch, yaw)`` of the robot in the world; ``segment``
+        False leaves the segmentation empty (a detector of the whole level scan needs none)."""
         x, y, z, roll, pitch, yaw = robot_pose
         raw = np.asarray(ranges, dtype=np.float64)
         limited = self.limiter(raw)
@@ -105,5 +106,8 @@ class FrontEnd:
                 near = np.where(barriers, self.cfg.range_min, np.nan)
                 moved, _ = self.projection.rebin(*self.projection.points(near, roll, pitch))
                 barriers = np.isfinite(moved)
-        segmentation = self.segmenter(level, barriers)
+        if segment:
+            segmentation = self.segmenter(level, barriers)
+        else:
+            segmentation = Segmentation([], np.zeros((0, self.geometry.n_beams)))
         return FrontEndResult(level, segmentation, dropped, self.projection.sensor_in_h(roll, pitch))

@@ -12,7 +12,7 @@ import yaml
 
 from ellipsemap.compose import conf_dir
 
-SECTIONS = ("perception", "mapping", "detector", "input")
+SECTIONS = ("perception", "mapping", "detector", "input", "grouping")
 
 
 def default_runtime_dir() -> Path:

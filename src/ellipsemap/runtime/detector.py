@@ -61,6 +61,45 @@ def check_graph(session, card: dict, path: Path) -> None:
         raise GeometryMismatch(f"{path} gives outputs of shape {out}, not (N, 5) ellipses")
 
 
+def open_session(path, card, threads, providers, optimization, verify, log_severity):
+    """``(session, card, path)``: the ONNX model at ``path`` on ONNX Runtime, with its card (read
+    from beside it unless given, checked against the file when ``verify``); the settings as in
+    :meth:`Detector.from_onnx`."""
+    import onnxruntime as ort  # slow to import: a runtime with a classical fit never needs it
+
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no ONNX model at {path}: run `dvc repro export` first")
+    if card is None:
+        cp = card_path_for(path)
+        if not cp.exists():
+            raise FileNotFoundError(f"the model card {cp} is missing beside {path}")
+        card = json.loads(cp.read_text())
+    if verify:
+        verify_card(path, card)
+    opts = ort.SessionOptions()
+    opts.log_severity_level = int(log_severity)
+    levels = {
+        "disable": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
+        "basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC,
+        "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,
+        "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL,
+    }
+    if optimization not in levels:
+        raise ValueError(f"optimization={optimization!r} must be one of {', '.join(levels)}")
+    opts.graph_optimization_level = levels[optimization]
+    if threads:
+        opts.intra_op_num_threads = int(threads)
+        opts.inter_op_num_threads = 1
+    available = ort.get_available_providers()
+    wanted = list(providers or ["CPUExecutionProvider"])
+    missing = [p for p in wanted if p not in available]
+    if missing:
+        raise ValueError(f"execution provider(s) {missing} not available here; available: {available}")
+    session = ort.InferenceSession(os.fspath(path), sess_options=opts, providers=wanted)
+    return session, card, path
+
+
 class Detector:
     def __init__(self, session, card: dict, path: Path, min_radius: float = 1e-3, max_batch: int = 256):
         self.session, self.card, self.path = session, card, path
@@ -92,38 +131,7 @@ class Detector:
         segments per ONNX Runtime call (a larger batch is split: memory stays bounded);
         ``log_severity``: ONNX Runtime's own log level (0 verbose ... 3 errors only).
         """
-        import onnxruntime as ort  # slow to import: a runtime with a classical fit never needs it
-
-        path = Path(path)
-        if not path.exists():
-            raise FileNotFoundError(f"no ONNX model at {path}: run `dvc repro export` first")
-        if card is None:
-            cp = card_path_for(path)
-            if not cp.exists():
-                raise FileNotFoundError(f"the model card {cp} is missing beside {path}")
-            card = json.loads(cp.read_text())
-        if verify:
-            verify_card(path, card)
-        opts = ort.SessionOptions()
-        opts.log_severity_level = int(log_severity)
-        levels = {
-            "disable": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
-            "basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC,
-            "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,
-            "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL,
-        }
-        if optimization not in levels:
-            raise ValueError(f"optimization={optimization!r} must be one of {', '.join(levels)}")
-        opts.graph_optimization_level = levels[optimization]
-        if threads:
-            opts.intra_op_num_threads = int(threads)
-            opts.inter_op_num_threads = 1
-        available = ort.get_available_providers()
-        wanted = list(providers or ["CPUExecutionProvider"])
-        missing = [p for p in wanted if p not in available]
-        if missing:
-            raise ValueError(f"execution provider(s) {missing} not available here; available: {available}")
-        session = ort.InferenceSession(os.fspath(path), sess_options=opts, providers=wanted)
+        session, card, path = open_session(path, card, threads, providers, optimization, verify, log_severity)
         check_graph(session, card, path)
         return cls(session, card, path, min_radius, max_batch)
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
+import json
 import logging
 import math
 import threading
@@ -20,14 +21,16 @@ import numpy as np
 
 from ellipsemap.baselines import build_detector
 from ellipsemap.geometry import rot3, wrap_angle
+from ellipsemap.grouping import GroupingConfig
 from ellipsemap.mapping import MappingConfig, SemanticMap
 from ellipsemap.mapping.frames import Calibration
 from ellipsemap.mapping.lifecycle import OcclusionTest
 from ellipsemap.perception import FrontEnd, FrontEndConfig
 from ellipsemap.runtime.clock import DUPLICATE, GLITCH, RESET, STALE, ClockPolicy
 from ellipsemap.runtime.config import InputConfig, apply_overrides, default_runtime_dir, load_runtime_config
-from ellipsemap.runtime.detector import Detector
+from ellipsemap.runtime.detector import Detector, card_path_for
 from ellipsemap.runtime.inputs import InputError, as_pose6, as_ranges, as_stamp, valid_beams
+from ellipsemap.runtime.one_pass import OnePassDetector, is_one_pass
 from ellipsemap.runtime.resample import Resampler
 from ellipsemap.sensor import LidarGeometry
 
@@ -183,6 +186,7 @@ class SituationAwareness:
             "mapping": {f.name for f in dataclasses.fields(MappingConfig)},
             "detector": DETECTOR_KEYS,
             "input": INPUT_KEYS,
+            "grouping": {f.name for f in dataclasses.fields(GroupingConfig)},
         }
         return apply_overrides(load_runtime_config(config_dir), overrides, known)
 
@@ -203,15 +207,19 @@ class SituationAwareness:
                 f"{where / 'detector.yaml'} (conf/runtime/detector.yaml has them all; the code "
                 "holds no default for them)"
             )
-        detector = Detector.from_onnx(
-            onnx_path,
+        session = dict(
             threads=int(d["threads"]) or None,
             providers=d["providers"],
             optimization=d["optimization"],
             min_radius=float(d["min_radius"]),
-            max_batch=int(d["max_batch"]),
             log_severity=int(d["log_severity"]),
         )
+        card_path = card_path_for(onnx_path)
+        card = json.loads(card_path.read_text()) if card_path.exists() else None
+        if card is not None and is_one_pass(card):  # one call per scan, no segmentation
+            detector = OnePassDetector.from_onnx(onnx_path, card, grouping=config.get("grouping"), **session)
+        else:
+            detector = Detector.from_onnx(onnx_path, card, max_batch=int(d["max_batch"]), **session)
         noise = d["noise"]
         if noise not in ("card", "card_polar", "mapping"):
             raise ValueError(f"detector.noise={noise!r} must be card, card_polar or mapping")
@@ -355,14 +363,14 @@ class SituationAwareness:
         r = self._scan(ranges, geometry)
         if verdict == RESET:
             self._reset_clock(stamp)
-        front = self.front_end(r, pose)
+        front = self.front_end(r, pose, segment=not self.whole_scan)
         for k, v in front.segmentation.refused.items():
             self._stats[f"segments_refused_{k}"] += v
-        detections, ok = self._detect(front.segments)
+        detections, ok, occluded = self._detect_front(front)
         occlusion = OcclusionTest.from_geometry(
             front.level, self.geometry, self.map_config.occlusion_margin, self.map_config.occlusion_fraction
         )
-        partial = np.array([seg.occluded for seg in front.segmentation.segments], bool)[ok]
+        partial = occluded[ok]
         self.semantic_map.step(
             stamp,
             detections,
@@ -385,6 +393,23 @@ class SituationAwareness:
         self.semantic_map.reset()
         self.last_stamp = None
 
+    @property
+    def whole_scan(self) -> bool:
+        """The detector reads the whole level scan (one pass), not the segments."""
+        return bool(getattr(self.detector, "whole_scan", False))
+
+    def _detect_front(self, front):
+        """``(detections, usable mask, occluded flag per raw detection)`` of one front-end result."""
+        if self.whole_scan:
+            groups = self.detector.detect_scan(front.level)
+            z = groups.ellipses
+            ok = usable(z)
+            self._stats["detections"] += int(ok.sum())
+            self._stats["detections_invalid"] += int((~ok).sum())
+            return z[ok], ok, groups.occluded
+        detections, ok = self._detect(front.segments)
+        return detections, ok, np.array([seg.occluded for seg in front.segmentation.segments], bool)
+
     def _detect(self, segments: np.ndarray) -> np.ndarray:
         if len(segments) == 0:
             return np.zeros((0, 5)), np.zeros(0, bool)
@@ -400,7 +425,7 @@ class SituationAwareness:
         with self._lock:
             r = self._scan(ranges, geometry)
             pose = as_pose6(robot_pose, self.input.max_abs_position)
-            return self._detect(self.front_end(r, pose).segments)[0]
+            return self._detect_front(self.front_end(r, pose, segment=not self.whole_scan))[0]
 
     # --- output --------------------------------------------------------------------------------
     def map(self, stamp=None, confirmed_only: bool = False) -> list[MapElement]:

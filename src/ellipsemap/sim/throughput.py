@@ -4,8 +4,9 @@ Per scene (1 and 10 objects in view of a hovering LIDAR by default) the same sca
 
 - ``end to end``: ``SituationAwareness.process`` then ``.map(stamp)``, as the ROS node does;
 - ``front end``: the range limiter, horizontal projection and segmentation alone;
-- ``detector``: ``Detector.detect`` on the segments the front end cut from each scan;
-- ``onnxruntime``: a plain ``InferenceSession.run`` on the same segments (the baseline).
+- ``detector``: ``Detector.detect`` on the segments the front end cut from each scan (a
+  one-pass model: ``OnePassDetector.detect_scan`` on the level scan, grouping included);
+- ``onnxruntime``: a plain ``InferenceSession.run`` on the same input (the baseline).
 
 Each row gives scans/s, the mean and p95 time per scan and its ratio to the baseline. The
 scans are simulated before any timing; every stage times the same scans in the same order.
@@ -189,14 +190,23 @@ def bench_scene(
     stats = sa.stats()
     timed = frames[warmup:]
 
-    # the front end alone, and the segments it cuts (the input of the detector rows)
+    # the front end alone, and what it gives the detector: the segments it cuts, or the whole
+    # level scan for a one-pass detector
     fe = sa.front_end  # stateless: scan + pose in, segments out
-    segments = [fe(np.asarray(r, np.float64), np.asarray(p, np.float64)).segments for _, r, p in timed]
-    front = _times(lambda f: fe(np.asarray(f[1], np.float64), np.asarray(f[2], np.float64)), timed, warmup)
-    seg32 = [np.asarray(s, np.float32) for s in segments]
-
-    detector = sa.detector
-    det = _times(lambda s: detector.detect(s) if len(s) else None, seg32, warmup)
+    cut = not sa.whole_scan
+    fronts = [fe(np.asarray(r, np.float64), np.asarray(p, np.float64), segment=cut) for _, r, p in timed]
+    segments = [f.segments for f in fronts]
+    front = _times(
+        lambda f: fe(np.asarray(f[1], np.float64), np.asarray(f[2], np.float64), segment=cut), timed, warmup
+    )
+    if cut:
+        inputs = [np.asarray(s, np.float32) for s in segments]
+        detector = sa.detector
+        det = _times(lambda s: detector.detect(s) if len(s) else None, inputs, warmup)
+    else:
+        inputs = [np.asarray(f.level, np.float32)[None] for f in fronts]
+        detector = sa.detector
+        det = _times(lambda x: detector.detect_scan(x[0]), inputs, warmup)
 
     opts = ort.SessionOptions()
     opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
@@ -209,7 +219,7 @@ def bench_scene(
         opts.inter_op_num_threads = 1
     session = ort.InferenceSession(str(model), sess_options=opts, providers=["CPUExecutionProvider"])
     name_in = session.get_inputs()[0].name
-    raw = _times(lambda s: session.run(None, {name_in: s}) if len(s) else None, seg32, warmup)
+    raw = _times(lambda s: session.run(None, {name_in: s}) if len(s) else None, inputs, warmup)
 
     n_seg = np.array([len(s) for s in segments])
     in_view = (rec.n_hits[warmup:] >= 5).sum(axis=1)

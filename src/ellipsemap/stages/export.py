@@ -146,6 +146,35 @@ def main(cfg):
             card["check"]["loss"],
             card["latency_ms"]["batch_10"],
         )
+    if e.one_pass:
+        export_scan(cfg, out_dir)
+
+
+def export_scan(cfg, out_dir: Path) -> None:
+    """The one-pass detector of ``models/scan`` as ``exports/<export.one_pass>.onnx`` (and int8)."""
+    from ellipsemap.learn.scan_export import export_one_pass  # Lightning: only a run needs it
+
+    e = cfg.export
+    ckpt = Path(cfg.paths.models) / "scan" / "best.ckpt"
+    if not ckpt.exists():
+        ckpt = ckpt.with_name("last.ckpt")
+    if not ckpt.exists():
+        raise ConfigError(
+            f"export.one_pass={e.one_pass!r}, but {ckpt.parent} has no checkpoint: run "
+            "`dvc repro train_scan` first (or set export.one_pass=null)"
+        )
+    train_metrics = Path(cfg.paths.metrics) / "train_scan.json"
+    metrics = json.loads(train_metrics.read_text()) if train_metrics.exists() else None
+    card = export_one_pass(ckpt, out_dir, cfg.paths.scenes, e, metrics)
+    log.info(
+        "%s: %s (parity %s; %d test objects found, eq. (1) %.4f m; %.2f ms per scan)",
+        e.one_pass,
+        out_dir / f"{e.one_pass}.onnx",
+        card["parity"],
+        card["check"]["objects"],
+        card["check"]["loss"],
+        card["latency_ms"]["scan"],
+    )
 
 
 if __name__ == "__main__":

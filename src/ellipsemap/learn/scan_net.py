@@ -1,0 +1,156 @@
+"""The one-pass detector: one fully convolutional net over the whole scan, every ellipse at once.
+
+The per-segment CNNs run once per segmented object, over all beams, and segmentation decides
+what an object is. This net instead reads the whole scan once and says, for every beam, how
+likely its return lies on an ellipse (objectness) and which ellipse that is, relative to the
+beam (the way person detectors on 2D laser vote from every return). The runtime groups the
+beams' votes into objects (:mod:`ellipsemap.grouping`), so two objects that touch are
+two clusters of votes even when their returns are one contiguous run.
+
+Input (inside the graph, raw ranges ``(batch, n_beams)``, NaN = miss): per beam, whether it
+returned, its range over ``range_max``, and the range steps to its two neighbours (clipped to
+``step_clip`` m, 0 next to a miss), so the net sees edges and depth order without learning
+them from absolute ranges.
+
+Backbone: a 1D U-Net. ``levels`` stages of two k3 convs (batch norm, ReLU), each but the first
+at stride 2 (1081 -> 541 -> 271 -> 136 -> 68 -> 34 beams at five levels: a receptive field of
+hundreds of beams, a near object's width), then nearest upsampling with the skip at each level
+back to every beam. Cost is fixed per scan: it does not grow with the objects in view.
+
+Per-beam output ``(z0, z1, u, a, b)`` in the beam's polar frame, bearing ``phi`` and range
+``r``: the centre is ``(r + z0) e_phi + z1 n_phi``, and ``(u, a, b)`` is the log-shape of
+:func:`ellipsemap.learn.models.shape_to_ellipse` with psi relative to ``phi``. A return's own
+ellipse is then a local quantity (tens of centimetres from it, turned with it), the same at
+every bearing, which a convolution shares across beams.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from torch import nn
+
+from ellipsemap.learn.models import shape_to_ellipse
+from ellipsemap.sensor import LidarGeometry
+
+
+def _block(c_in: int, c_out: int, stride: int) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv1d(c_in, c_out, 3, stride=stride, padding=1, bias=False),
+        nn.BatchNorm1d(c_out),
+        nn.ReLU(inplace=True),
+        nn.Conv1d(c_out, c_out, 3, padding=1, bias=False),
+        nn.BatchNorm1d(c_out),
+        nn.ReLU(inplace=True),
+    )
+
+
+def _merge(c_in: int, c_out: int) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv1d(c_in, c_out, 3, padding=1, bias=False), nn.BatchNorm1d(c_out), nn.ReLU(inplace=True)
+    )
+
+
+N_FEATURES = 4  # returned, range / range_max, step to the previous beam, step to the next
+
+
+class ScanNet(nn.Module):
+    """``ranges (B, n_beams)`` -> ``(objectness logit (B, n_beams), ellipse (B, n_beams, 5))``;
+    each beam's ellipse ``[tx, ty, psi, rx, ry]`` in the sensor frame."""
+
+    def __init__(
+        self,
+        geometry: LidarGeometry,
+        channels=(16, 24, 32, 48, 64, 96),
+        step_clip: float = 0.5,
+        radius_init: float = 0.2,
+    ):
+        super().__init__()
+        self.geometry = geometry
+        self.channels = tuple(int(c) for c in channels)
+        self.step_clip = float(step_clip)
+        phi = torch.tensor(np.asarray(geometry.angles), dtype=torch.float32)
+        self.register_buffer("phi", phi, persistent=False)
+        self.register_buffer("cos_phi", torch.cos(phi), persistent=False)
+        self.register_buffer("sin_phi", torch.sin(phi), persistent=False)
+        c = self.channels
+        self.down = nn.ModuleList(
+            [_block(N_FEATURES, c[0], 1)] + [_block(c[i - 1], c[i], 2) for i in range(1, len(c))]
+        )
+        self.up = nn.ModuleList([_merge(c[i] + c[i - 1], c[i - 1]) for i in range(len(c) - 1, 0, -1)])
+        self.head = nn.Conv1d(c[0], 6, 1)
+        with torch.no_grad():  # an untrained net: few objects, radii of a typical object
+            self.head.bias.zero_()
+            self.head.bias[0] = -2.0
+            self.head.bias[3] = math.log(radius_init)
+        for m in self.modules():
+            if isinstance(m, nn.Conv1d) and m is not self.head:
+                nn.init.kaiming_normal_(m.weight, nonlinearity="relu")
+
+    def features(self, ranges):
+        """``(B, N_FEATURES, n_beams)`` of raw ranges, and the returns' mask and ranges."""
+        hit = torch.isfinite(ranges) & (ranges > 0)
+        r = torch.where(hit, ranges, torch.zeros_like(ranges))
+        both_prev = hit[:, 1:] & hit[:, :-1]
+        step = torch.where(both_prev, r[:, 1:] - r[:, :-1], torch.zeros_like(r[:, 1:]))
+        step = torch.clamp(step, -self.step_clip, self.step_clip) / self.step_clip
+        zero = torch.zeros_like(r[:, :1])
+        prev = torch.cat([zero, step], dim=1)  # r_i - r_{i-1}
+        nxt = torch.cat([step, zero], dim=1)  # r_{i+1} - r_i
+        x = torch.stack([hit.to(r.dtype), r / self.geometry.range_max, prev, nxt], dim=1)
+        return x, hit, r
+
+    def forward(self, ranges):
+        x, _, r = self.features(ranges)
+        skips = []
+        for block in self.down:
+            x = block(x)
+            skips.append(x)
+        x = skips.pop()
+        for merge in self.up:
+            skip = skips.pop()
+            x = x.unsqueeze(-1).expand(-1, -1, -1, 2).flatten(2)[:, :, : skip.shape[2]]  # nearest, x2
+            x = merge(torch.cat([x, skip], dim=1))
+        out = self.head(x)
+        logit = out[:, 0]
+        z0, z1 = out[:, 1], out[:, 2]
+        psi, radii = shape_to_ellipse(out[:, 3:6].transpose(1, 2))
+        psi = psi.squeeze(-1).to(r.dtype) + self.phi.to(r.dtype)
+        along = r + z0.to(r.dtype)
+        z1 = z1.to(r.dtype)
+        cos_phi, sin_phi = self.cos_phi.to(r.dtype), self.sin_phi.to(r.dtype)
+        tx = along * cos_phi - z1 * sin_phi
+        ty = along * sin_phi + z1 * cos_phi
+        ellipse = torch.stack([tx, ty, psi, radii[..., 0].to(r.dtype), radii[..., 1].to(r.dtype)], dim=-1)
+        return logit, ellipse
+
+
+def macs_of(net: ScanNet) -> int:
+    """Multiply-accumulates of one scan through the convolutions (the net's whole cost)."""
+    total = 0
+
+    def hook(m, inputs, output):
+        nonlocal total
+        total += output.numel() // output.shape[0] * m.in_channels // m.groups * m.kernel_size[0]
+
+    handles = [m.register_forward_hook(hook) for m in net.modules() if isinstance(m, torch.nn.Conv1d)]
+    was = net.training
+    net.eval()
+    with torch.no_grad():
+        net(torch.full((1, net.geometry.n_beams), 5.0))
+    net.train(was)
+    for h in handles:
+        h.remove()
+    return int(total)
+
+
+def build_scan_net(geometry: LidarGeometry, net_cfg) -> ScanNet:
+    """The net of the ``scan_net`` config group's ``net`` node."""
+    return ScanNet(
+        geometry,
+        channels=tuple(net_cfg["channels"]),
+        step_clip=float(net_cfg["step_clip"]),
+        radius_init=float(net_cfg["radius_init"]),
+    )

@@ -1,0 +1,113 @@
+"""DVC stage `one_pass`: the one-pass detector beside the per-segment VGG and the classical fit.
+
+    python -m ellipsemap.stages.one_pass one_pass.n_scenes=500
+
+Writes ``metrics/one_pass.json``, ``reports/one_pass.md`` and ``reports/figures/one_pass.png``
+(:mod:`ellipsemap.evaluation.one_pass` says what is scored and how).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.progress import track
+
+from ellipsemap.compose import ConfigError, stage
+
+log = logging.getLogger("ellipsemap.one_pass")
+
+
+@stage
+def main(cfg):
+    from ellipsemap.data.scenes import read_scenes
+    from ellipsemap.data.store import SparseSplit, atomic_write_json
+    from ellipsemap.evaluation.one_pass import score_scenes, score_single
+    from ellipsemap.evaluation.one_pass_report import figure, markdown
+    from ellipsemap.host import describe
+    from ellipsemap.sim.campaign import DetectorSpec
+    from ellipsemap.sim.throughput import bench_scene
+
+    c = cfg.one_pass
+    specs = {}
+    for name in c.detectors:
+        if name in cfg.detectors:
+            specs[name] = DetectorSpec(name, classical=dict(cfg.detectors[name]))
+            continue
+        path = Path(cfg.paths.exports) / f"{name}.onnx"
+        if not path.exists():
+            raise ConfigError(
+                f"one_pass.detectors lists {name!r}: neither a classical detector "
+                f"({', '.join(cfg.detectors)}) nor an exported model ({path} is missing: `dvc repro export`)"
+            )
+        specs[name] = DetectorSpec(name, onnx=str(path), threads=int(c.timing.threads))
+    runtimes = {name: spec() for name, spec in specs.items()}
+
+    scenes = read_scenes(cfg.paths.scenes, "test", limit=int(c.n_scenes))
+    multi = {}
+    for name, sa in runtimes.items():
+        log.info("scoring %s on %d test scenes", name, len(scenes))
+        multi[name] = score_scenes(name, sa.detect, scenes)
+
+    split = SparseSplit.open(cfg.paths.data, "test", limit=int(c.n_single))
+    scans, truth = split.gather(np.arange(len(split)), fill=np.nan)
+    single = score_single({name: sa.detect for name, sa in runtimes.items()}, scans, truth)
+
+    timing = {}
+    for name in c.timing.models:
+        if name not in specs or specs[name].onnx is None:
+            continue
+        rows = []
+        for n in track(list(c.timing.objects), description=f"timing {name}", console=Console(stderr=True)):
+            r = bench_scene(
+                Path(specs[name].onnx),
+                int(n),
+                n_scans=int(c.timing.scans),
+                warmup=int(c.timing.warmup),
+                threads=int(c.timing.threads),
+            )
+            rows.append(
+                {
+                    "objects": int(n),
+                    "end_to_end_scans_per_s": r["rows"][0]["scans_per_s"],
+                    "end_to_end_ms": r["rows"][0]["ms_mean"],
+                    "detector_ms": r["rows"][2]["ms_mean"],
+                    "onnxruntime_ms": r["rows"][3]["ms_mean"],
+                }
+            )
+        timing[name] = rows
+
+    results = {
+        "machine": describe(),
+        "multi": {
+            k: {
+                "overall": v.overall,
+                "by_gap": v.by_gap,
+                "by_hidden": v.by_hidden,
+                "ms_per_scan": v.ms_per_scan,
+            }
+            for k, v in multi.items()
+        },
+        "single": single,
+        "timing": timing,
+        "reference": str(c.reference),
+        "one_pass": str(c.one_pass),
+        "n_scenes": len(scenes),
+        "n_single": len(scans),
+    }
+    metrics = Path(cfg.paths.metrics) / "one_pass.json"
+    metrics.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(metrics, results)
+    report = Path(cfg.paths.reports) / "one_pass.md"
+    text = markdown(results)
+    tmp = report.with_suffix(".md.tmp")
+    tmp.write_text(text)
+    tmp.replace(report)
+    figure(Path(cfg.paths.figures) / "one_pass.png", results)
+    Console(stderr=True).print(text, markup=False, highlight=False)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,199 @@
+"""The one-pass detector: its net's vote decoding, loss, export, grouping, scoring and runtime path."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from ellipsemap.evaluation.scenes import match_ellipses, summarise
+from ellipsemap.geometry import points_loss
+from ellipsemap.grouping import GroupingConfig, group_votes
+from ellipsemap.learn.scan_loss import scan_objective
+from ellipsemap.learn.scan_net import ScanNet, macs_of
+from ellipsemap.sensor import LidarGeometry
+
+G = LidarGeometry()
+
+
+def constant_net(z0=0.2, z1=0.0, radius=0.2, logit=6.0) -> ScanNet:
+    """A net whose every beam says "object" and votes for the centre ``z0`` behind its return
+    (``z1`` across), radii ``radius``: a hand-set circle detector, no training."""
+    net = ScanNet(G).eval()
+    with torch.no_grad():
+        for p in net.parameters():
+            p.zero_()
+        net.head.bias.copy_(torch.tensor([logit, z0, z1, math.log(radius), 0.0, 0.0]))
+    return net
+
+
+def test_a_vote_is_decoded_in_its_beams_polar_frame():
+    net = constant_net(z0=0.3, z1=0.1, radius=0.25)
+    with torch.no_grad():
+        net.head.bias[4] = 0.2  # anisotropy a: rx = 0.25 e^0.2, ry = 0.25 e^-0.2, psi = phi
+    ranges = torch.full((1, G.n_beams), 4.0)
+    logit, ellipse = net(ranges)
+    phi = torch.as_tensor(np.asarray(G.angles), dtype=torch.float32)
+    expect_x = 4.3 * torch.cos(phi) - 0.1 * torch.sin(phi)
+    expect_y = 4.3 * torch.sin(phi) + 0.1 * torch.cos(phi)
+    torch.testing.assert_close(ellipse[0, :, 0], expect_x, atol=1e-5, rtol=0)
+    torch.testing.assert_close(ellipse[0, :, 1], expect_y, atol=1e-5, rtol=0)
+    torch.testing.assert_close(ellipse[0, :, 2], phi, atol=1e-5, rtol=0)
+    torch.testing.assert_close(ellipse[0, 0, 3:], torch.tensor([0.25 * math.exp(0.2), 0.25 * math.exp(-0.2)]))
+    assert torch.allclose(logit, torch.full_like(logit, 6.0))
+
+
+def test_the_cost_is_the_same_for_any_scene_and_counted():
+    net = ScanNet(G)
+    assert macs_of(net) > 1e6
+    x = torch.full((3, G.n_beams), float("nan"))
+    x[1, 100:300] = 2.0
+    logit, ellipse = net.eval()(x)
+    assert logit.shape == (3, G.n_beams) and ellipse.shape == (3, G.n_beams, 5)
+    assert torch.isfinite(ellipse).all()  # a miss enters as 0: no NaN reaches the net
+
+
+def test_every_object_weighs_the_same_in_the_loss_whatever_its_returns():
+    """Object 0 has 100 returns each 1 m off in x, object 1 has 4 returns exact: eq. (1) per
+    object is (1 + 0) / 2 m, not the returns' mean of 100 / 104."""
+    n = 200
+    truth = torch.tensor([[3.0, 0.0, 0.0, 0.3, 0.2], [5.0, 1.0, 0.5, 0.2, 0.1]])
+    owner = torch.full((1, n), -1)
+    owner[0, :100] = 0
+    owner[0, 150:154] = 1
+    ellipse = torch.zeros(1, n, 5)
+    ellipse[0, :100] = truth[0] + torch.tensor([1.0, 0, 0, 0, 0])
+    ellipse[0, 150:154] = truth[1]
+    ellipse[0, 100:150] = truth[0]
+    ellipse[0, 154:] = truth[1]
+    hit = torch.ones(1, n, dtype=torch.bool)
+    logit = torch.zeros(1, n)
+    total, terms = scan_objective(logit, ellipse, hit, owner, truth[None], objectness=1.0, aux_radii=1.0)
+    assert terms["points"].item() == pytest.approx(0.5, abs=1e-6)
+    assert terms["radii"].item() == pytest.approx(0.0, abs=1e-6)
+    assert terms["objectness"].item() == pytest.approx(math.log(2.0), abs=1e-6)
+    assert total.item() == pytest.approx(0.5 + math.log(2.0), abs=1e-6)
+
+
+def test_misses_are_out_of_the_objectness_loss():
+    owner = torch.full((1, 10), -1)
+    hit = torch.zeros(1, 10, dtype=torch.bool)
+    hit[0, :2] = True
+    logit = torch.full((1, 10), 50.0)
+    logit[0, :2] = -50.0  # the two returns: right (negatives); the misses: absurd, but ignored
+    _, terms = scan_objective(logit, torch.zeros(1, 10, 5), hit, owner, torch.zeros(1, 1, 5))
+    assert terms["objectness"].item() < 1e-10
+
+
+def _votes_for(ellipses, spread=0.01, n_each=(12, 8), seed=0):
+    rng = np.random.default_rng(seed)
+    votes, prob = [], []
+    for e, n in zip(ellipses, n_each):
+        v = np.repeat(np.asarray(e, float)[None], n, axis=0)
+        v[:, :2] += rng.normal(0, spread, (n, 2))
+        votes.append(v)
+        prob.append(np.full(n, 0.9))
+    return np.concatenate(prob), np.concatenate(votes)
+
+
+def test_two_touching_objects_are_two_groups():
+    a, b = [3.0, 0.0, 0.2, 0.2, 0.15], [3.0, 0.37, -0.3, 0.2, 0.15]  # outlines 2 cm apart
+    prob, votes = _votes_for([a, b])
+    groups = group_votes(prob, votes, np.full(len(prob), 3.0), GroupingConfig())
+    assert len(groups.ellipses) == 2
+    found = sorted(groups.ellipses.tolist(), key=lambda e: e[1])
+    assert np.abs(np.array(found)[:, :2] - np.array([a, b])[:, :2]).max() < 0.02
+    np.testing.assert_allclose(np.array(found)[:, 2:], np.array([a, b])[:, 2:], atol=1e-6)
+    assert [len(m) for m in sorted(groups.members, key=len)] == [8, 12]
+
+
+def test_weak_and_stray_votes_make_no_object():
+    prob, votes = _votes_for([[3.0, 0.0, 0.0, 0.2, 0.1]], n_each=(10,))
+    stray = np.array([[6.0, 2.0, 0.0, 0.3, 0.2], [6.0, 2.01, 0.0, 0.3, 0.2]])
+    prob = np.concatenate([prob, [0.95, 0.95], np.full(5, 0.2)])
+    votes = np.concatenate([votes, stray, np.repeat(stray[:1], 5, axis=0) + [0, -3, 0, 0, 0]])
+    groups = group_votes(prob, votes, np.full(len(prob), 3.0), GroupingConfig(min_votes=3))
+    assert len(groups.ellipses) == 1  # two strong votes are fewer than min_votes; five weak ones do not vote
+    assert groups.ellipses[0, 0] == pytest.approx(3.0, abs=0.02)
+
+
+def test_an_object_beside_a_nearer_return_is_flagged_occluded():
+    ranges = np.full(40, np.nan)
+    ranges[10:20] = 5.0
+    ranges[21] = 3.0  # something nearer right after its last beam
+    ranges[30:38] = 5.0
+    prob = np.where(np.isfinite(ranges), 0.9, 0.0)
+    prob[21] = 0.0
+    votes = np.zeros((40, 5))
+    votes[:, 3:] = [0.2, 0.1]
+    votes[10:20, :2] = [5.1, 0.0]
+    votes[30:38, :2] = [5.1, 2.0]
+    groups = group_votes(prob, votes, ranges, GroupingConfig())
+    order = np.argsort(groups.ellipses[:, 1])
+    assert groups.occluded[order].tolist() == [True, False]
+
+
+def test_matching_pairs_one_to_one_within_the_objects_radius():
+    objects = np.array(
+        [[3.0, 0.0, 0.0, 0.3, 0.2], [3.0, 0.7, 0.0, 0.3, 0.2], [8.0, 0.0, 0.0, 0.2, 0.1], [np.nan] * 5]
+    )
+    visible = np.array([20, 20, 3, 0])  # the third shows too few returns to count
+    det = np.array(
+        [[3.05, 0.0, 0.0, 0.3, 0.2], [3.0, 0.05, 0.0, 0.3, 0.2], [8.0, 0.02, 0.0, 0.2, 0.1], [5, 5, 0, 1, 1]]
+    )
+    m = match_ellipses(det, objects, visible)
+    assert m.counts.tolist() == [True, True, False, False]
+    assert m.found.tolist() == [True, False, False, False]  # two detections, one object: one found
+    assert m.false == 2  # the duplicate and the one far from everything; the faint object's is not false
+    assert m.loss[0] == pytest.approx(points_loss(det[:1], objects[:1])[0])
+    s = summarise([m])
+    assert s["recall"] == pytest.approx(0.5) and s["precision"] == pytest.approx(0.5)
+
+
+def test_export_matches_a_float64_torch_run(tmp_path):
+    from ellipsemap.learn.scan_export import export_scan_onnx, scan_parity
+
+    torch.manual_seed(0)
+    net = ScanNet(G).eval()
+    with torch.no_grad():  # a net whose objectness and votes vary from beam to beam
+        for p in net.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    card = export_scan_onnx(net, tmp_path / "scan.onnx", extra={"grouping": {"threshold": 0.5}})
+    assert card["kind"] == "scan" and card["sensor"]["n_beams"] == G.n_beams
+    rng = np.random.default_rng(1)
+    scans = rng.uniform(0.5, 9.5, (4, G.n_beams))
+    scans[:, :200] = np.nan
+    diff = scan_parity(net, tmp_path / "scan.onnx", scans)
+    assert diff["objectness"] < 1e-4 and diff["votes"] < 1e-3
+
+
+def test_the_runtime_runs_the_one_pass_detector_on_the_level_scan_without_segmentation(tmp_path):
+    """Through ONNX Runtime, the front end and the map: the map gets exactly the grouped votes
+    of the level scan, two touching circles that segmentation merges into one segment give
+    objects on both (the hand-set net votes for the point 0.06 m behind each return)."""
+    from ellipsemap.learn.scan_export import export_scan_onnx
+    from ellipsemap.runtime import SituationAwareness
+    from ellipsemap.runtime.one_pass import OnePassDetector
+
+    path = tmp_path / "circles.onnx"
+    export_scan_onnx(constant_net(z0=0.06, radius=0.06), path, extra={"grouping": {"radius": 1.5}})
+    truth = np.array([[3.0, -0.07, 0.0, 0.06, 0.06], [3.0, 0.07, 0.0, 0.06, 0.06]])  # 2 cm apart
+    ranges = G.cast(truth)
+    per_segment = SituationAwareness.with_classical("sensor_aware")
+    assert len(per_segment.front_end(ranges, (0, 0, 0, 0, 0, 0)).segments) == 1  # segmentation merges them
+    sa = SituationAwareness.from_model(path)
+    assert sa.whole_scan and sa.detector.grouping.radius == 1.5  # the card's grouping
+    expected = OnePassDetector.from_onnx(path).detect_scan(ranges).ellipses
+    got = sa.detect(ranges)
+    np.testing.assert_allclose(got, expected)
+    assert len(got) >= 2
+    for t in truth:  # every circle has an object within its radius
+        assert np.min(np.linalg.norm(got[:, :2] - t[:2], axis=1)) < 0.06
+    before = sa.stats()["detections"]
+    for k in range(3):
+        assert sa.process(0.05 * k, ranges, (0.0, 0.0, 0.0))
+    assert sa.stats()["detections"] - before == 3 * len(expected)
+    assert len(sa.map()) >= 2
+    assert SituationAwareness.from_model(path, grouping__radius=0.6).detector.grouping.radius == 0.6
