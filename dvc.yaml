@@ -124,9 +124,22 @@ stages:
       - src/ellipsemap/stages/__init__.py
       - src/ellipsemap/stages/train_scan.py
       - data/scenes
-    params:
+    params:   # scan_net less its grouping (the export's: it changes no weight)
       - seed
-      - scan_net
+      - scan_net.net
+      - scan_net.loss
+      - scan_net.batch_size
+      - scan_net.eval_batch_size
+      - scan_net.lr
+      - scan_net.weight_decay
+      - scan_net.schedule
+      - scan_net.max_time
+      - scan_net.max_samples
+      - scan_net.max_epochs
+      - scan_net.epoch_scenes
+      - scan_net.n_train
+      - scan_net.n_val
+      - scan_net.n_test
       - train
       - paths.scenes
       - paths.models
@@ -202,6 +215,7 @@ stages:
       - metrics/train_scan.json
     params:
       - export
+      - scan_net.grouping
       - paths.data
       - paths.scenes
       - paths.models

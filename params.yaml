@@ -149,9 +149,9 @@ scan_net:
     aux_radii: 1.0
   grouping:
     threshold: 0.5
-    radius: 0.6
-    min_radius: 0.04
-    min_votes: 3
+    radius: 1.3
+    min_reach: 0.04
+    min_votes: 4
     max_objects: 32
     occlusion_beams: 2
   batch_size: 32
@@ -276,6 +276,7 @@ legs:
   nets:
   - alexnet
   - vgg
+  - scan
   int8: true
   classical:
   - least_squares
@@ -338,6 +339,7 @@ sitl:
   - vgg
   - vgg.int8
   - alexnet
+  - scan
   - sensor_aware
   families:
   - table6
@@ -348,6 +350,7 @@ sitl:
   - multi
   - multi_moving
   - half_hidden
+  - crowded
   duration: null
   seed: 0
   workers: 2

@@ -77,10 +77,12 @@ def test_dvc_repro_and_exp_run_drive_the_generate_stage(repo_copy):
 
 
 def test_the_whole_smoke_pipeline_runs_every_stage(repo_copy):
-    """`dvc repro` on the smoke profile: generate, train both nets, export, evaluate, legs, sitl."""
+    """`dvc repro` on the smoke profile: generate, scenes, train both nets and the one-pass
+    detector, export, evaluate, legs, one_pass, sitl, package."""
     sh("ellipsemap", "params", "profile=smoke", cwd=repo_copy)
     out = sh("dvc", "repro", cwd=repo_copy).stdout
-    for name in ("generate", "train@alexnet", "train@vgg", "export", "evaluate", "legs", "sitl", "package"):
+    stages = ("generate", "scenes", "train@alexnet", "train@vgg", "train_scan", "export", "evaluate", "legs")
+    for name in (*stages, "one_pass", "sitl", "package"):
         assert f"Running stage '{name}'" in out, name
     train = json.loads((repo_copy / "metrics/train_vgg.json").read_text())
     assert train["params"] == 1_846_505 and set(train) >= {"train", "val", "test"}
@@ -91,6 +93,12 @@ def test_the_whole_smoke_pipeline_runs_every_stage(repo_copy):
     for name in ("least_squares", "ransac", "direct", "sensor_aware", "alexnet", "vgg"):
         assert {"train", "val", "test", "ms_per_scan"} <= set(detectors[name]), name
         assert detectors[name]["test"]["loss"] > 0
+    scan = json.loads((repo_copy / "exports/scan.json").read_text())
+    assert scan["kind"] == "scan" and scan["parity"]["votes"] <= 1e-3 and scan["grouping"]["min_votes"] >= 1
+    assert (repo_copy / "exports/scan.int8.onnx").exists()
+    one_pass = json.loads((repo_copy / "metrics/one_pass.json").read_text())
+    assert {"scan", "vgg", "sensor_aware"} <= set(one_pass["multi"]) and one_pass["timing"]["scan"]
+    assert one_pass["multi"]["vgg"]["overall"]["objects"] > 0
     legs = json.loads((repo_copy / "metrics/legs.json").read_text())
     assert {"vgg", "vgg.int8", "alexnet", "sensor_aware"} <= set(legs) and legs["vgg"]["all"]["labels"] > 0
     sitl = json.loads((repo_copy / "metrics/sitl.json").read_text())

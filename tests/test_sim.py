@@ -418,7 +418,7 @@ def test_paper_scenarios_keep_the_object_in_view(name):
     assert (owner == 0).sum(1).min() >= 4
 
 
-@pytest.mark.parametrize("name", ["multi", "multi_moving", "room", "half_hidden"])
+@pytest.mark.parametrize("name", ["multi", "multi_moving", "room", "half_hidden", "crowded"])
 def test_multi_object_scenes(name):
     """Objects never overlap nor enclose the robot, all stay in range and view, and most are
     hidden behind another for a while."""
@@ -461,9 +461,39 @@ def test_multi_object_scenes(name):
     if name == "half_hidden":  # occluders in front, the rest behind them
         assert occluded.sum() == 4
         return
+    if name == "crowded":  # touching neighbours cut each other off; the crossing walker hides the pair
+        names = [o.name for o in w.objects]
+        assert occluded[names.index("walker_pair_a")] and occluded[names.index("walker_pair_b")]
+        assert occluded.sum() >= 5
+        return
     assert occluded.sum() >= len(w.objects) - 1  # all but the nearest walker get hidden
     if name != "room":
         assert ((full == 0) & (alone > 0)).any(axis=0).sum() >= 3  # some wholly, for a while
+
+
+def test_the_crowded_scene_has_the_touching_pairs_it_promises():
+    """Crate and barrel 2 cm apart, the standing three 4 cm apart, the walking pair 3 cm apart
+    (outline to outline, the least over the run), and nothing else that close."""
+    sc = load_scenario("crowded")
+    e = sc.world.ellipses(Simulation(sc).stamps()[::10])
+    th = np.linspace(0, 2 * np.pi, 720, endpoint=False)
+
+    def outline(ell):
+        c, s = np.cos(ell[:, 2, None]), np.sin(ell[:, 2, None])
+        x = ell[:, 0, None] + ell[:, 3, None] * np.cos(th) * c - ell[:, 4, None] * np.sin(th) * s
+        y = ell[:, 1, None] + ell[:, 3, None] * np.cos(th) * s + ell[:, 4, None] * np.sin(th) * c
+        return np.stack([x, y], -1)
+
+    pts = [outline(e[:, i]) for i in range(e.shape[1])]
+    gap = {}
+    for i in range(len(pts)):
+        for j in range(i + 1, len(pts)):
+            d = np.linalg.norm(pts[i][:, :, None] - pts[j][:, None, :], axis=-1)
+            gap[(i, j)] = float(d.min())
+    promised = {(0, 1): 0.02, (2, 3): 0.04, (3, 4): 0.04, (5, 6): 0.03}
+    for pair, want in promised.items():
+        assert gap[pair] == pytest.approx(want, abs=3e-3), pair
+    assert min(v for k, v in gap.items() if k not in promised) > 0.1
 
 
 def test_the_half_hidden_scene_hides_what_it_promises():

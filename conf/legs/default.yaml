@@ -5,7 +5,7 @@ recordings:
   - data/real/labelled/legs_positive_3_extracted.bag
 scan_topic: /training_scan
 label_topic: /leg_cluster_positions
-nets: [alexnet, vgg]            # exported CNNs (exports/<net>.onnx) ...
+nets: [alexnet, vgg, scan]      # exported CNNs, the one-pass one too (exports/<net>.onnx) ...
 int8: true                      # ... and their int8 graphs (exports/<net>.int8.onnx)
 classical: [least_squares, ransac, direct, sensor_aware]   # configured in conf/detector/
 max_scans: null                 # the first scans of each recording that every detector sees (null: all)

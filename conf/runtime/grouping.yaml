@@ -3,7 +3,7 @@
 # here wins over the card's, e.g.
 #   threshold: 0.5        # objectness above which a return votes
 #   radius: 0.6           # votes within this share of the seed's minor radius are one object
-#   min_radius: 0.04      # m: and at least this far
+#   min_reach: 0.04       # m: and at least this far
 #   min_votes: 3          # an object needs this many votes
 #   max_objects: 32       # objects per scan at most
 #   occlusion_beams: 2    # a nearer return within this many beams of an object's edge: it may be cut off

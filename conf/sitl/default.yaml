@@ -1,7 +1,7 @@
 # Simulation in the loop (DVC stage `sitl`): every scenario through SituationAwareness.
-detectors: [vgg, vgg.int8, alexnet, sensor_aware]   # exported CNNs (exports/<net>.onnx) or classical fits (conf/detector)
+detectors: [vgg, vgg.int8, alexnet, scan, sensor_aware]   # exported CNNs (exports/<net>.onnx) or classical fits (conf/detector)
 families: [table6, table7, table8, table9]  # the paper's sweeps (conf/sim/scenario/paper.yaml)
-scenes: [multi, multi_moving, half_hidden]   # multi-object scenes, scored with CLEAR-MOT and GOSPA
+scenes: [multi, multi_moving, half_hidden, crowded]   # multi-object scenes, scored with CLEAR-MOT and GOSPA
 duration: null       # s per scenario; null: the scenario's own (60 s, three laps of the paper's circle)
 seed: 0
 workers: 2           # processes running scenarios at once; the results do not depend on it, ms/scan does

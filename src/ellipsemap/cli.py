@@ -17,12 +17,18 @@ STAGES = {
         "ellipsemap.stages.generate",
         "generate the synthetic dataset (Hydra overrides: key=value ...)",
     ),
+    "scenes": ("ellipsemap.stages.scenes", "generate the multi-object scenes of the one-pass detector"),
     "train": ("ellipsemap.stages.train", "train one CNN (model.name=alexnet|vgg, train.lr=..., profile=...)"),
-    "export": ("ellipsemap.stages.export", "export both trained nets to ONNX with their model cards"),
+    "train_scan": ("ellipsemap.stages.train_scan", "train the one-pass detector on the scenes (scan_net.*)"),
+    "export": ("ellipsemap.stages.export", "export the trained nets to ONNX with their model cards"),
     "evaluate": ("ellipsemap.stages.evaluate", "every detector on the same scans: Table V, figures"),
     "legs": (
         "ellipsemap.stages.legs",
         "leg recall on labelled real scans, every detector through the runtime",
+    ),
+    "one_pass": (
+        "ellipsemap.stages.one_pass",
+        "the one-pass detector beside the per-segment VGG: recall by gap, time per scan",
     ),
     "sitl": ("ellipsemap.stages.sitl", "simulation in the loop: Tables VI-IX, multi-object scenes"),
     "package": (

@@ -2,7 +2,7 @@
 
 Every return the net calls an object (objectness above ``threshold``) votes for an ellipse.
 The strongest vote not yet taken is a seed; the untaken votes whose centres lie within
-``radius`` times the seed's minor radius (at least ``min_radius``) are its object. An object of
+``radius`` times the seed's minor radius (at least ``min_reach``) are its object. An object of
 fewer than ``min votes`` is dropped (a stray vote), its seed kept from seeding again. The
 object's ellipse is the objectness-weighted mean of its votes: centre, log radii, and the
 orientation as the doubled-angle vector weighted by the vote's anisotropy (a near-circle's psi
@@ -23,12 +23,13 @@ from ellipsemap.geometry import canonical
 
 @dataclass(frozen=True)
 class GroupingConfig:
-    """Every number of the grouping (``conf/runtime/detector.yaml``'s ``grouping``)."""
+    """Every number of the grouping: ``scan_net.grouping``, written into the model card;
+    ``conf/runtime/grouping.yaml`` overrides it at run time."""
 
     threshold: float = 0.5
-    radius: float = 0.6
-    min_radius: float = 0.04
-    min_votes: int = 3
+    radius: float = 1.3
+    min_reach: float = 0.04
+    min_votes: int = 4
     max_objects: int = 32
     occlusion_beams: int = 2
 
@@ -42,9 +43,9 @@ class GroupingConfig:
         cfg = cls(**d)
         if not 0.0 < cfg.threshold < 1.0:
             raise ValueError(f"grouping.threshold={cfg.threshold} must be in (0, 1)")
-        if cfg.radius <= 0 or cfg.min_radius < 0 or cfg.min_votes < 1 or cfg.max_objects < 1:
+        if cfg.radius <= 0 or cfg.min_reach < 0 or cfg.min_votes < 1 or cfg.max_objects < 1:
             raise ValueError(
-                f"grouping needs radius > 0, min_radius >= 0, min_votes >= 1, max_objects >= 1 (got {cfg})"
+                f"grouping needs radius > 0, min_reach >= 0, min_votes >= 1, max_objects >= 1 (got {cfg})"
             )
         return cfg
 
@@ -69,50 +70,63 @@ def group_votes(prob, ellipse, ranges, cfg: GroupingConfig = GroupingConfig()) -
     votes = np.flatnonzero(ok)
     votes = votes[np.argsort(-prob[votes], kind="stable")]
     centres = ellipse[votes, :2]
-    minor = np.minimum(ellipse[votes, 3], ellipse[votes, 4])
+    reach = np.maximum(cfg.min_reach, cfg.radius * np.minimum(ellipse[votes, 3], ellipse[votes, 4]))
     free = np.ones(len(votes), bool)
-    out, members, scores = [], [], []
-    for i in range(len(votes)):
-        if not free[i]:
-            continue
-        reach = max(cfg.min_radius, cfg.radius * minor[i])
-        d2 = np.sum((centres - centres[i]) ** 2, axis=1)
-        take = free & (d2 <= reach * reach)
+    label = np.full(len(votes), -1)
+    k = 0
+    while k < cfg.max_objects and free.any():  # seeds in order of objectness, once per object
+        i = int(np.argmax(free))
         free[i] = False
+        d = centres - centres[i]
+        take = free & (d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= reach[i] * reach[i])
+        take[i] = True
         if take.sum() < cfg.min_votes:
             continue
         free &= ~take
-        beams = votes[take]
-        out.append(_mean_ellipse(prob[beams], ellipse[beams]))
-        members.append(np.sort(beams))
-        scores.append(float(prob[beams].mean()))
-        if len(out) == cfg.max_objects:
-            break
-    ellipses = canonical(np.array(out).reshape(-1, 5))
-    occluded = np.array([_occluded(m, ranges, cfg.occlusion_beams) for m in members], bool)
-    return Groups(ellipses, members, np.array(scores), occluded)
+        label[take] = k
+        k += 1
+    kept = label >= 0
+    beams, label = votes[kept], label[kept]
+    ellipses = canonical(_mean_ellipses(prob[beams], ellipse[beams], label, k))
+    order = np.lexsort((beams, label))
+    counts = np.bincount(label, minlength=k)
+    members = np.split(beams[order], np.cumsum(counts)[:-1]) if k else []
+    score = np.bincount(label, prob[beams], minlength=k) / np.maximum(counts, 1)
+    occluded = _occluded(members, ranges, cfg.occlusion_beams)
+    return Groups(ellipses, members, score, occluded)
 
 
-def _mean_ellipse(w, votes):
-    """The weighted mean of ellipses ``(m, 5)``: centre, log radii, doubled-angle orientation."""
-    w = w / w.sum()
+def _mean_ellipses(w, votes, label, k):
+    """The weighted mean of the votes ``(m, 5)`` of each of ``k`` objects: centre, log radii,
+    and the doubled-angle orientation weighted by each vote's anisotropy."""
+    if k == 0:
+        return np.zeros((0, 5))
     v = canonical(votes)
-    t = w @ v[:, :2]
-    log_r = w @ np.log(v[:, 3:5])
-    aniso = w * (np.log(v[:, 3]) - np.log(v[:, 4]) + 1e-9)
-    c, s = aniso @ np.cos(2 * v[:, 2]), aniso @ np.sin(2 * v[:, 2])
-    return np.array([t[0], t[1], 0.5 * np.arctan2(s, c), *np.exp(log_r)])
+    total = np.bincount(label, w, minlength=k)
+
+    def mean(x):
+        return np.bincount(label, w * x, minlength=k) / total
+
+    log_rx, log_ry = np.log(v[:, 3]), np.log(v[:, 4])
+    aniso = w * (log_rx - log_ry + 1e-9)
+    c = np.bincount(label, aniso * np.cos(2 * v[:, 2]), minlength=k)
+    s = np.bincount(label, aniso * np.sin(2 * v[:, 2]), minlength=k)
+    return np.stack(
+        [mean(v[:, 0]), mean(v[:, 1]), 0.5 * np.arctan2(s, c), np.exp(mean(log_rx)), np.exp(mean(log_ry))], 1
+    )
 
 
-def _occluded(beams, ranges, reach):
-    """A return nearer than the object's edge return within ``reach`` beams outside its span."""
-    first, last = int(beams[0]), int(beams[-1])
+def _occluded(members, ranges, reach) -> np.ndarray:
+    """Per object: a return nearer than its edge return within ``reach`` beams outside its span."""
+    if not members:
+        return np.zeros(0, bool)
+    first = np.array([m[0] for m in members])
+    last = np.array([m[-1] for m in members])
+    out = np.zeros(len(members), bool)
     n = len(ranges)
-    for edge, side in (
-        (first, range(first - 1, first - 1 - reach, -1)),
-        (last, range(last + 1, last + 1 + reach)),
-    ):
-        near = [ranges[j] for j in side if 0 <= j < n and np.isfinite(ranges[j])]
-        if near and min(near) < ranges[edge]:
-            return True
-    return False
+    with np.errstate(invalid="ignore"):
+        for step in range(1, reach + 1):
+            before, after = first - step, last + step
+            out |= (before >= 0) & (ranges[np.clip(before, 0, n - 1)] < ranges[first])
+            out |= (after < n) & (ranges[np.clip(after, 0, n - 1)] < ranges[last])
+    return out

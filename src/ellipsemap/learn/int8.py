@@ -29,9 +29,10 @@ def latency_ms(session_run, x, repeats=50) -> float:
     return 1e3 * float(np.median(t))
 
 
-def quantize_int8(src: Path, dst: Path, calibration: np.ndarray, batch: int = 64) -> None:
+def quantize_int8(src: Path, dst: Path, calibration: np.ndarray, batch: int = 64, exclude=()) -> None:
     """Static int8 quantisation (QDQ, per-channel int8 weights, uint8 activations) calibrated on
-    ``calibration`` scans: the integer kernels of ONNX Runtime on x86 (VNNI)."""
+    ``calibration`` scans: the integer kernels of ONNX Runtime on x86 (VNNI). ``exclude``: names
+    of nodes kept in float (a regression head whose outputs need more than 8 bits)."""
     from onnxruntime.quantization import (  # slow to import: only a quantisation needs it
         CalibrationDataReader,
         QuantFormat,
@@ -63,6 +64,7 @@ def quantize_int8(src: Path, dst: Path, calibration: np.ndarray, batch: int = 64
             op_types_to_quantize=["Conv", "Gemm", "MatMul"],
             activation_type=QuantType.QUInt8,
             weight_type=QuantType.QInt8,
+            nodes_to_exclude=list(exclude),
         )
         tmp.replace(dst)
     finally:

@@ -129,21 +129,21 @@ def matched_pairs(detect_scene, scenes, n: int) -> tuple[np.ndarray, np.ndarray]
     return np.concatenate(det), np.concatenate(truth)
 
 
-def export_one_pass(ckpt: Path, out_dir: Path, scenes_root, e, metrics: dict | None) -> dict:
+def export_one_pass(ckpt: Path, out_dir: Path, scenes_root, e, grouping: dict, metrics: dict | None) -> dict:
     """``<out_dir>/scan.onnx`` (and ``scan.int8.onnx`` unless ``e.int8`` is ``none``) from the
-    checkpoint, with cards: the grouping it was trained with, the parity against float64 torch
-    on validation scenes, and the detection noise R measured on test scenes (its eq. 13-15)."""
+    checkpoint, with cards: the ``grouping`` of its votes (``scan_net.grouping``), the parity
+    against float64 torch on validation scenes, and the accuracy and detection noise R (eqs.
+    13-15) of the grouped detections measured on test scenes."""
     import onnxruntime as ort  # slow to import: only the export needs it
 
     from ellipsemap.data.scenes import read_scene_card, read_scenes
     from ellipsemap.evaluation import errors
     from ellipsemap.grouping import GroupingConfig, group_votes
     from ellipsemap.learn.int8 import int8_mode, latency_ms, quantize_int8
-    from ellipsemap.learn.scan_fit import ScanModule
+    from ellipsemap.learn.scan_fit import load_scan_net
 
-    module = ScanModule.load_from_checkpoint(ckpt, map_location="cpu")
-    net = module.net.eval()
-    grouping = dict(module.hparams.recipe["grouping"])
+    net = load_scan_net(ckpt)
+    grouping = dict(grouping)
     val = read_scenes(scenes_root, "val", limit=int(e.one_pass_check))
     test = read_scenes(scenes_root, "test", limit=int(e.one_pass_check))
     path = out_dir / f"{e.one_pass}.onnx"
@@ -180,12 +180,16 @@ def export_one_pass(ckpt: Path, out_dir: Path, scenes_root, e, metrics: dict | N
     card.update(m, parity={**diff, "reference": "float64 torch", "scenes": 64}, precision="float32")
     if int8_mode(e.int8) != "none":
         qpath = out_dir / f"{e.one_pass}.int8.onnx"
-        quantize_int8(path, qpath, val.ranges[: int(e.n_calibration)])
+        import onnx
+
+        head = [n.name for n in onnx.load(str(path)).graph.node if n.op_type == "Conv"][-1]
+        # the head's outputs (offsets, log radii) need more than 8 bits: it stays in float
+        quantize_int8(path, qpath, val.ranges[: int(e.n_calibration)], exclude=[head])
         qm = measure(qpath)
         qcard = {
             **card,
             **qm,
-            "precision": "int8 (static QDQ, calibrated on validation scenes)",
+            "precision": "int8 (static QDQ, calibrated on validation scenes; the head in float)",
             "sha256": hashlib.sha256(qpath.read_bytes()).hexdigest(),
             "fp32_model": path.name,
         }

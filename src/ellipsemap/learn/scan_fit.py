@@ -262,11 +262,9 @@ def fit_scan(cfg) -> dict:
     except FileNotFoundError as err:
         raise ConfigError(str(err)) from None
     geometry = card["sensor"]["geometry"]
-    fp = hashlib.sha256(
-        json.dumps(
-            {"recipe": recipe, "t": t, "seed": int(cfg.seed), "data": card["checksum"]}, sort_keys=True
-        ).encode()
-    ).hexdigest()[:16]
+    trained = {k: v for k, v in recipe.items() if k != "grouping"}  # the grouping changes no weight
+    blob = {"recipe": trained, "t": t, "seed": int(cfg.seed), "data": card["checksum"]}
+    fp = hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()[:16]
     out_dir = Path(cfg.paths.models) / NET
     metrics_path = Path(cfg.paths.metrics) / f"train_{NET}.json"
     last_ckpt = out_dir / "last.ckpt"
@@ -341,6 +339,10 @@ def fit_scan(cfg) -> dict:
 
 
 def load_scan_net(checkpoint, map_location="cpu") -> ScanNet:
-    """The trained net of a checkpoint, in eval mode."""
-    module = ScanModule.load_from_checkpoint(checkpoint, map_location=map_location)
-    return module.net.eval()
+    """The trained net of a checkpoint, in eval mode (the net alone: its recipe's ``net`` node and
+    the weights; the grouping is the export's)."""
+    ckpt = torch.load(checkpoint, map_location=map_location, weights_only=False)
+    hp = ckpt["hyper_parameters"]
+    net = build_scan_net(LidarGeometry(**hp["geometry"]), hp["recipe"]["net"])
+    net.load_state_dict({k[4:]: v for k, v in ckpt["state_dict"].items() if k.startswith("net.")})
+    return net.eval()

@@ -30,6 +30,7 @@ import math
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from ellipsemap.learn.models import shape_to_ellipse
@@ -111,7 +112,7 @@ class ScanNet(nn.Module):
         x = skips.pop()
         for merge in self.up:
             skip = skips.pop()
-            x = x.unsqueeze(-1).expand(-1, -1, -1, 2).flatten(2)[:, :, : skip.shape[2]]  # nearest, x2
+            x = F.interpolate(x, scale_factor=2.0, mode="nearest")[:, :, : skip.shape[2]]
             x = merge(torch.cat([x, skip], dim=1))
         out = self.head(x)
         logit = out[:, 0]

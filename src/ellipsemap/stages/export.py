@@ -17,6 +17,7 @@ import logging
 from pathlib import Path
 
 import numpy as np
+from omegaconf import OmegaConf
 
 from ellipsemap.compose import ConfigError, stage
 from ellipsemap.data import SparseSplit, read_card
@@ -165,7 +166,8 @@ def export_scan(cfg, out_dir: Path) -> None:
         )
     train_metrics = Path(cfg.paths.metrics) / "train_scan.json"
     metrics = json.loads(train_metrics.read_text()) if train_metrics.exists() else None
-    card = export_one_pass(ckpt, out_dir, cfg.paths.scenes, e, metrics)
+    grouping = OmegaConf.to_container(cfg.scan_net.grouping, resolve=True)
+    card = export_one_pass(ckpt, out_dir, cfg.paths.scenes, e, grouping, metrics)
     log.info(
         "%s: %s (parity %s; %d test objects found, eq. (1) %.4f m; %.2f ms per scan)",
         e.one_pass,

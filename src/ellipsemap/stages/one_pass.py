@@ -101,6 +101,7 @@ def main(cfg):
     metrics.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_json(metrics, results)
     report = Path(cfg.paths.reports) / "one_pass.md"
+    report.parent.mkdir(parents=True, exist_ok=True)
     text = markdown(results)
     tmp = report.with_suffix(".md.tmp")
     tmp.write_text(text)
