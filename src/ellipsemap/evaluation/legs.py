@@ -141,10 +141,16 @@ class _Recorder:
 
     def __init__(self, inner):
         self.inner, self.geometry, self.last = inner, inner.geometry, np.zeros((0, 5))
+        self.whole_scan = bool(getattr(inner, "whole_scan", False))  # a one-pass detector
 
     def detect(self, segments):
         self.last = np.asarray(self.inner.detect(segments), dtype=np.float64)
         return self.last
+
+    def detect_scan(self, level):
+        groups = self.inner.detect_scan(level)
+        self.last = np.asarray(groups.ellipses, dtype=np.float64)
+        return groups
 
 
 def score(sa, scans: list[LabelledScan], criteria: LegCriteria, leg_ids: list[np.ndarray]) -> LegScore:
