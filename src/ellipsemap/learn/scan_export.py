@@ -9,6 +9,7 @@ The card's ``kind: scan`` tells the runtime to skip segmentation.
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 from pathlib import Path
 
@@ -19,6 +20,8 @@ from torch import nn
 from ellipsemap import __version__
 from ellipsemap.data.store import atomic_write_json
 from ellipsemap.learn.scan_net import ScanNet, macs_of
+
+log = logging.getLogger("ellipsemap.export")
 
 INPUT, OBJECTNESS, VOTES = "ranges", "objectness", "votes"
 KIND = "scan"
@@ -170,11 +173,24 @@ def export_one_pass(ckpt: Path, out_dir: Path, scenes_root, e, grouping: dict, m
 
         det, truth = matched_pairs(detect_scene, test, len(test))
         x1 = test.ranges[:1]
-        return {
+        out = {
             "check": {**errors.summarize(det, truth), "objects": int(len(truth))},
-            "detection_sigma": errors.detection_sigma(det, truth),
             "latency_ms": {"scan": latency_ms(lambda x: sess.run(names, {INPUT: x}), x1)},
         }
+        sigma = np.array(errors.detection_sigma(det, truth)) if len(truth) else np.full(5, np.nan)
+        if np.all(np.isfinite(sigma) & (sigma > 0)):
+            out["detection_sigma"] = sigma.tolist()
+        else:  # a net that finds (almost) nothing: the map keeps conf/runtime/mapping.yaml's noise
+            log.warning(
+                "%s: %d objects found in %d test scenes, too few to measure the detection noise; "
+                "the card has none (the runtime uses mapping.yaml's): train longer or raise "
+                "export.one_pass_check",
+                model_path.name,
+                len(truth),
+                len(test),
+            )
+            out["detection_sigma"] = None
+        return out
 
     m = measure(path)
     card.update(m, parity={**diff, "reference": "float64 torch", "scenes": 64}, precision="float32")
