@@ -249,6 +249,7 @@ export:
   n_calibration: 512
   one_pass: scan
   one_pass_check: 2000
+  one_pass_parity: 64
 evaluate:
   classical:
   - least_squares
@@ -313,6 +314,15 @@ one_pass:
   one_pass: scan
   n_scenes: 3000
   n_single: 3000
+  min_visible: 5
+  gate_min: 0.1
+  targets:
+    single_ratio: 1.1
+    touching_gap: 0.05
+    touching_recall: 0.95
+    growth: 1.3
+    share: 0.25
+    scans_per_s: 200
   timing:
     objects:
     - 1

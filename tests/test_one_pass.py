@@ -45,9 +45,13 @@ def test_a_vote_is_decoded_in_its_beams_polar_frame():
     assert torch.allclose(logit, torch.full_like(logit, 6.0))
 
 
-def test_the_cost_is_the_same_for_any_scene_and_counted():
+def test_the_net_reads_any_scene_and_its_cost_is_counted():
+    net = ScanNet(G, channels=(4, 8))
+    # stem: 1081 beams x (4 x 4 x 3 + 4 x 4 x 3); stride 2: 541 x (4 x 8 x 3 + 8 x 8 x 3); merge at
+    # 1081: (8 + 4) x 4 x 3; head: 4 x 6
+    expect = 1081 * (4 * 4 * 3 + 4 * 4 * 3) + 541 * (4 * 8 * 3 + 8 * 8 * 3) + 1081 * (12 * 4 * 3 + 4 * 6)
+    assert macs_of(net) == expect
     net = ScanNet(G)
-    assert macs_of(net) > 1e6
     x = torch.full((3, G.n_beams), float("nan"))
     x[1, 100:300] = 2.0
     logit, ellipse = net.eval()(x)
@@ -96,6 +100,19 @@ def _votes_for(ellipses, spread=0.01, n_each=(12, 8), seed=0):
         votes.append(v)
         prob.append(np.full(n, 0.9))
     return np.concatenate(prob), np.concatenate(votes)
+
+
+def test_the_orientation_is_averaged_at_the_doubled_angle_weighted_by_anisotropy():
+    """Votes at psi = +-(pi/2 - 0.05) are one orientation (psi = pi/2, not 0); a near circle's psi
+    hardly counts."""
+    base = np.array([3.0, 0.0, 0.0, 0.2, 0.1])
+    votes = np.repeat(base[None], 6, axis=0)
+    votes[:3, 2], votes[3:5, 2] = math.pi / 2 - 0.05, -(math.pi / 2 - 0.05)
+    votes[5, 2:] = [0.0, 0.15, 0.1499]  # a near circle at psi 0
+    groups = group_votes(np.full(6, 0.9), votes, np.full(6, 3.0), GroupingConfig(min_votes=3))
+    assert len(groups.ellipses) == 1
+    psi = groups.ellipses[0, 2]
+    assert abs(abs(psi) - math.pi / 2) < 0.02
 
 
 def test_two_touching_objects_are_two_groups():
@@ -147,9 +164,41 @@ def test_matching_pairs_one_to_one_within_the_objects_radius():
     assert m.counts.tolist() == [True, True, False, False]
     assert m.found.tolist() == [True, False, False, False]  # two detections, one object: one found
     assert m.false == 2  # the duplicate and the one far from everything; the faint object's is not false
+    assert m.faint == 1  # ... nor right: left out of the precision
     assert m.loss[0] == pytest.approx(points_loss(det[:1], objects[:1])[0])
     s = summarise([m])
-    assert s["recall"] == pytest.approx(0.5) and s["precision"] == pytest.approx(0.5)
+    assert s["recall"] == pytest.approx(0.5) and s["precision"] == pytest.approx(1 / 3)
+
+
+def test_an_object_that_counts_wins_a_detection_over_a_faint_one():
+    objects = np.array([[3.0, 0.0, 0.0, 0.3, 0.2], [3.05, 0.0, 0.0, 0.3, 0.2], [0.0, 0.0, 0.0, 0.0, 0.0]])
+    det = np.array([[3.04, 0.0, 0.0, 0.3, 0.2]])  # nearer the faint one; the zero row is an unused slot
+    m = match_ellipses(det, objects, np.array([20, 2, 0]))
+    assert m.found.tolist() == [True, False, False] and m.faint == 0 and m.false == 0
+
+
+def test_scene_scores_bin_every_object_by_gap_and_hidden_fraction():
+    from ellipsemap.evaluation.one_pass import score_scenes
+
+    class Scenes:  # two scenes: an object alone (gap inf), two touching ones
+        ranges = np.zeros((2, 4))
+        objects = np.array(
+            [[[3, 0, 0, 0.3, 0.2], [np.nan] * 5], [[5, 0, 0, 0.3, 0.2], [5, 0.62, 0, 0.3, 0.2]]]
+        )
+        visible = np.array([[20, 0], [20, 20]])
+        gap = np.array([[np.inf, np.nan], [0.01, 0.01]])
+        hidden = np.array([[0.0, np.nan], [0.3, 1.0]])
+
+        def __len__(self):
+            return 2
+
+    found = {0: np.array([[3, 0, 0, 0.3, 0.2]]), 1: np.array([[5, 0.6, 0, 0.3, 0.2]])}
+    calls = iter(range(2))
+    s = score_scenes("x", lambda r: found[next(calls)], Scenes())
+    assert sum(r["objects"] for r in s.by_gap) == s.overall["objects"] == 3
+    assert sum(r["objects"] for r in s.by_hidden) == 3
+    assert s.by_gap[-1]["objects"] == 1 and s.by_gap[-1]["recall"] == 1.0  # alone, [0.3, inf]
+    assert s.by_gap[0]["objects"] == 2 and s.by_gap[0]["recall"] == 0.5
 
 
 def test_export_matches_a_float64_torch_run(tmp_path):

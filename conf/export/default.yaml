@@ -22,4 +22,5 @@ qat:                 # quantisation-aware fine-tuning of each net (export.int8=q
 n_calibration: 512   # validation scans that calibrate the int8 activations
 one_pass: scan       # also export the one-pass detector (models/scan, `train_scan`) as exports/<this>.onnx, with
                      # an int8 model unless int8=none (static: calibrated on validation scenes); null: not
-one_pass_check: 2000 # validation scenes for its parity, test scenes for its accuracy check and detection noise
+one_pass_check: 2000 # test scenes for its accuracy check and detection noise, validation scenes for int8 calibration
+one_pass_parity: 64  # validation scenes for its parity check (votes against 10 x parity_tol, objectness parity_tol)

@@ -5,6 +5,15 @@ reference: vgg           # the per-segment detector the targets compare with
 one_pass: scan           # the one-pass detector of the targets
 n_scenes: 3000           # multi-object test scenes scored (the first n of the scenes' test split)
 n_single: 3000           # single-object test scans of the synthetic dataset (the first n)
+min_visible: 5           # returns that make an object one a detector is asked to find (the front end's min_hits)
+gate_min: 0.1            # m: a detection finds an object within its major radius, at least this
+targets:                 # what the report checks the one-pass detector against
+  single_ratio: 1.1      # single-object eq. (1) at most this times the reference's
+  touching_gap: 0.05     # m: objects with a neighbour closer than this ...
+  touching_recall: 0.95  # ... found at least this often
+  growth: 1.3            # detector time at 10 objects at most this times at 1
+  share: 0.25            # and at most this share of the reference's at 10 objects
+  scans_per_s: 200       # end to end at 10 objects, int8
 timing:                  # ellipsemap bench's scenes: objects in view of a hovering LIDAR
   objects: [1, 5, 10, 20]
   scans: 200             # timed scans per scene and model

@@ -17,3 +17,6 @@ train:                 # the paper's recipe: Adam at 1e-4 for 200 epochs; a GPU,
   num_workers: 4
   eval_batch_size: 4096
   log_every_steps: 200
+scan_net:              # the one-pass detector, a budget in scenes seen
+  max_time: null
+  max_samples: 10000000

@@ -15,3 +15,6 @@ train:
   n_eval_train: 100000
   precision: auto
   num_workers: 2
+scan_net:              # the one-pass detector, a budget in scenes seen
+  max_time: null
+  max_samples: 3000000

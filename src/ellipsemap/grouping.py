@@ -14,6 +14,7 @@ numpy only (the runtime); the cost grows with the votes, not the beams.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -36,16 +37,30 @@ class GroupingConfig:
     @classmethod
     def from_dict(cls, d: dict | None) -> "GroupingConfig":
         d = dict(d or {})
-        names = {f.name for f in fields(cls)}
-        unknown = set(d) - names
+        names = [f.name for f in fields(cls)]
+        unknown = set(d) - set(names)
         if unknown:
             raise ValueError(f"unknown grouping setting(s) {sorted(unknown)}; known: {sorted(names)}")
-        cfg = cls(**d)
+        kinds = {f.name: (int if f.type in ("int", int) else float) for f in fields(cls)}
+        values = {}
+        for k, v in d.items():
+            number = kinds[k](v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+            if number is None or number != v or not math.isfinite(number):
+                raise ValueError(f"grouping.{k}={v!r} must be a finite {kinds[k].__name__}")
+            values[k] = number
+        cfg = cls(**values)
         if not 0.0 < cfg.threshold < 1.0:
             raise ValueError(f"grouping.threshold={cfg.threshold} must be in (0, 1)")
-        if cfg.radius <= 0 or cfg.min_reach < 0 or cfg.min_votes < 1 or cfg.max_objects < 1:
+        if (
+            cfg.radius <= 0
+            or cfg.min_reach < 0
+            or cfg.min_votes < 1
+            or cfg.max_objects < 1
+            or cfg.occlusion_beams < 0
+        ):
             raise ValueError(
-                f"grouping needs radius > 0, min_reach >= 0, min_votes >= 1, max_objects >= 1 (got {cfg})"
+                "grouping needs radius > 0, min_reach >= 0, min_votes >= 1, max_objects >= 1 and "
+                f"occlusion_beams >= 0 (got {cfg})"
             )
         return cfg
 
@@ -117,13 +132,14 @@ def _mean_ellipses(w, votes, label, k):
 
 
 def _occluded(members, ranges, reach) -> np.ndarray:
-    """Per object: a return nearer than its edge return within ``reach`` beams outside its span."""
+    """Per object: a return nearer than its edge return within ``reach`` beams outside its span,
+    or the span within ``reach`` beams of the field of view's edge (what lies beyond is unseen)."""
     if not members:
         return np.zeros(0, bool)
     first = np.array([m[0] for m in members])
     last = np.array([m[-1] for m in members])
-    out = np.zeros(len(members), bool)
     n = len(ranges)
+    out = (first < reach) | (last > n - 1 - reach)
     with np.errstate(invalid="ignore"):
         for step in range(1, reach + 1):
             before, after = first - step, last + step

@@ -50,15 +50,18 @@ def _binned(values, found, counts, edges, last_closed=False) -> list:
     return rows
 
 
-def score_scenes(name: str, detect, scenes, n: int | None = None) -> SceneScore:
-    """``detect(ranges) -> (K, 5)`` over the first ``n`` scenes of a :class:`SceneSet`."""
+def score_scenes(
+    name: str, detect, scenes, n: int | None = None, min_visible: int = 5, gate_min: float = 0.1
+) -> SceneScore:
+    """``detect(ranges) -> (K, 5)`` over the first ``n`` scenes of a :class:`SceneSet`; an object
+    counts with ``min_visible`` returns, a detection finds it within ``gate_min`` at least."""
     n = len(scenes) if n is None else min(int(n), len(scenes))
     matches, seconds = [], np.empty(n)
     for i in range(n):
         t0 = time.perf_counter()
         det = detect(scenes.ranges[i])
         seconds[i] = time.perf_counter() - t0
-        matches.append(match_ellipses(det, scenes.objects[i], scenes.visible[i]))
+        matches.append(match_ellipses(det, scenes.objects[i], scenes.visible[i], min_visible, gate_min))
     found = np.concatenate([m.found for m in matches])
     counts = np.concatenate([m.counts for m in matches])
     gap = np.nan_to_num(scenes.gap[:n].reshape(-1), nan=np.inf, posinf=np.inf)
@@ -66,13 +69,13 @@ def score_scenes(name: str, detect, scenes, n: int | None = None) -> SceneScore:
     return SceneScore(
         name,
         summarise(matches),
-        _binned(gap, found, counts, GAP_BINS),
+        _binned(gap, found, counts, GAP_BINS, last_closed=True),  # an object alone: gap inf
         _binned(hidden, found, counts, HIDDEN_BINS, last_closed=True),
         float(1e3 * seconds.mean()),
     )
 
 
-def score_single(detectors: dict, scans: np.ndarray, truth: np.ndarray) -> dict:
+def score_single(detectors: dict, scans: np.ndarray, truth: np.ndarray, gate_min: float = 0.1) -> dict:
     """``{name: {found, loss_common, loss_found, ms_per_scan}}`` on single-object scans: each
     detector's detection nearest the truth, found within the truth's major radius (at least
     0.1 m); ``loss_common``: mean eq. (1) on the scans that every detector found."""
@@ -81,7 +84,7 @@ def score_single(detectors: dict, scans: np.ndarray, truth: np.ndarray) -> dict:
         loss = np.full(len(scans), np.nan)
         t0 = time.perf_counter()
         for i, r in enumerate(scans):
-            m = match_ellipses(detect(r), truth[i : i + 1], np.array([len(r)]), min_visible=0)
+            m = match_ellipses(detect(r), truth[i : i + 1], np.array([len(r)]), 0, gate_min)
             if m.found[0]:
                 loss[i] = m.loss[0]
         times[name] = 1e3 * (time.perf_counter() - t0) / max(1, len(scans))

@@ -17,30 +17,31 @@ def _bin(row) -> str:
 
 def targets(results: dict) -> list[tuple[str, str, bool | None]]:
     """``(target, measured, met)`` of the one-pass detector against the reference."""
-    one, ref = results["one_pass"], results["reference"]
+    one, ref, want = results["one_pass"], results["reference"], results["targets"]
     out = []
     s = results["single"]
     if one in s and ref in s and s[ref]["loss_common"]:
         ratio = s[one]["loss_common"] / s[ref]["loss_common"]
         out.append(
             (
-                f"single-object eq. (1) within 10% of {ref}'s",
+                f"single-object eq. (1) at most {want['single_ratio']:g}x {ref}'s",
                 f"{s[one]['loss_common']:.4f} against {s[ref]['loss_common']:.4f} m ({ratio:.2f}x)",
-                ratio <= 1.1,
+                ratio <= want["single_ratio"],
             )
         )
     m = results["multi"]
     if one in m:
-        close = [r for r in m[one]["by_gap"] if r["hi"] <= 0.05 and r["objects"]]
+        gap = want["touching_gap"]
+        close = [r for r in m[one]["by_gap"] if r["hi"] <= gap and r["objects"]]
         n = sum(r["objects"] for r in close)
         rec = sum(r["recall"] * r["objects"] for r in close) / n if n else None
-        ref_close = [r for r in m.get(ref, {}).get("by_gap", []) if r["hi"] <= 0.05 and r["objects"]]
+        ref_close = [r for r in m.get(ref, {}).get("by_gap", []) if r["hi"] <= gap and r["objects"]]
         ref_rec = sum(r["recall"] * r["objects"] for r in ref_close) / n if n and ref_close else None
         out.append(
             (
-                "recall >= 0.95 with a neighbour closer than 0.05 m",
+                f"recall >= {want['touching_recall']:g} with a neighbour closer than {gap:g} m",
                 f"{_f(rec)} ({n} objects; {ref}: {_f(ref_rec)})",
-                None if rec is None else rec >= 0.95,
+                None if rec is None else rec >= want["touching_recall"],
             )
         )
     t = results["timing"]
@@ -51,20 +52,32 @@ def targets(results: dict) -> list[tuple[str, str, bool | None]]:
         at = {r["objects"]: r for r in a}
         if 1 in at and 10 in at:
             growth = at[10]["detector_ms"] / at[1]["detector_ms"]
-            out.append((f"{label}: detector at 10 objects <= 1.3x at 1", f"{growth:.2f}x", growth <= 1.3))
+            out.append(
+                (
+                    f"{label}: detector at 10 objects <= {want['growth']:g}x at 1",
+                    f"{growth:.2f}x",
+                    growth <= want["growth"],
+                )
+            )
         if b and 10 in at:
             bt = {r["objects"]: r for r in b}
             share = at[10]["detector_ms"] / bt[10]["detector_ms"]
             out.append(
                 (
-                    f"{label}: detector at 10 objects <= 1/4 of {ref + suffix}'s",
+                    f"{label}: detector at 10 objects <= {want['share']:g} of {ref + suffix}'s",
                     f"{at[10]['detector_ms']:.2f} against {bt[10]['detector_ms']:.2f} ms ({share:.2f})",
-                    share <= 0.25,
+                    share <= want["share"],
                 )
             )
         if suffix == ".int8" and 10 in at:
             rate = at[10]["end_to_end_scans_per_s"]
-            out.append(("int8: end to end >= 200 scans/s at 10 objects", f"{rate:.0f} scans/s", rate >= 200))
+            out.append(
+                (
+                    f"int8: end to end >= {want['scans_per_s']:g} scans/s at 10 objects",
+                    f"{rate:.0f} scans/s",
+                    rate >= want["scans_per_s"],
+                )
+            )
     return out
 
 
@@ -88,8 +101,9 @@ def markdown(results: dict) -> str:
         "",
         f"## Multi-object test scenes ({results['n_scenes']:,})",
         "",
-        "An object counts when it shows at least 5 returns; a detection finds it when its centre lies within "
-        "the object's major radius (at least 0.1 m), one to one.",
+        f"An object counts when it shows at least {results['min_visible']} returns; a detection finds "
+        f"it when its centre lies within the object's major radius (at least {results['gate_min']:g} m), "
+        "one to one; a detection paired with a fainter object is left out of the precision.",
         "",
         "| detector | recall | precision | eq. (1) of found objects (m) | objects | ms per scan |",
         "|---|---:|---:|---:|---:|---:|",

@@ -156,10 +156,19 @@ def export_one_pass(ckpt: Path, out_dir: Path, scenes_root, e, grouping: dict, m
         "checkpoint": ckpt.name,
         "metrics": metrics,
     }
+    for stale in (
+        path,
+        path.with_suffix(".json"),
+        out_dir / f"{e.one_pass}.int8.onnx",
+        out_dir / f"{e.one_pass}.int8.json",
+    ):
+        stale.unlink(missing_ok=True)  # a failed check leaves no model of an earlier export behind
     card = export_scan_onnx(net, path, name=str(e.one_pass), opset=int(e.opset), extra=extra)
-    diff = scan_parity(net, path, val.ranges[:64])
+    n_parity = int(e.one_pass_parity)
+    diff = scan_parity(net, path, val.ranges[:n_parity])
     if diff["votes"] > float(e.parity_tol) * 10 or diff["objectness"] > float(e.parity_tol):
         path.unlink()
+        path.with_suffix(".json").unlink(missing_ok=True)
         raise RuntimeError(f"ONNX parity failed for {path.name}: {diff} (export.parity_tol={e.parity_tol})")
     cfg = GroupingConfig.from_dict(grouping)
 
@@ -193,7 +202,7 @@ def export_one_pass(ckpt: Path, out_dir: Path, scenes_root, e, grouping: dict, m
         return out
 
     m = measure(path)
-    card.update(m, parity={**diff, "reference": "float64 torch", "scenes": 64}, precision="float32")
+    card.update(m, parity={**diff, "reference": "float64 torch", "scenes": n_parity}, precision="float32")
     if int8_mode(e.int8) != "none":
         qpath = out_dir / f"{e.one_pass}.int8.onnx"
         import onnx

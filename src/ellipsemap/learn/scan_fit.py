@@ -30,7 +30,7 @@ from ellipsemap.data.store import atomic_write_json
 from ellipsemap.grouping import GroupingConfig
 from ellipsemap.learn.budget import BudgetWatch
 from ellipsemap.learn.datamodule import EpochBatchSampler
-from ellipsemap.learn.fit import build_trainer, clean_run, quiet_lightning
+from ellipsemap.learn.fit import build_trainer, quiet_lightning, resume_point
 from ellipsemap.learn.precision import choose_precision
 from ellipsemap.learn.scan_loss import scan_objective
 from ellipsemap.learn.scan_net import ScanNet, build_scan_net, macs_of
@@ -40,6 +40,7 @@ from ellipsemap.sensor import LidarGeometry
 log = logging.getLogger("ellipsemap.train_scan")
 
 NET = "scan"
+EVALUATION_KEYS = ("grouping", "eval_batch_size", "n_val", "n_test")
 HARDWARE_KEYS = (
     "accelerator",
     "devices",
@@ -56,7 +57,7 @@ class SceneBatches(Dataset):
 
     def __init__(self, scenes):
         self.ranges = torch.from_numpy(np.ascontiguousarray(scenes.ranges, np.float32))
-        self.owner = torch.from_numpy(scenes.owner.astype(np.int64))
+        self.owner = torch.from_numpy(np.ascontiguousarray(scenes.owner, np.int8))  # long per batch
         self.objects = torch.from_numpy(np.nan_to_num(scenes.objects.astype(np.float32)))
 
     def __len__(self):
@@ -127,12 +128,14 @@ class ScanModule(L.LightningModule):
     def forward(self, ranges):
         return self.net(ranges)
 
-    def _objective(self, batch):
+    def _objective(self, batch, out=None):
         ranges, owner, objects = batch
-        logit, ellipse = self.net(ranges)
+        logit, ellipse = self.net(ranges) if out is None else out
         hit = torch.isfinite(ranges) & (ranges > 0)
         loss = self.recipe["loss"]
-        return scan_objective(logit, ellipse, hit, owner, objects, loss["objectness"], loss["aux_radii"])
+        return scan_objective(
+            logit, ellipse, hit, owner.long(), objects, loss["objectness"], loss["aux_radii"]
+        )
 
     def training_step(self, batch, batch_idx):
         total, terms = self._objective(batch)
@@ -160,13 +163,13 @@ class ScanModule(L.LightningModule):
     def _evaluate(self, batch, prefix):
         from ellipsemap.evaluation.scenes import match_scene  # numpy; the grouping's scoring
 
-        total, terms = self._objective(batch)
-        n = len(batch[0])
+        ranges, owner, objects = batch
+        logit, ellipse = self.net(ranges)
+        total, terms = self._objective(batch, (logit, ellipse))
+        n = len(ranges)
         self.log(f"{prefix}/objective", total, batch_size=n, sync_dist=True)
         for k, v in terms.items():
             self.log(f"{prefix}/{k}", v, batch_size=n, sync_dist=True)
-        ranges, owner, objects = batch
-        logit, ellipse = self.net(ranges)
         prob = torch.sigmoid(logit.float()).cpu().numpy()
         ellipse = ellipse.float().cpu().numpy()
         r, obj = ranges.cpu().numpy(), objects.cpu().numpy()
@@ -175,12 +178,14 @@ class ScanModule(L.LightningModule):
             self._eval.append(match_scene(prob[i], ellipse[i], r[i], own[i], obj[i], self.grouping))
 
     def _epoch_metrics(self, prefix):
-        from ellipsemap.evaluation.scenes import summarise
+        from ellipsemap.evaluation.scenes import rates, tally
 
-        m = summarise(self._eval)
+        counts = torch.as_tensor(tally(self._eval), dtype=torch.float64, device=self.device)
         self._eval = []
-        for k in ("loss", "recall", "precision"):
-            self.log(f"{prefix}/{k}", m[k], sync_dist=True)
+        gathered = self.all_gather(counts)  # (world, 5) under DDP: the metrics of the pooled counts
+        m = rates((gathered.reshape(-1, 5).sum(0) if gathered.ndim > 1 else gathered).cpu().numpy())
+        for k in ("loss", "recall", "precision", "objects"):
+            self.log(f"{prefix}/{k}", float(m[k]), rank_zero_only=False)
 
     def validation_step(self, batch, batch_idx):
         self._evaluate(batch, "val")
@@ -221,6 +226,16 @@ def recipe_of(cfg) -> dict:
     for key in ("batch_size", "eval_batch_size", "epoch_scenes"):
         if not (isinstance(r[key], int) and r[key] > 0):
             raise ConfigError(f"scan_net.{key}={r[key]!r} must be a positive integer")
+    if r["epoch_scenes"] < r["batch_size"]:
+        raise ConfigError(
+            f"scan_net.epoch_scenes={r['epoch_scenes']} < scan_net.batch_size={r['batch_size']}: an epoch "
+            "would have no step"
+        )
+    if not r["max_time"] and not r["max_samples"] and r["max_epochs"] in (-1, None):
+        raise ConfigError(
+            "scan_net has no budget (max_time, max_samples and max_epochs all unlimited): set one, e.g. "
+            "scan_net.max_time=15 (minutes) or scan_net.max_samples=1000000 (scenes)"
+        )
     if not (isinstance(r["lr"], (int, float)) and r["lr"] > 0):
         raise ConfigError(f"scan_net.lr={r['lr']!r} must be a number > 0")
     try:
@@ -262,18 +277,17 @@ def fit_scan(cfg) -> dict:
     except FileNotFoundError as err:
         raise ConfigError(str(err)) from None
     geometry = card["sensor"]["geometry"]
-    trained = {k: v for k, v in recipe.items() if k != "grouping"}  # the grouping changes no weight
-    blob = {"recipe": trained, "t": t, "seed": int(cfg.seed), "data": card["checksum"]}
+    # what makes the weights: not the grouping, the evaluation sizes or how the run is shown
+    trained = {k: v for k, v in recipe.items() if k not in EVALUATION_KEYS}
+    shown = {k: v for k, v in t.items() if k not in ("progress_bar", "log_every_steps", "threads")}
+    blob = {"recipe": trained, "t": shown, "seed": int(cfg.seed), "data": card["checksum"]}
     fp = hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()[:16]
     out_dir = Path(cfg.paths.models) / NET
     metrics_path = Path(cfg.paths.metrics) / f"train_{NET}.json"
-    last_ckpt = out_dir / "last.ckpt"
-    ckpt_path = None
-    if last_ckpt.exists() and bool(cfg.train.resume):
-        saved = torch.load(last_ckpt, map_location="cpu", weights_only=False).get("hyper_parameters", {})
-        ckpt_path = str(last_ckpt) if saved.get("fingerprint") == fp else None
-    if ckpt_path is None:
-        clean_run(out_dir, extra=(metrics_path,))
+    from lightning.pytorch.utilities import rank_zero_only
+
+    zero = rank_zero_only.rank == 0  # from the launcher's environment, before the Trainer exists
+    ckpt_path, _ = resume_point(out_dir, fp, bool(cfg.train.resume), clean=zero, extra=(metrics_path,))
     out_dir.mkdir(parents=True, exist_ok=True)
 
     L.seed_everything(int(cfg.seed), workers=True)

@@ -12,10 +12,10 @@ returned, its range over ``range_max``, and the range steps to its two neighbour
 ``step_clip`` m, 0 next to a miss), so the net sees edges and depth order without learning
 them from absolute ranges.
 
-Backbone: a 1D U-Net. ``levels`` stages of two k3 convs (batch norm, ReLU), each but the first
-at stride 2 (1081 -> 541 -> 271 -> 136 -> 68 -> 34 beams at five levels: a receptive field of
-hundreds of beams, a near object's width), then nearest upsampling with the skip at each level
-back to every beam. Cost is fixed per scan: it does not grow with the objects in view.
+Backbone: a 1D U-Net. One stage of two k3 convs (batch norm, ReLU) per entry of ``channels``,
+each but the first at stride 2 (1081 -> 541 -> 271 -> 136 -> 68 -> 34 beams with six entries:
+a receptive field of hundreds of beams, a near object's width), then nearest upsampling with
+the skip at each level back to every beam. Cost is fixed per scan: it does not grow with the objects in view.
 
 Per-beam output ``(z0, z1, u, a, b)`` in the beam's polar frame, bearing ``phi`` and range
 ``r``: the centre is ``(r + z0) e_phi + z1 n_phi``, and ``(u, a, b)`` is the log-shape of

@@ -49,11 +49,13 @@ def main(cfg):
     multi = {}
     for name, sa in runtimes.items():
         log.info("scoring %s on %d test scenes", name, len(scenes))
-        multi[name] = score_scenes(name, sa.detect, scenes)
+        multi[name] = score_scenes(
+            name, sa.detect, scenes, min_visible=int(c.min_visible), gate_min=float(c.gate_min)
+        )
 
     split = SparseSplit.open(cfg.paths.data, "test", limit=int(c.n_single))
     scans, truth = split.gather(np.arange(len(split)), fill=np.nan)
-    single = score_single({name: sa.detect for name, sa in runtimes.items()}, scans, truth)
+    single = score_single({name: sa.detect for name, sa in runtimes.items()}, scans, truth, float(c.gate_min))
 
     timing = {}
     for name in c.timing.models:
@@ -96,6 +98,9 @@ def main(cfg):
         "one_pass": str(c.one_pass),
         "n_scenes": len(scenes),
         "n_single": len(scans),
+        "min_visible": int(c.min_visible),
+        "gate_min": float(c.gate_min),
+        "targets": {k: float(v) for k, v in c.targets.items()},
     }
     metrics = Path(cfg.paths.metrics) / "one_pass.json"
     metrics.parent.mkdir(parents=True, exist_ok=True)

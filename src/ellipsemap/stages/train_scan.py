@@ -31,7 +31,7 @@ def main(cfg):
         table.add_column(col, justify="right")
     table.add_row(
         f"{out['n_scenes']['test']:,}",
-        f"{int(t.get('objects', 0)):,}" if "objects" in t else "-",
+        f"{int(t['objects']):,}",
         f"{t['recall']:.3f}",
         f"{t['precision']:.3f}",
         f"{t['loss']:.4f}",
