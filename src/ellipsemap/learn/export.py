@@ -23,6 +23,30 @@ from ellipsemap.sensor import LidarGeometry
 INPUT, OUTPUT = "ranges", "ellipse"
 
 
+def write_onnx(model, dummy, path: Path, inputs: list, outputs: list, opset: int) -> None:
+    """``model`` traced on ``dummy`` to ONNX at ``path`` (batch axis dynamic on every input and
+    output), checked by the ONNX checker, written under a temporary name and renamed."""
+    import onnx  # slow to import: only an export needs it
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        torch.onnx.export(
+            model,
+            (dummy,),
+            str(tmp),
+            input_names=inputs,
+            output_names=outputs,
+            dynamic_axes={name: {0: "batch"} for name in (*inputs, *outputs)},
+            opset_version=opset,
+            dynamo=False,
+        )
+        onnx.checker.check_model(onnx.load(str(tmp)))
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def export_onnx(
     net: torch.nn.Module,
     lo,
@@ -38,28 +62,9 @@ def export_onnx(
     scaled: bool = False,
 ) -> dict:
     """Write ``path`` (ONNX) and ``path.with_suffix('.json')`` (card) atomically; returns the card."""
-    import onnx  # slow to import: only the export itself needs it
-
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     model = with_normalizer(net, lo, hi, miss, relative, scaled).eval().float()
-    dummy = torch.zeros(2, geometry.n_beams)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        torch.onnx.export(
-            model,
-            (dummy,),
-            str(tmp),
-            input_names=[INPUT],
-            output_names=[OUTPUT],
-            dynamic_axes={INPUT: {0: "batch"}, OUTPUT: {0: "batch"}},
-            opset_version=opset,
-            dynamo=False,
-        )
-        onnx.checker.check_model(onnx.load(str(tmp)))
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    write_onnx(model, torch.zeros(2, geometry.n_beams), path, [INPUT], [OUTPUT], opset)
     card = {
         "name": name,
         "format": "onnx",

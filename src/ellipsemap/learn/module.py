@@ -25,7 +25,7 @@ from ellipsemap.learn.datamodule import EVAL_SPLITS
 from ellipsemap.learn.loss import ellipse_metrics, objective
 from ellipsemap.learn.models import EllipseNet, count_parameters, fold_batchnorm, with_normalizer
 from ellipsemap.learn.normalization import MODEL_KEYS, RELATIVE
-from ellipsemap.learn.schedule import budget_progress, lr_factor
+from ellipsemap.learn.schedule import adam_on_budget
 
 METRICS = ("loss", "loss_symmetric", "mse", "mae")
 
@@ -144,19 +144,7 @@ class EllipseModule(L.LightningModule):
 
     def configure_optimizers(self):
         t = self.hparams.train
-        opt = torch.optim.Adam(
-            self.net.parameters(), lr=float(t["lr"]), weight_decay=float(t["weight_decay"])
-        )
-        s = t["schedule"]
-
-        def factor(_step):
-            # the schedule follows the budget's progress (steps, samples or time), not the step count
-            return lr_factor(
-                budget_progress(self.trainer), s["name"], s["warmup"], s["div_start"], s["div_final"]
-            )
-
-        sched = torch.optim.lr_scheduler.LambdaLR(opt, factor)
-        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+        return adam_on_budget(self, self.net.parameters(), t["lr"], t["weight_decay"], t["schedule"])
 
     # --- evaluation ---------------------------------------------------------------------------
     def _evaluate(self, batch, prefix, with_objective=False):

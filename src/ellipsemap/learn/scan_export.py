@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import hashlib
 import logging
-import os
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +18,7 @@ from torch import nn
 
 from ellipsemap import __version__
 from ellipsemap.data.store import atomic_write_json
+from ellipsemap.learn.export import write_onnx
 from ellipsemap.learn.scan_net import ScanNet, macs_of
 
 log = logging.getLogger("ellipsemap.export")
@@ -41,28 +41,10 @@ def export_scan_onnx(
     net: ScanNet, path, *, name: str = "scan", opset: int = 17, extra: dict | None = None
 ) -> dict:
     """Write ``path`` and its card ``path.with_suffix('.json')`` atomically; returns the card."""
-    import onnx  # slow to import: only the export needs it
-
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     model = _Exported(net).eval().float()
     dummy = torch.full((2, net.geometry.n_beams), 5.0)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        torch.onnx.export(
-            model,
-            (dummy,),
-            str(tmp),
-            input_names=[INPUT],
-            output_names=[OBJECTNESS, VOTES],
-            dynamic_axes={INPUT: {0: "batch"}, OBJECTNESS: {0: "batch"}, VOTES: {0: "batch"}},
-            opset_version=opset,
-            dynamo=False,
-        )
-        onnx.checker.check_model(onnx.load(str(tmp)))
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    write_onnx(model, dummy, path, [INPUT], [OBJECTNESS, VOTES], opset)
     n = net.geometry.n_beams
     card = {
         "name": name,

@@ -34,7 +34,7 @@ from ellipsemap.learn.fit import build_trainer, quiet_lightning, resume_point
 from ellipsemap.learn.precision import choose_precision
 from ellipsemap.learn.scan_loss import scan_objective
 from ellipsemap.learn.scan_net import ScanNet, build_scan_net, macs_of
-from ellipsemap.learn.schedule import budget_progress, lr_factor
+from ellipsemap.learn.schedule import adam_on_budget
 from ellipsemap.sensor import LidarGeometry
 
 log = logging.getLogger("ellipsemap.train_scan")
@@ -147,18 +147,7 @@ class ScanModule(L.LightningModule):
 
     def configure_optimizers(self):
         r = self.recipe
-        opt = torch.optim.Adam(
-            self.net.parameters(), lr=float(r["lr"]), weight_decay=float(r["weight_decay"])
-        )
-        s = r["schedule"]
-
-        def factor(_step):
-            return lr_factor(
-                budget_progress(self.trainer), s["name"], s["warmup"], s["div_start"], s["div_final"]
-            )
-
-        sched = torch.optim.lr_scheduler.LambdaLR(opt, factor)
-        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+        return adam_on_budget(self, self.net.parameters(), r["lr"], r["weight_decay"], r["schedule"])
 
     def _evaluate(self, batch, prefix):
         from ellipsemap.evaluation.scenes import match_scene  # numpy; the grouping's scoring

@@ -58,3 +58,21 @@ def budget_progress(trainer) -> float:
     if math.isfinite(total_steps) and total_steps > 0:
         fractions.append(trainer.global_step / total_steps)
     return min(1.0, max(fractions)) if fractions else 0.0
+
+
+def adam_on_budget(module, params, lr: float, weight_decay: float, schedule: dict) -> dict:
+    """Lightning's ``configure_optimizers`` answer: Adam at ``lr`` scaled every step by
+    :func:`lr_factor` of ``module.trainer``'s budget progress (steps, samples or time), not of the
+    step count."""
+    import torch  # the schedule itself is plain Python
+
+    opt = torch.optim.Adam(params, lr=float(lr), weight_decay=float(weight_decay))
+    s = schedule
+
+    def factor(_step):
+        return lr_factor(
+            budget_progress(module.trainer), s["name"], s["warmup"], s["div_start"], s["div_final"]
+        )
+
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, factor)
+    return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}

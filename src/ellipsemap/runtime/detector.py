@@ -61,8 +61,8 @@ def check_graph(session, card: dict, path: Path) -> None:
         raise GeometryMismatch(f"{path} gives outputs of shape {out}, not (N, 5) ellipses")
 
 
-def open_session(path, card, threads, providers, optimization, verify, log_severity):
-    """``(session, card, path)``: the ONNX model at ``path`` on ONNX Runtime, with its card (read
+def load_model(path, card, threads, providers, optimization, verify, log_severity):
+    """``(engine, card, path)``: the ONNX model at ``path`` on ONNX Runtime, with its card (read
     from beside it unless given, checked against the file when ``verify``); the settings as in
     :meth:`Detector.from_onnx`."""
     import onnxruntime as ort  # slow to import: a runtime with a classical fit never needs it
@@ -96,8 +96,8 @@ def open_session(path, card, threads, providers, optimization, verify, log_sever
     missing = [p for p in wanted if p not in available]
     if missing:
         raise ValueError(f"execution provider(s) {missing} not available here; available: {available}")
-    session = ort.InferenceSession(os.fspath(path), sess_options=opts, providers=wanted)
-    return session, card, path
+    engine = ort.InferenceSession(os.fspath(path), sess_options=opts, providers=wanted)
+    return engine, card, path
 
 
 class Detector:
@@ -131,7 +131,7 @@ class Detector:
         segments per ONNX Runtime call (a larger batch is split: memory stays bounded);
         ``log_severity``: ONNX Runtime's own log level (0 verbose ... 3 errors only).
         """
-        session, card, path = open_session(path, card, threads, providers, optimization, verify, log_severity)
+        session, card, path = load_model(path, card, threads, providers, optimization, verify, log_severity)
         check_graph(session, card, path)
         return cls(session, card, path, min_radius, max_batch)
 

@@ -207,7 +207,7 @@ class SituationAwareness:
                 f"{where / 'detector.yaml'} (conf/runtime/detector.yaml has them all; the code "
                 "holds no default for them)"
             )
-        session = dict(
+        loading = dict(
             threads=int(d["threads"]) or None,
             providers=d["providers"],
             optimization=d["optimization"],
@@ -217,9 +217,9 @@ class SituationAwareness:
         card_path = card_path_for(onnx_path)
         card = json.loads(card_path.read_text()) if card_path.exists() else None
         if card is not None and is_one_pass(card):  # one call per scan, no segmentation
-            detector = OnePassDetector.from_onnx(onnx_path, card, grouping=config.get("grouping"), **session)
+            detector = OnePassDetector.from_onnx(onnx_path, card, grouping=config.get("grouping"), **loading)
         else:
-            detector = Detector.from_onnx(onnx_path, card, max_batch=int(d["max_batch"]), **session)
+            detector = Detector.from_onnx(onnx_path, card, max_batch=int(d["max_batch"]), **loading)
         noise = d["noise"]
         if noise not in ("card", "card_polar", "mapping"):
             raise ValueError(f"detector.noise={noise!r} must be card, card_polar or mapping")

@@ -210,9 +210,7 @@ def bench_scene(
 
     opts = ort.SessionOptions()
     opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    opts.log_severity_level = (
-        detector.session.get_session_options().log_severity_level
-    )  # as quiet as the runtime
+    opts.log_severity_level = int(sa.config["detector"]["log_severity"])  # as quiet as the runtime
     n_threads = threads if threads is not None else int(sa.config.get("detector", {}).get("threads", 0) or 0)
     if n_threads:
         opts.intra_op_num_threads = n_threads
