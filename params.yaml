@@ -237,16 +237,18 @@ export:
   - 10.5
   int8: qat
   qat:
-    minutes: 3.0
+    steps: 120
     lr: 2.0e-05
     batch_size: 128
-    freeze_after: 200
+    calibration_batches: 50
+    float_first_conv: true
     weight_bits: 7
     loss: symmetric
     n_train: 400000
     seed: 0
     threads: null
   n_calibration: 512
+  static_weight_bits: 7
   one_pass: scan
   one_pass_check: 2000
   one_pass_parity: 64

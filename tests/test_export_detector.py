@@ -285,10 +285,10 @@ def test_scaled_frame_is_scale_equivariant_and_exports(tmp_path, head):
 
 
 def test_quantisation_aware_fine_tuning_exports_an_integer_graph(tmp_path):
-    """learn/qat.py: the conv stack and the regressor get fake quantisation (12 fused conv + ReLU),
-    a few steps of fine-tuning lower the loss, and the QDQ export is that model: run in float by
-    ONNX Runtime it equals the fake-quantised torch net; with ORT's optimisations every conv runs
-    on the integer kernels (QLinearConv)."""
+    """learn/qat.py: the conv stack behind the first conv and the regressor get fake quantisation
+    (11 fused conv + ReLU, 3 linear), a few steps of fine-tuning lower the loss, and the QDQ export
+    is that model: run in float by ONNX Runtime it equals the fake-quantised torch net; with ORT's
+    optimisations every conv but the float first one runs on the integer kernels (QLinearConv)."""
     import onnx
     import onnxruntime as ort
     import torch.ao.quantization as tq
@@ -323,12 +323,11 @@ def test_quantisation_aware_fine_tuning_exports_an_integer_graph(tmp_path):
         det,
         Split(),
         characteristic_points_loss_symmetric,
-        minutes=5.0,
+        steps=12,
         lr=1e-3,
         batch_size=32,
-        freeze_after=5,
-        max_steps=12,
-    )  # steps, not seconds: the same on a busy machine
+        calibration_batches=2,
+    )
     with torch.no_grad():
         ref = det(torch.as_tensor(x, dtype=torch.float32)).numpy()
     after = float(
@@ -336,7 +335,7 @@ def test_quantisation_aware_fine_tuning_exports_an_integer_graph(tmp_path):
     )
     assert run["steps"] == 12 and after < before
     weights = qat._weight_quantisers(det)  # after the fine-tune: int8's clamp back
-    assert len(weights) == 15 and all(
+    assert len(weights) == 14 and all(
         (w.activation_post_process.quant_min, w.activation_post_process.quant_max) == (-128, 127)
         for w in weights
     )
@@ -345,7 +344,7 @@ def test_quantisation_aware_fine_tuning_exports_an_integer_graph(tmp_path):
         for mod in det.modules()
         if (w := getattr(mod, "weight_fake_quant", None)) is not None
     ]
-    assert len(top) == 15 and max(top) <= 63.5 + 1e-3 and min(top) > 40.0  # 7 bits used, never clamped
+    assert len(top) == 14 and max(top) <= 63.5 + 1e-3 and min(top) > 40.0  # 7 bits used, never clamped
     qat.export_qdq(det, tmp_path / "q.onnx", G.n_beams)
     ops = [n.op_type for n in onnx.load(str(tmp_path / "q.onnx")).graph.node]
     assert ops.count("Conv") == 12 and ops.count("QuantizeLinear") >= 12
@@ -361,7 +360,78 @@ def test_quantisation_aware_fine_tuning_exports_an_integer_graph(tmp_path):
     opt.optimized_model_filepath = str(tmp_path / "q.opt.onnx")
     ort.InferenceSession(str(tmp_path / "q.onnx"), opt, providers=["CPUExecutionProvider"])
     fused = [n.op_type for n in onnx.load(str(tmp_path / "q.opt.onnx")).graph.node]
-    assert "Conv" not in fused and fused.count("QLinearConv") + fused.count("ConvInteger") >= 12
+    assert fused.count("Conv") == 1 and fused.count("QLinearConv") + fused.count("ConvInteger") >= 11
+
+
+def test_qat_calibration_fixes_the_median_of_the_batch_ranges():
+    """learn/qat.calibrate: each activation range is the median of its per-batch minima and maxima,
+    so one batch with a far return (depths many times the others') does not stretch it, and it stays
+    put when the net then runs such scans; float_first_conv=False quantises the first conv too."""
+    import torch.ao.quantization as tq
+
+    from ellipsemap.learn import qat
+    from ellipsemap.learn.models import with_normalizer
+
+    torch.manual_seed(2)
+
+    def detector(float_first):
+        return qat.prepare(
+            with_normalizer(
+                build_model("vgg", head="log_shape", init="kaiming", frame="scaled"),
+                -0.1,
+                0.9,
+                relative=True,
+                scaled=True,
+            ),
+            float_first_conv=float_first,
+        )
+
+    det = detector(True)
+    assert isinstance(det[1].features[0], torch.nn.Conv1d) and not hasattr(
+        det[1].features[0], "weight_fake_quant"
+    )
+    assert len(qat._weight_quantisers(detector(False))) == len(qat._weight_quantisers(det)) + 1
+    wild = scans(16, seed=9)
+    wild[:, 0] = 9.5  # a far return in every scan
+    batches = [scans(16, seed=s) for s in range(4)] + [wild]
+
+    class Split:
+        k = -1
+
+        def __len__(self):
+            return 16
+
+        def gather(self, idx, fill=np.nan):
+            self.k += 1
+            return batches[self.k], None
+
+    inputs = det[1].features[-1].quant.activation_post_process
+    seen = []
+    hook = (
+        det[1]
+        .features[-1]
+        .register_forward_pre_hook(lambda m, i: seen.append((float(i[0].min()), float(i[0].max()))))
+    )
+    qat.calibrate(det, Split(), 5, 16, np.random.default_rng(0))
+    hook.remove()
+    lo, hi = np.median(seen, axis=0)
+    assert seen[-1][1] > 2 * hi  # the far returns' batch, left out by the median
+    got = inputs.activation_post_process
+    assert float(got.min_val) == pytest.approx(lo, abs=1e-6) and float(got.max_val) == pytest.approx(
+        hi, rel=1e-5
+    )
+    scale, _ = inputs.calculate_qparams()
+    assert float(inputs.scale) == pytest.approx(float(scale)) and float(inputs.scale) * 255 <= 1.01 * (
+        hi - min(lo, 0)
+    )
+    with torch.no_grad():
+        det(torch.as_tensor(wild, dtype=torch.float32))
+    assert float(got.max_val) == pytest.approx(hi, rel=1e-5)
+    assert all(
+        not m.observer_enabled[0]
+        for m in det.modules()
+        if isinstance(m, tq.FakeQuantize) and m.dtype != torch.qint8
+    )
 
 
 def test_int8_mode_reads_the_names_and_the_earlier_booleans():
@@ -409,3 +479,36 @@ def test_ellipse_difference_is_modulo_pi_in_psi():
     assert ellipse_difference(a, b)[0].tolist() == pytest.approx([0, 0, 2e-7, 0.1, 0], abs=1e-12)
     turned = np.array([[1.0, 2.0, 0.3, 0.2, 0.2]])
     assert ellipse_difference(turned, np.array([[1.0, 2.0, 1.2, 0.2, 0.2]])).max() == 0.0
+
+
+def test_static_int8_weights_keep_to_the_bits_asked(tmp_path):
+    """learn/int8.quantize_int8: weight_bits=7 scales every quantised weight into [-64, 64] (clear
+    of the int16 saturation of ONNX Runtime's AVX2 u8s8 kernels), 8 uses int8's whole range; the
+    7-bit graph still runs what the float one does, to a few steps; other widths are refused."""
+    import onnx
+    import onnxruntime as ort
+    from onnx import numpy_helper
+
+    from ellipsemap.compose import ConfigError
+    from ellipsemap.learn.int8 import quantize_int8
+
+    torch.manual_seed(3)
+    net = build_model("vgg", head="log_radii", init="kaiming")
+    export_onnx(net, 0.0, 10.0, tmp_path / "f.onnx", G, name="vgg")
+    x = scans(32, seed=4).astype(np.float32)
+    widest = {}
+    for bits in (7, 8):
+        quantize_int8(tmp_path / "f.onnx", tmp_path / f"q{bits}.onnx", x, bits)
+        g = onnx.load(str(tmp_path / f"q{bits}.onnx")).graph
+        weights = [numpy_helper.to_array(t) for t in g.initializer if t.data_type == onnx.TensorProto.INT8]
+        assert len(weights) >= 12
+        widest[bits] = max(int(np.abs(w.astype(np.int32)).max()) for w in weights)
+    assert widest[7] <= 64 < widest[8]
+
+    def run(path):
+        return ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).run(None, {"ranges": x})[0]
+
+    ref, got = run(tmp_path / "f.onnx"), run(tmp_path / "q7.onnx")
+    assert np.median(np.abs(got[:, :2] - ref[:, :2])) < 0.02  # m: the centre of an untrained net
+    with pytest.raises(ConfigError, match="static_weight_bits"):
+        quantize_int8(tmp_path / "f.onnx", tmp_path / "q6.onnx", x, 6)

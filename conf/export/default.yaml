@@ -9,10 +9,12 @@ int8: qat            # also write exports/<net>.int8.onnx and measure its cost: 
                      # quantisation, learn/qat.py) | static (post-training, calibrated: the deep convs lose the
                      # shape; the int8 card's `check` says how much) | none
 qat:                 # quantisation-aware fine-tuning of each net (export.int8=qat), fp32 on the CPU
-  minutes: 3.0       # wall clock per net
+  steps: 120         # per net: a budget in steps, the same int8 model on any machine
   lr: 2.0e-5         # Adam, constant: a nudge of the trained weights
   batch_size: 128
-  freeze_after: 200  # steps after which the activation ranges are frozen (then only the weights move)
+  calibration_batches: 50   # training batches whose mean per-batch min / max fix the activation ranges
+                            # before the first step (then only the weights move)
+  float_first_conv: true    # the first conv (it sees the raw, heavy-tailed depth) stays float
   weight_bits: 7     # 7 | 8: the weights scaled to [-64, 64] (exported as int8): ONNX Runtime's u8s8 kernels on
                      # AVX2 sum uint8 x int8 pairs in int16, which saturates with full 8-bit weights (learn/qat.py)
   loss: ${train.loss}   # eq1 | symmetric: as in training (a log_shape head needs symmetric)
@@ -20,6 +22,7 @@ qat:                 # quantisation-aware fine-tuning of each net (export.int8=q
   seed: 0
   threads: null      # torch threads (null: torch's default)
 n_calibration: 512   # validation scans that calibrate the int8 activations
+static_weight_bits: 7   # 7 | 8: static int8's weights scaled to [-64, 64], as qat.weight_bits and for its reason
 one_pass: scan       # also export the one-pass detector (models/scan, `train_scan`) as exports/<this>.onnx, with
                      # an int8 model unless int8=none (static: calibrated on validation scenes); null: not
 one_pass_check: 2000 # test scenes for its accuracy check and detection noise, validation scenes for int8 calibration

@@ -29,10 +29,17 @@ def latency_ms(session_run, x, repeats=50) -> float:
     return 1e3 * float(np.median(t))
 
 
-def quantize_int8(src: Path, dst: Path, calibration: np.ndarray, batch: int = 64, exclude=()) -> None:
+def quantize_int8(
+    src: Path, dst: Path, calibration: np.ndarray, weight_bits: int, batch: int = 64, exclude=()
+) -> None:
     """Static int8 quantisation (QDQ, per-channel int8 weights, uint8 activations) calibrated on
-    ``calibration`` scans: the integer kernels of ONNX Runtime on x86 (VNNI). ``exclude``: names
-    of nodes kept in float (a regression head whose outputs need more than 8 bits)."""
+    ``calibration`` scans: the integer kernels of ONNX Runtime on x86. ``weight_bits`` 7 scales the
+    weights to [-64, 64] (ONNX Runtime's ``reduce_range``): its u8s8 kernels on AVX2 without VNNI
+    sum pairs of uint8 x int8 products in int16, which saturates with full 8-bit weights (see
+    :func:`ellipsemap.learn.qat.narrow_weights`). ``exclude``: names of nodes kept in float (a
+    regression head whose outputs need more than 8 bits)."""
+    if weight_bits not in (7, 8):
+        raise ConfigError(f"export.static_weight_bits must be 7 or 8, got {weight_bits!r}")
     from onnxruntime.quantization import (  # slow to import: only a quantisation needs it
         CalibrationDataReader,
         QuantFormat,
@@ -65,6 +72,7 @@ def quantize_int8(src: Path, dst: Path, calibration: np.ndarray, batch: int = 64
             activation_type=QuantType.QUInt8,
             weight_type=QuantType.QInt8,
             nodes_to_exclude=list(exclude),
+            reduce_range=weight_bits == 7,
         )
         tmp.replace(dst)
     finally:
@@ -75,10 +83,11 @@ def quantize_int8(src: Path, dst: Path, calibration: np.ndarray, batch: int = 64
 INT8 = ("qat", "static", "none")
 # conf/export/default.yaml's export.qat keys: read as they are, the code holds no default for any
 QAT_KEYS = (
-    "minutes",
+    "steps",
     "lr",
     "batch_size",
-    "freeze_after",
+    "calibration_batches",
+    "float_first_conv",
     "weight_bits",
     "loss",
     "n_train",
@@ -124,15 +133,15 @@ def quantize_aware(ckpt: Path, dst: Path, cfg, n_beams: int, check_scans: np.nda
             f"export.qat.loss=eq1 with {ckpt}'s log-shape head brings back eq. (1)'s psi jump at "
             "+-90 deg: use export.qat.loss=symmetric (the default follows train.loss)"
         )
-    detector = qat.prepare(trained, int(q.weight_bits))
+    detector = qat.prepare(trained, int(q.weight_bits), bool(q.float_first_conv))
     run = qat.finetune(
         detector,
         train,
         loss_fn,
-        float(q.minutes),
+        int(q.steps),
         float(q.lr),
         int(q.batch_size),
-        int(q.freeze_after),
+        int(q.calibration_batches),
         seed=int(q.seed),
         threads=q.threads,
     )

@@ -2,15 +2,20 @@
 
 Static post-training quantisation loses the laptop VGG's shape: its deep convs carry the shape in
 small differences that 8 bits per tensor, calibrated once, round away (the int8 card's ``check``). Here the
-trained net is fine-tuned for a few minutes with the rounding in the loop (fake quantisation:
-per-channel symmetric weights scaled to 7 bits, uint8 activations with moving-average ranges),
-so that its weights learn to live with it; the activation ranges are frozen part-way, the
+trained net is fine-tuned for a fixed number of steps with the rounding in the loop (fake
+quantisation: per-channel symmetric weights scaled to 7 bits, uint8 activations), so that its
+weights learn to live with it. The activation ranges are calibrated first, as the mean of the
+per-batch minima and maxima over a number of training batches, and then stay fixed: the scaled
+input is heavy-tailed (a large object near the sensor lies tens of units behind its nearest
+return), so a range that follows the batches jumps with them and the fine-tuning chases it. The
 weights' ranges follow the weights to the end, and the model is exported with QuantizeLinear /
 DequantizeLinear pairs, which ONNX Runtime runs with its integer kernels.
 
 Only the conv stack (its 1D convs mapped to QAT modules by hand: torch's default mapping has
 none, :func:`qat_modules`) and the fully connected regressor are quantised; the normaliser, the anchor
-of the segment frame and the radius head stay float (they are a handful of element-wise ops).
+of the segment frame and the radius head stay float (they are a handful of element-wise ops), and
+so does the first conv (``float_first_conv``): it sees the raw heavy-tailed depth, and it is
+under 1 % of the net's multiply-adds.
 """
 
 from __future__ import annotations
@@ -128,42 +133,87 @@ def _fused(seq: nn.Sequential) -> nn.Sequential:
     return tq.fuse_modules_qat(seq, pairs)
 
 
-def prepare(detector: nn.Sequential, weight_bits: int = 7) -> nn.Sequential:
+def prepare(detector: nn.Sequential, weight_bits: int = 7, float_first_conv: bool = True) -> nn.Sequential:
     """``detector`` (a ``ScanDetector``: normaliser, EllipseNet) with fake quantisation on its conv
     stack and regressor (conv + ReLU and linear + ReLU fused), in place, in training mode;
-    ``weight_bits``: see :func:`narrow_weights`."""
+    ``weight_bits``: see :func:`narrow_weights`; ``float_first_conv``: the first conv and its
+    ReLU stay float, the integer part starts behind them."""
     net = detector[1]
-    net.features, net.regressor = Quantised(_fused(net.features)), Quantised(_fused(net.regressor))
-    net.features.qconfig = net.regressor.qconfig = qconfig()
+    layers = list(net.features)
+    first = next(i for i, m in enumerate(layers) if isinstance(m, nn.ReLU)) + 1 if float_first_conv else 0
+    quantised = Quantised(_fused(nn.Sequential(*layers[first:])))
+    net.features = nn.Sequential(*layers[:first], quantised) if first else quantised
+    net.regressor = Quantised(_fused(net.regressor))
+    quantised.qconfig = net.regressor.qconfig = qconfig()
     detector.float().train()
     tq.prepare_qat(net, mapping=qat_modules(), inplace=True)
     narrow_weights(net, weight_bits)
     return detector
 
 
+def _activation_observers(module: nn.Module):
+    return [
+        m.activation_post_process
+        for m in module.modules()
+        if isinstance(m, tq.FakeQuantize) and m.dtype != torch.qint8
+    ]
+
+
+def calibrate(detector: nn.Sequential, split, batches: int, batch_size: int, rng) -> None:
+    """Set the activation ranges of a :func:`prepare`-d detector to the median of the per-batch
+    minima and maxima over ``batches`` batches of ``split`` (no step taken), then fix them
+    (:func:`freeze_activations`). The median, not the mean or a moving average: the per-batch
+    maximum is heavy-tailed (a batch with a large object near the sensor), and a range stretched to
+    such a batch leaves the other scans' shapes a few steps of 8 bits."""
+    if batches < 1:
+        raise ValueError(f"calibration needs at least one batch, got {batches!r}")
+    detector.train()
+    observers = _activation_observers(detector)
+    seen = [[] for _ in observers]
+    with torch.no_grad():
+        for _ in range(batches):
+            for obs in observers:
+                obs.averaging_constant = 1.0  # the observer holds this batch's range
+            x, _ = split.gather(rng.integers(0, len(split), batch_size), fill=np.nan)
+            detector(torch.as_tensor(x, dtype=torch.float32))
+            for obs, s in zip(observers, seen):
+                s.append((float(obs.min_val), float(obs.max_val)))
+    for obs, s in zip(observers, seen):
+        lo, hi = np.median(np.asarray(s), axis=0)
+        obs.min_val.fill_(lo)
+        obs.max_val.fill_(hi)
+    freeze_activations(detector)
+    for m in detector.modules():  # the fake quantisers' scales from the fixed ranges
+        if isinstance(m, tq.FakeQuantize) and m.dtype != torch.qint8:
+            scale, zero_point = m.calculate_qparams()
+            m.scale.resize_(scale.shape).copy_(scale)
+            m.zero_point.resize_(zero_point.shape).copy_(zero_point)
+
+
 def finetune(
     detector: nn.Sequential,
     split,
     loss_fn,
-    minutes: float,
+    steps: int,
     lr: float,
     batch_size: int,
-    freeze_after: int,
+    calibration_batches: int,
     seed: int = 0,
     threads: int | None = None,
-    max_steps: int | None = None,
 ) -> dict:
-    """Fine-tune a :func:`prepare`-d detector on ``split`` (a ``SparseSplit``) for ``minutes`` of
-    wall clock (or ``max_steps`` steps, whichever comes first) with Adam at ``lr``; the activation
-    ranges are frozen after ``freeze_after`` steps
-    (the weights' ranges follow the weights to the end). Returns ``{"steps", "seconds", "loss_last"}``."""
+    """Calibrate a :func:`prepare`-d detector's activation ranges on ``calibration_batches``
+    batches of ``split`` (a ``SparseSplit``, :func:`calibrate`), then fine-tune it for ``steps``
+    steps with Adam at ``lr``: a budget in steps, so that the int8 model is the same on any
+    machine. Returns ``{"steps", "seconds", "loss_last"}``."""
     if threads:
         torch.set_num_threads(int(threads))
     rng = np.random.default_rng(seed)
+    t0 = time.perf_counter()
+    calibrate(detector, split, int(calibration_batches), batch_size, rng)
     opt = torch.optim.Adam(detector.parameters(), lr=lr)
     detector.train()
-    t0, step, recent = time.perf_counter(), 0, []
-    while time.perf_counter() - t0 < 60.0 * minutes and (max_steps is None or step < max_steps):
+    recent = []
+    for step in range(1, int(steps) + 1):
         x, y = split.gather(rng.integers(0, len(split), batch_size), fill=np.nan)
         loss = loss_fn(
             detector(torch.as_tensor(x, dtype=torch.float32)), torch.as_tensor(y, dtype=torch.float32)
@@ -171,16 +221,13 @@ def finetune(
         opt.zero_grad()
         loss.backward()
         opt.step()
-        step += 1
         recent = (recent + [loss.item()])[-50:]
-        if step == freeze_after:
-            freeze_activations(detector)
         if step % 100 == 0:
             log.info("qat step %d, %.0f s, loss %.4f m", step, time.perf_counter() - t0, np.mean(recent))
     freeze(detector)
     detector.eval()
     return {
-        "steps": step,
+        "steps": int(steps),
         "seconds": time.perf_counter() - t0,
         "loss_last": float(np.mean(recent)) if recent else None,
     }

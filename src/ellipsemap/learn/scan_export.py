@@ -191,12 +191,14 @@ def export_one_pass(ckpt: Path, out_dir: Path, scenes_root, e, grouping: dict, m
 
         head = [n.name for n in onnx.load(str(path)).graph.node if n.op_type == "Conv"][-1]
         # the head's outputs (offsets, log radii) need more than 8 bits: it stays in float
-        quantize_int8(path, qpath, val.ranges[: int(e.n_calibration)], exclude=[head])
+        quantize_int8(
+            path, qpath, val.ranges[: int(e.n_calibration)], int(e.static_weight_bits), exclude=[head]
+        )
         qm = measure(qpath)
         qcard = {
             **card,
             **qm,
-            "precision": "int8 (static QDQ, calibrated on validation scenes; the head in float)",
+            "precision": f"int8 (static QDQ, {int(e.static_weight_bits)}-bit weights, calibrated on validation scenes; the head in float)",
             "sha256": hashlib.sha256(qpath.read_bytes()).hexdigest(),
             "fp32_model": path.name,
         }
@@ -204,6 +206,7 @@ def export_one_pass(ckpt: Path, out_dir: Path, scenes_root, e, grouping: dict, m
         card["int8"] = {
             "file": qpath.name,
             "method": "static",
+            "weight_bits": int(e.static_weight_bits),
             "check": qm["check"],
             "latency_ms": qm["latency_ms"],
         }

@@ -2,7 +2,7 @@
 
 Parity is checked on real test scans: ONNX Runtime against a float64 torch run of the same
 model, max abs difference <= `export.parity_tol`. Optionally an int8 model beside it
-(`export.int8`: qat, a few minutes of quantisation-aware fine-tuning, `learn/qat.py`; or static
+(`export.int8`: qat, a fixed number of steps of quantisation-aware fine-tuning, `learn/qat.py`; or static
 quantisation calibrated on validation scans), its accuracy cost and latency measured and written
 into the card.
 
@@ -107,8 +107,8 @@ def main(cfg):
         if mode != "none":
             qpath = out_dir / f"{net}.int8.onnx"
             if mode == "static":
-                quantize_int8(path, qpath, calibration)
-                how = "int8 (static QDQ, calibrated on validation scans)"
+                quantize_int8(path, qpath, calibration, int(e.static_weight_bits))
+                how = f"int8 (static QDQ, {int(e.static_weight_bits)}-bit weights, calibrated on validation scans)"
             else:
                 qat_run = quantize_aware(ckpt, qpath, cfg, test.geometry.n_beams, scans)
                 how = "int8 (QDQ after quantisation-aware fine-tuning on training scans)"
