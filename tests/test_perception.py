@@ -88,11 +88,21 @@ def scan_of(*ellipses, noise=0.0, seed=0):
 def test_segmentation_separates_objects_and_keeps_full_length_scans():
     a, b, c = [2.0, -1.0, 0.3, 0.4, 0.2], [3.0, 1.0, 0.0, 0.3, 0.3], [5.0, 0.0, 1.0, 0.5, 0.1]
     scan = scan_of(a, b, c, noise=0.01)
-    seg = AdaptiveBreakpointSegmenter(G)(scan)
+    # at 10 deg the elongated c keeps its grazing edge; the default's tighter threshold trades a few
+    # such beams for splitting objects a few cm apart (test_objects_a_few_cm_apart_...)
+    seg = AdaptiveBreakpointSegmenter(G, lambda_deg=10.0)(scan)
     assert len(seg.segments) == 3 and seg.scans.shape == (3, G.n_beams)
     for k, e in enumerate(sorted([a, b, c], key=lambda e: math.atan2(e[1], e[0]))):
         alone = np.isfinite(G.cast(np.array([e])))
         assert np.array_equal(np.isfinite(seg.scans[k]), alone)
+
+
+def test_objects_a_few_cm_apart_are_split_by_the_default_threshold():
+    """Two 0.15 m circles side by side, 1 cm apart, the far one 6 cm deeper (two legs, one a step
+    behind): the default breakpoint angle (17.5 deg) splits them, 10 deg makes them one cluster."""
+    near, far = [3.0, 0.0, 0.0, 0.15, 0.15], [3.06, 0.31, 0.0, 0.15, 0.15]
+    assert len(AdaptiveBreakpointSegmenter(G)(scan_of(near, far)).segments) == 2
+    assert len(AdaptiveBreakpointSegmenter(G, lambda_deg=10.0)(scan_of(near, far)).segments) == 1
 
 
 def test_adjacent_objects_at_different_depths_are_split():
@@ -110,10 +120,10 @@ def test_a_missing_beam_inside_an_object_does_not_split_it():
 
 @pytest.mark.parametrize("reading", [0.01, 0.0, -np.inf])
 def test_a_reading_nearer_than_the_window_splits_a_cluster_that_a_miss_would_not(reading):
-    """Two legs 0.19 m apart in depth with two beams between: as misses they are bridged (one
+    """Two legs 0.12 m apart in depth with two beams between: as misses they are bridged (one
     cluster); as a Hokuyo's error codes (or REP 117's -inf) they are an edge (two clusters)."""
     scan = np.full(G.n_beams, np.inf)
-    scan[500:508], scan[510:518] = 3.09, 2.90
+    scan[500:508], scan[510:518] = 3.09, 2.97
     missing, coded = scan.copy(), scan.copy()
     missing[508:510], coded[508:510] = np.nan, reading
     front = FrontEnd(G, FrontEndConfig())
