@@ -88,21 +88,28 @@ def scan_of(*ellipses, noise=0.0, seed=0):
 def test_segmentation_separates_objects_and_keeps_full_length_scans():
     a, b, c = [2.0, -1.0, 0.3, 0.4, 0.2], [3.0, 1.0, 0.0, 0.3, 0.3], [5.0, 0.0, 1.0, 0.5, 0.1]
     scan = scan_of(a, b, c, noise=0.01)
-    # at 10 deg the elongated c keeps its grazing edge; the default's tighter threshold trades a few
-    # such beams for splitting objects a few cm apart (test_objects_a_few_cm_apart_...)
-    seg = AdaptiveBreakpointSegmenter(G, lambda_deg=10.0)(scan)
+    seg = AdaptiveBreakpointSegmenter(G)(scan)
     assert len(seg.segments) == 3 and seg.scans.shape == (3, G.n_beams)
     for k, e in enumerate(sorted([a, b, c], key=lambda e: math.atan2(e[1], e[0]))):
         alone = np.isfinite(G.cast(np.array([e])))
         assert np.array_equal(np.isfinite(seg.scans[k]), alone)
 
 
-def test_objects_a_few_cm_apart_are_split_by_the_default_threshold():
-    """Two 0.15 m circles side by side, 1 cm apart, the far one 6 cm deeper (two legs, one a step
-    behind): the default breakpoint angle (17.5 deg) splits them, 10 deg makes them one cluster."""
+def test_a_tighter_breakpoint_angle_splits_objects_a_few_cm_apart_and_cuts_a_grazing_edge():
+    """The trade of perception.lambda_deg (docs/design.md): two 0.15 m circles side by side, 1 cm
+    apart, the far one 6 cm deeper (two legs, one a step behind), are one cluster at the default
+    10 deg and two at 17.5; an ellipse keeps all its returns at 10 deg, and at 17.5 loses the
+    outermost one, seen at grazing incidence."""
     near, far = [3.0, 0.0, 0.0, 0.15, 0.15], [3.06, 0.31, 0.0, 0.15, 0.15]
-    assert len(AdaptiveBreakpointSegmenter(G)(scan_of(near, far)).segments) == 2
-    assert len(AdaptiveBreakpointSegmenter(G, lambda_deg=10.0)(scan_of(near, far)).segments) == 1
+    assert len(AdaptiveBreakpointSegmenter(G)(scan_of(near, far)).segments) == 1
+    assert len(AdaptiveBreakpointSegmenter(G, lambda_deg=17.5)(scan_of(near, far)).segments) == 2
+    grazing = [2.0, -1.0, 0.3, 0.4, 0.2]
+    hits = np.isfinite(G.cast(np.array([grazing])))
+    kept = [
+        np.isfinite(AdaptiveBreakpointSegmenter(G, lambda_deg=lam)(scan_of(grazing, noise=0.01)).scans).any(0)
+        for lam in (10.0, 17.5)
+    ]
+    assert np.array_equal(kept[0], hits) and kept[1].sum() < hits.sum()
 
 
 def test_adjacent_objects_at_different_depths_are_split():

@@ -22,7 +22,7 @@ class FrontEndConfig:
     arena_x: tuple | None = None
     arena_y: tuple | None = None
     arena_z: tuple | None = None
-    lambda_deg: float = 17.5
+    lambda_deg: float = 10.0
     sigma_r: float = 0.01
     max_gap: int = 2
     min_hits: int = 5

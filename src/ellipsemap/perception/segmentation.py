@@ -49,7 +49,7 @@ class Segmentation:
 @dataclass(frozen=True)
 class AdaptiveBreakpointSegmenter:
     geometry: LidarGeometry
-    lambda_deg: float = 17.5  # incidence angle of the breakpoint threshold
+    lambda_deg: float = 10.0  # incidence angle of the breakpoint threshold
     sigma_r: float = 0.01  # range noise sd (m)
     max_gap: int = 2  # misses allowed inside a cluster (beams)
     min_hits: int = 5  # fewer returns: refused (the detector was trained on >= 5)
