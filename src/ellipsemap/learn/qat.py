@@ -4,7 +4,7 @@ Static post-training quantisation loses the laptop VGG's shape: its deep convs c
 small differences that 8 bits per tensor, calibrated once, round away (the int8 card's ``check``). Here the
 trained net is fine-tuned for a fixed number of steps with the rounding in the loop (fake
 quantisation: per-channel symmetric weights scaled to 7 bits, uint8 activations), so that its
-weights learn to live with it. The activation ranges are calibrated first, as the mean of the
+weights learn to live with it. The activation ranges are calibrated first, as the median of the
 per-batch minima and maxima over a number of training batches, and then stay fixed: the scaled
 input is heavy-tailed (a large object near the sensor lies tens of units behind its nearest
 return), so a range that follows the batches jumps with them and the fine-tuning chases it. The
