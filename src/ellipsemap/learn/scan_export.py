@@ -198,7 +198,10 @@ def export_one_pass(ckpt: Path, out_dir: Path, scenes_root, e, grouping: dict, m
         qcard = {
             **card,
             **qm,
-            "precision": f"int8 (static QDQ, {int(e.static_weight_bits)}-bit weights, calibrated on validation scenes; the head in float)",
+            "precision": (
+                f"int8 (static QDQ, {int(e.static_weight_bits)}-bit weights, calibrated on validation "
+                "scenes; the head in float)"
+            ),
             "sha256": hashlib.sha256(qpath.read_bytes()).hexdigest(),
             "fp32_model": path.name,
         }

@@ -108,7 +108,8 @@ def main(cfg):
             qpath = out_dir / f"{net}.int8.onnx"
             if mode == "static":
                 quantize_int8(path, qpath, calibration, int(e.static_weight_bits))
-                how = f"int8 (static QDQ, {int(e.static_weight_bits)}-bit weights, calibrated on validation scans)"
+                bits = int(e.static_weight_bits)
+                how = f"int8 (static QDQ, {bits}-bit weights, calibrated on validation scans)"
             else:
                 qat_run = quantize_aware(ckpt, qpath, cfg, test.geometry.n_beams, scans)
                 how = "int8 (QDQ after quantisation-aware fine-tuning on training scans)"
