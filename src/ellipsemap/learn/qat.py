@@ -96,9 +96,8 @@ def freeze_activations(module: nn.Module) -> None:
     that grows widens its channel's range instead of being clamped: frozen weight ranges cost the
     integer kernels accuracy, likely because Adam moves a small weight by about lr per step whatever
     its size, pushing channels of small weights to the clamp, where they saturate."""
-    for m in module.modules():
-        if isinstance(m, tq.FakeQuantize) and m.dtype != torch.qint8:
-            m.disable_observer()
+    for m in _activation_quantisers(module):
+        m.disable_observer()
 
 
 def freeze(module: nn.Module) -> None:
@@ -151,12 +150,8 @@ def prepare(detector: nn.Sequential, weight_bits: int = 7, float_first_conv: boo
     return detector
 
 
-def _activation_observers(module: nn.Module):
-    return [
-        m.activation_post_process
-        for m in module.modules()
-        if isinstance(m, tq.FakeQuantize) and m.dtype != torch.qint8
-    ]
+def _activation_quantisers(module: nn.Module):
+    return [m for m in module.modules() if isinstance(m, tq.FakeQuantize) and m.dtype != torch.qint8]
 
 
 def calibrate(detector: nn.Sequential, split, batches: int, batch_size: int, rng) -> None:
@@ -168,26 +163,25 @@ def calibrate(detector: nn.Sequential, split, batches: int, batch_size: int, rng
     if batches < 1:
         raise ValueError(f"calibration needs at least one batch, got {batches!r}")
     detector.train()
-    observers = _activation_observers(detector)
-    seen = [[] for _ in observers]
+    quantisers = _activation_quantisers(detector)
+    for fq in quantisers:
+        fq.activation_post_process.averaging_constant = 1.0  # the observer holds the last batch's range
+    seen = np.empty((batches, len(quantisers), 2))
     with torch.no_grad():
-        for _ in range(batches):
-            for obs in observers:
-                obs.averaging_constant = 1.0  # the observer holds this batch's range
+        for k in range(batches):
             x, _ = split.gather(rng.integers(0, len(split), batch_size), fill=np.nan)
             detector(torch.as_tensor(x, dtype=torch.float32))
-            for obs, s in zip(observers, seen):
-                s.append((float(obs.min_val), float(obs.max_val)))
-    for obs, s in zip(observers, seen):
-        lo, hi = np.median(np.asarray(s), axis=0)
-        obs.min_val.fill_(lo)
-        obs.max_val.fill_(hi)
+            seen[k] = [
+                (float(fq.activation_post_process.min_val), float(fq.activation_post_process.max_val))
+                for fq in quantisers
+            ]
     freeze_activations(detector)
-    for m in detector.modules():  # the fake quantisers' scales from the fixed ranges
-        if isinstance(m, tq.FakeQuantize) and m.dtype != torch.qint8:
-            scale, zero_point = m.calculate_qparams()
-            m.scale.resize_(scale.shape).copy_(scale)
-            m.zero_point.resize_(zero_point.shape).copy_(zero_point)
+    for fq, (lo, hi) in zip(quantisers, np.median(seen, axis=0)):
+        fq.activation_post_process.min_val.fill_(lo)
+        fq.activation_post_process.max_val.fill_(hi)
+        scale, zero_point = fq.calculate_qparams()  # the fake quantiser's scale from the fixed range
+        fq.scale.resize_(scale.shape).copy_(scale)
+        fq.zero_point.resize_(zero_point.shape).copy_(zero_point)
 
 
 def finetune(

@@ -107,8 +107,8 @@ def main(cfg):
         if mode != "none":
             qpath = out_dir / f"{net}.int8.onnx"
             if mode == "static":
-                quantize_int8(path, qpath, calibration, int(e.static_weight_bits))
                 bits = int(e.static_weight_bits)
+                quantize_int8(path, qpath, calibration, bits)
                 how = f"int8 (static QDQ, {bits}-bit weights, calibrated on validation scans)"
             else:
                 qat_run = quantize_aware(ckpt, qpath, cfg, test.geometry.n_beams, scans)
