@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from helpers.onnx_models import circles_model, constant_scan_net
 
 from ellipsemap.evaluation.scenes import match_ellipses, summarise
 from ellipsemap.geometry import points_loss
@@ -18,19 +19,8 @@ from ellipsemap.sensor import LidarGeometry
 G = LidarGeometry()
 
 
-def constant_net(z0=0.2, z1=0.0, radius=0.2, logit=6.0) -> ScanNet:
-    """A net whose every beam says "object" and votes for the centre ``z0`` behind its return
-    (``z1`` across), radii ``radius``: a hand-set circle detector, no training."""
-    net = ScanNet(G).eval()
-    with torch.no_grad():
-        for p in net.parameters():
-            p.zero_()
-        net.head.bias.copy_(torch.tensor([logit, z0, z1, math.log(radius), 0.0, 0.0]))
-    return net
-
-
 def test_a_vote_is_decoded_in_its_beams_polar_frame():
-    net = constant_net(z0=0.3, z1=0.1, radius=0.25)
+    net = constant_scan_net(z0=0.3, z1=0.1, radius=0.25)
     with torch.no_grad():
         net.head.bias[4] = 0.2  # anisotropy a: rx = 0.25 e^0.2, ry = 0.25 e^-0.2, psi = phi
     ranges = torch.full((1, G.n_beams), 4.0)
@@ -222,12 +212,10 @@ def test_the_runtime_runs_the_one_pass_detector_on_the_level_scan_without_segmen
     """Through ONNX Runtime, the front end and the map: the map gets exactly the grouped votes
     of the level scan, two touching circles that segmentation merges into one segment give
     objects on both (the hand-set net votes for the point 0.06 m behind each return)."""
-    from ellipsemap.learn.scan_export import export_scan_onnx
     from ellipsemap.runtime import SituationAwareness
     from ellipsemap.runtime.one_pass import OnePassDetector
 
-    path = tmp_path / "circles.onnx"
-    export_scan_onnx(constant_net(z0=0.06, radius=0.06), path, extra={"grouping": {"radius": 1.5}})
+    path = circles_model(tmp_path, radius=0.06)
     truth = np.array([[3.0, -0.07, 0.0, 0.06, 0.06], [3.0, 0.07, 0.0, 0.06, 0.06]])  # 2 cm apart
     ranges = G.cast(truth)
     per_segment = SituationAwareness.with_classical("sensor_aware")

@@ -95,21 +95,86 @@ def test_segmentation_separates_objects_and_keeps_full_length_scans():
         assert np.array_equal(np.isfinite(seg.scans[k]), alone)
 
 
+NEAR_LEG, FAR_LEG = [3.0, 0.0, 0.0, 0.15, 0.15], [3.06, 0.31, 0.0, 0.15, 0.15]
+GRAZING = [2.0, -1.0, 0.3, 0.4, 0.2]
+
+
+def kept_beams(segmenter, scan):
+    return np.isfinite(segmenter(scan).scans).any(0)
+
+
 def test_a_tighter_breakpoint_angle_splits_objects_a_few_cm_apart_and_cuts_a_grazing_edge():
-    """The trade of perception.lambda_deg (docs/design.md): two 0.15 m circles side by side, 1 cm
-    apart, the far one 6 cm deeper (two legs, one a step behind), are one cluster at the default
-    10 deg and two at 17.5; an ellipse keeps all its returns at 10 deg, and at 17.5 loses the
-    outermost one, seen at grazing incidence."""
-    near, far = [3.0, 0.0, 0.0, 0.15, 0.15], [3.06, 0.31, 0.0, 0.15, 0.15]
-    assert len(AdaptiveBreakpointSegmenter(G)(scan_of(near, far)).segments) == 1
-    assert len(AdaptiveBreakpointSegmenter(G, lambda_deg=17.5)(scan_of(near, far)).segments) == 2
-    grazing = [2.0, -1.0, 0.3, 0.4, 0.2]
-    hits = np.isfinite(G.cast(np.array([grazing])))
+    """The trade of perception.lambda_deg without rejoining (docs/design.md): two 0.15 m circles
+    side by side, 1 cm apart, the far one 6 cm deeper (two legs, one a step behind), are one
+    cluster at 10 deg and two at 17.5; an ellipse keeps all its returns at 10 deg, and at 17.5
+    loses the outermost one, seen at grazing incidence."""
+    assert (
+        len(
+            AdaptiveBreakpointSegmenter(G, lambda_deg=10.0, lambda_join_deg=None)(
+                scan_of(NEAR_LEG, FAR_LEG)
+            ).segments
+        )
+        == 1
+    )
+    assert (
+        len(
+            AdaptiveBreakpointSegmenter(G, lambda_deg=17.5, lambda_join_deg=None)(
+                scan_of(NEAR_LEG, FAR_LEG)
+            ).segments
+        )
+        == 2
+    )
+    hits = np.isfinite(G.cast(np.array([GRAZING])))
     kept = [
-        np.isfinite(AdaptiveBreakpointSegmenter(G, lambda_deg=lam)(scan_of(grazing, noise=0.01)).scans).any(0)
-        for lam in (10.0, 17.5)
+        kept_beams(
+            AdaptiveBreakpointSegmenter(G, lambda_deg=lam, lambda_join_deg=None), scan_of(GRAZING, noise=0.01)
+        )
+        for lam in (10, 17.5)
     ]
     assert np.array_equal(kept[0], hits) and kept[1].sum() < hits.sum()
+
+
+def test_a_fragment_cut_off_by_the_tight_angle_rejoins_across_the_join_angle():
+    """Hysteresis: the default (20 deg, fragments rejoin across 8) splits the two legs and keeps
+    the grazing edge; the legs, each far more than min_hits returns, never rejoin."""
+    seg = AdaptiveBreakpointSegmenter(G)
+    assert (seg.lambda_deg, seg.lambda_join_deg) == (20.0, 8.0)
+    assert len(seg(scan_of(NEAR_LEG, FAR_LEG)).segments) == 2
+    scan = scan_of(GRAZING, noise=0.01)
+    assert not kept_beams(AdaptiveBreakpointSegmenter(G, lambda_deg=20.0, lambda_join_deg=None), scan).all(
+        where=np.isfinite(scan)
+    )
+    assert np.array_equal(kept_beams(seg, scan), np.isfinite(scan))
+    assert len(seg(scan).segments) == 1
+
+
+def test_a_fragment_rejoins_only_across_a_gap_the_join_angle_passes():
+    """Three returns one miss past an object's edge: 0.1 m deeper, the tight angle cuts them off
+    and the join angle brings them back; 0.3 m deeper they are clutter at either angle (refused);
+    a barrier beam (a near reading) in the miss keeps them apart whatever their depth."""
+    obj = [2.0, 0.0, 0.0, 0.3, 0.3]
+    edge = np.flatnonzero(np.isfinite(scan_of(obj)))[-1]
+
+    def with_fragment(deeper):
+        scan = scan_of(obj)
+        scan[edge + 2 : edge + 5] = scan[edge] + deeper
+        return scan
+
+    tight = AdaptiveBreakpointSegmenter(G, lambda_deg=20.0, lambda_join_deg=None)
+    joined = AdaptiveBreakpointSegmenter(G, lambda_deg=20.0, lambda_join_deg=8.0)
+    assert tight(with_fragment(0.1)).segments[0].last == edge
+    assert joined(with_fragment(0.1)).segments[0].last == edge + 4
+    clutter = joined(with_fragment(0.3))
+    assert clutter.segments[0].last == edge and clutter.refused["few_hits"] == 1
+    barrier = np.zeros(G.n_beams, bool)
+    barrier[edge + 1] = True
+    assert joined(with_fragment(0.1), barrier).segments[0].last == edge
+
+
+@pytest.mark.parametrize("lam, join", [(0.0, None), (90.0, None), (10.0, 12.0), (10.0, 0.0)])
+def test_impossible_breakpoint_angles_are_refused_naming_the_setting(lam, join):
+    with pytest.raises(ValueError, match="lambda"):
+        AdaptiveBreakpointSegmenter(G, lambda_deg=lam, lambda_join_deg=join)
 
 
 def test_adjacent_objects_at_different_depths_are_split():

@@ -26,7 +26,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy", reason="rclpy: the ros2 extra (pip install -e '.[ros2]')")
 from geometry_msgs.msg import PoseStamped  # noqa: E402
-from helpers.onnx_models import tiny_model  # noqa: E402
+from helpers.onnx_models import circles_model, tiny_model  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
@@ -332,9 +332,9 @@ def rig(tmp_path, monkeypatch):
 
 
 def domain_id(k: int) -> int:
-    """A ROS domain of its own per xdist worker (process) and test ``k`` (0..3), within 1..100:
+    """A ROS domain of its own per xdist worker (process) and test ``k`` (0..4), within 1..100:
     Fast DDS derives ports from the domain id, and ids above 101 collide with ephemeral ports."""
-    return 1 + (os.getpid() % 25) * 4 + k
+    return 1 + (os.getpid() % 20) * 5 + k
 
 
 def summary_counts(out: str) -> dict:
@@ -492,6 +492,45 @@ def test_node_runs_an_onnx_model_on_odometry(rig, tmp_path):
     assert c["received"] == c["processed"] + c["refused"] + c["skipped"], c["line"]
     assert c["refused"] == 0 and len(r.maps) <= c["maps"] == c["processed"], c["line"]
     assert "stands in for the CNN" not in out  # the model was used, not the classical fallback
+
+
+def test_node_runs_a_one_pass_model_and_keeps_two_touching_objects_apart(rig, tmp_path):
+    """A one-pass model given by ``-p model`` (its card says so): the node maps the whole level
+    scan at once, so two circles 2 cm apart, one segment for a per-segment detector, are two
+    confirmed elements, each within its object's radius, with an id of its own. The hand-set net votes for the
+    point one radius behind each return."""
+    model = circles_model(tmp_path, radius=0.06)
+    r = rig({"model": str(model), "detector.threads": 1}, k=4)
+    two = [
+        {"id": k, "rx": 0.06, "ry": 0.06, "trajectory": {"type": "static", "position": [3.0, y]}}
+        for k, y in enumerate((-0.07, 0.07))
+    ]
+    sim = frames(scene(robot_velocity=(0.0, 0.0), objects=two), 2.0)
+    g = LidarGeometry()
+    r.wait_for_node(g)
+    for f in sim:
+        r.pose_pub.publish(pose_stamped(f.stamp, f.robot_pose))
+        r.scan_pub.publish(laser_scan(f.stamp, f.ranges, g))
+        r.paced(f.stamp)
+    r.wait_until(lambda: r.maps and r.maps[-1]["stamp"] >= sim[-1].stamp - 1e-6, 20.0, "the last map")
+    truth = {round(f.stamp, 6): f for f in sim}
+    settled = [m for m in r.scene_maps() if m["stamp"] >= START + 0.5]
+    assert len(settled) >= 0.5 * (len(sim) - RATE / 2), len(settled)  # a floor: mostly in lockstep
+    ids = {}
+    for m in settled:
+        f = truth[round(m["stamp"], 6)]
+        confirmed = [e for e in m["elements"] if e["confirmed"]]
+        assert len(confirmed) == 2, (m["stamp"], m["elements"])
+        for e in confirmed:
+            obj, dist = nearest(e, f.ellipses)
+            assert dist < 0.06, (m["stamp"], obj, e["t"], f.ellipses[obj])  # within its radius
+            assert ids.setdefault(obj, e["id"]) == e["id"], f"object {obj} changed id at {m['stamp']}"
+    assert sorted(ids) == [0, 1] and len(set(ids.values())) == 2
+    rc, out = r.stop()
+    assert rc == 0, out
+    c = summary_counts(out)
+    assert c["refused"] == 0 and c["received"] == c["processed"] + c["skipped"], c["line"]
+    assert "stands in for the CNN" not in out
 
 
 def test_pose_type_tf_without_tf2_is_a_setup_error(rig):

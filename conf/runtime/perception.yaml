@@ -4,7 +4,9 @@ range_max: 10.0
 arena_x: null         # [min, max] m in the world: drop returns outside a flight-arena box
 arena_y: null         # (walls, floor, ceiling); null = unbounded
 arena_z: null
-lambda_deg: 10.0      # adaptive breakpoint incidence angle (Borges and Aldon)
+lambda_deg: 20.0      # adaptive breakpoint incidence angle (Borges and Aldon): splits objects a few cm apart
+lambda_join_deg: 8.0  # a fragment of under min_hits returns rejoins its neighbour across this looser angle
+                      # (an object's grazing edge); null: fragments never rejoin
 sigma_r: 0.01         # m: range noise sd in the breakpoint threshold
 max_gap: 2            # misses allowed inside one cluster (beams)
 near_breaks: true     # a beam nearer than range_min (a sensor's error code at an edge, REP 117's -inf) ends

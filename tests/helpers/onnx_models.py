@@ -42,3 +42,29 @@ def tiny_model(tmp_path, n_beams=1081, name="m"):
     card = {"sensor": LidarGeometry().as_dict(), "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
     path.with_suffix(".json").write_text(json.dumps(card))
     return path, card
+
+
+def constant_scan_net(z0=0.2, z1=0.0, radius=0.2, logit=6.0):
+    """A one-pass net whose every beam says "object" and votes for the centre ``z0`` behind its
+    return (``z1`` across), radii ``radius``: a hand-set circle detector, no training."""
+    import math
+
+    import torch
+
+    from ellipsemap.learn.scan_net import ScanNet
+
+    net = ScanNet(LidarGeometry()).eval()
+    with torch.no_grad():
+        for p in net.parameters():
+            p.zero_()
+        net.head.bias.copy_(torch.tensor([logit, z0, z1, math.log(radius), 0.0, 0.0]))
+    return net
+
+
+def circles_model(tmp_path, radius=0.06, name="circles"):
+    """:func:`constant_scan_net` for circles of ``radius`` exported as a one-pass model with its card."""
+    from ellipsemap.learn.scan_export import export_scan_onnx
+
+    path = tmp_path / f"{name}.onnx"
+    export_scan_onnx(constant_scan_net(z0=radius, radius=radius), path, extra={"grouping": {"radius": 1.5}})
+    return path

@@ -22,7 +22,8 @@ class FrontEndConfig:
     arena_x: tuple | None = None
     arena_y: tuple | None = None
     arena_z: tuple | None = None
-    lambda_deg: float = 10.0
+    lambda_deg: float = 20.0
+    lambda_join_deg: float | None = 8.0
     sigma_r: float = 0.01
     max_gap: int = 2
     min_hits: int = 5
@@ -70,13 +71,14 @@ class FrontEnd:
         self.arena = ArenaFilter(cfg.arena_x, cfg.arena_y, cfg.arena_z)
         self.segmenter = AdaptiveBreakpointSegmenter(
             geometry,
-            cfg.lambda_deg,
-            cfg.sigma_r,
-            cfg.max_gap,
-            cfg.min_hits,
-            cfg.max_extent,
-            cfg.drop_fov_edge,
-            cfg.max_segments,
+            lambda_deg=cfg.lambda_deg,
+            lambda_join_deg=cfg.lambda_join_deg,
+            sigma_r=cfg.sigma_r,
+            max_gap=cfg.max_gap,
+            min_hits=cfg.min_hits,
+            max_extent=cfg.max_extent,
+            drop_fov_edge=cfg.drop_fov_edge,
+            max_segments=cfg.max_segments,
         )
 
     def __call__(self, ranges, robot_pose, segment: bool = True) -> FrontEndResult:

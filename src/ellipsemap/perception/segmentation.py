@@ -6,7 +6,11 @@ same cluster when their distance is below
 
     D_max = r_{n-1} sin(dphi) / sin(lambda - dphi) + 3 sigma_r,
 
-the gap a surface at incidence ``lambda`` would leave, plus the range noise. A *barrier* beam between
+the gap a surface at incidence ``lambda`` would leave, plus the range noise. A tight ``lambda``
+splits objects a few cm apart, but it also cuts the outermost returns of an object seen at
+grazing incidence off as a fragment too small to be an object. So a fragment of fewer than
+``min_hits`` returns rejoins its neighbour when their gap passes the looser ``lambda_join``
+(hysteresis): two legs side by side stay apart, an ellipse keeps its edge. A *barrier* beam between
 them (``near_breaks``: a reading nearer than the range window, such as a Hokuyo's error code at
 an object's edge or REP 117's -inf, "too close") splits them whatever their distance: it is no
 miss, something was seen there, so the gap is not a dropout inside one object. Each cluster is
@@ -49,13 +53,24 @@ class Segmentation:
 @dataclass(frozen=True)
 class AdaptiveBreakpointSegmenter:
     geometry: LidarGeometry
-    lambda_deg: float = 10.0  # incidence angle of the breakpoint threshold
+    lambda_deg: float = 20.0  # incidence angle of the breakpoint threshold
+    lambda_join_deg: float | None = 8.0  # a fragment under min_hits rejoins across this one (None: never)
     sigma_r: float = 0.01  # range noise sd (m)
     max_gap: int = 2  # misses allowed inside a cluster (beams)
     min_hits: int = 5  # fewer returns: refused (the detector was trained on >= 5)
     max_extent: float = 1.2  # larger clusters (walls) are refused (m); 2 rx_max = 1 m + noise
     drop_fov_edge: bool = True  # refuse clusters touching the first or last beam
     max_segments: int = 32  # keep the nearest ones
+
+    def __post_init__(self):
+        if not 0.0 < self.lambda_deg < 90.0:
+            raise ValueError(f"perception.lambda_deg={self.lambda_deg!r} must lie in (0, 90) deg")
+        join = self.lambda_join_deg
+        if join is not None and not 0.0 < join <= self.lambda_deg:
+            raise ValueError(
+                f"perception.lambda_join_deg={join!r} must lie in (0, lambda_deg={self.lambda_deg:g}] deg "
+                "(the looser angle a fragment rejoins across), or null to never rejoin"
+            )
 
     def breaks(self, ranges: np.ndarray, barriers: np.ndarray | None = None):
         """Indices of the returns and a boolean per return: does a new cluster start here?
@@ -68,16 +83,50 @@ class AdaptiveBreakpointSegmenter:
         a = g.angles[idx]
         x, y = r * np.cos(a), r * np.sin(a)
         gap = np.diff(idx)
-        dphi = gap * g.angle_increment
-        lam = math.radians(self.lambda_deg)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            d_max = r[:-1] * np.sin(dphi) / np.sin(lam - dphi) + 3.0 * self.sigma_r
         dist = np.hypot(np.diff(x), np.diff(y))
-        split = (gap > self.max_gap + 1) | (dphi >= lam) | ~(dist <= d_max)
+        hard = gap > self.max_gap + 1
         if barriers is not None and len(idx) > 1:
             seen = np.concatenate([[0], np.cumsum(barriers)])  # barriers in beams [0, k)
-            split |= seen[idx[1:]] - seen[idx[:-1] + 1] > 0
+            hard |= seen[idx[1:]] - seen[idx[:-1] + 1] > 0
+        split = hard | self._beyond(r[:-1], gap, dist, self.lambda_deg)
+        if self.lambda_join_deg is not None and split.any():
+            joinable = ~(hard | self._beyond(r[:-1], gap, dist, self.lambda_join_deg)) & split
+            split = self._rejoin_fragments(split, joinable, dist)
         return idx, np.concatenate([[True], split])
+
+    def _beyond(self, r, gap, dist, lambda_deg) -> np.ndarray:
+        """Per link between successive returns: is their distance beyond D_max at ``lambda_deg``?"""
+        dphi = gap * self.geometry.angle_increment
+        lam = math.radians(lambda_deg)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d_max = r * np.sin(dphi) / np.sin(lam - dphi) + 3.0 * self.sigma_r
+        return (dphi >= lam) | ~(dist <= d_max)
+
+    def _rejoin_fragments(self, split, joinable, dist) -> np.ndarray:
+        """Undo the breaks that leave a piece of fewer than ``min_hits`` returns, shortest joinable
+        link first (a piece only grows, so a link passed over never qualifies later)."""
+        split = split.copy()
+        candidates = np.flatnonzero(joinable)
+        if len(candidates) == 0:
+            return split
+        cuts = np.flatnonzero(split)  # cut k splits piece k from piece k + 1
+        size = np.diff(np.concatenate([[0], cuts + 1, [len(split) + 1]])).tolist()
+        parent = list(range(len(size)))
+
+        def root(p):
+            while parent[p] != p:
+                parent[p] = parent[parent[p]]
+                p = parent[p]
+            return p
+
+        for link in candidates[np.argsort(dist[candidates], kind="stable")]:
+            k = int(np.searchsorted(cuts, link))
+            left, right = root(k), root(k + 1)
+            if size[left] < self.min_hits or size[right] < self.min_hits:
+                parent[right] = left
+                size[left] += size[right]
+                split[link] = False
+        return split
 
     def __call__(self, ranges: np.ndarray, barriers: np.ndarray | None = None) -> Segmentation:
         g = self.geometry
