@@ -108,30 +108,13 @@ def test_a_tighter_breakpoint_angle_splits_objects_a_few_cm_apart_and_cuts_a_gra
     side by side, 1 cm apart, the far one 6 cm deeper (two legs, one a step behind), are one
     cluster at 10 deg and two at 17.5; an ellipse keeps all its returns at 10 deg, and at 17.5
     loses the outermost one, seen at grazing incidence."""
-    assert (
-        len(
-            AdaptiveBreakpointSegmenter(G, lambda_deg=10.0, lambda_join_deg=None)(
-                scan_of(NEAR_LEG, FAR_LEG)
-            ).segments
-        )
-        == 1
-    )
-    assert (
-        len(
-            AdaptiveBreakpointSegmenter(G, lambda_deg=17.5, lambda_join_deg=None)(
-                scan_of(NEAR_LEG, FAR_LEG)
-            ).segments
-        )
-        == 2
-    )
+    loose = AdaptiveBreakpointSegmenter(G, lambda_deg=10.0, lambda_join_deg=None)
+    tight = AdaptiveBreakpointSegmenter(G, lambda_deg=17.5, lambda_join_deg=None)
+    legs = scan_of(NEAR_LEG, FAR_LEG)
+    assert len(loose(legs).segments) == 1 and len(tight(legs).segments) == 2
     hits = np.isfinite(G.cast(np.array([GRAZING])))
-    kept = [
-        kept_beams(
-            AdaptiveBreakpointSegmenter(G, lambda_deg=lam, lambda_join_deg=None), scan_of(GRAZING, noise=0.01)
-        )
-        for lam in (10, 17.5)
-    ]
-    assert np.array_equal(kept[0], hits) and kept[1].sum() < hits.sum()
+    scan = scan_of(GRAZING, noise=0.01)
+    assert np.array_equal(kept_beams(loose, scan), hits) and kept_beams(tight, scan).sum() < hits.sum()
 
 
 def test_a_fragment_cut_off_by_the_tight_angle_rejoins_across_the_join_angle():

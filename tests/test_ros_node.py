@@ -286,6 +286,16 @@ class Rig:
             self.spin(0.01)
         self.misses = 0
 
+    def play(self, sim, g: LidarGeometry) -> None:
+        """Every frame's pose (of ``pose_type``) and scan in lockstep, then until the last is mapped."""
+        for f in sim:
+            self.pose_pub.publish(self.pose_msg(f.stamp, f.robot_pose))
+            self.scan_pub.publish(laser_scan(f.stamp, f.ranges, g))
+            self.paced(f.stamp)
+        self.wait_until(
+            lambda: self.maps and self.maps[-1]["stamp"] >= sim[-1].stamp - 1e-6, 20.0, "the last map"
+        )
+
     def stop(self, timeout: float = 20.0) -> tuple[int, str]:
         """SIGINT, then the exit status and the node's output."""
         self.proc.send_signal(signal.SIGINT)
@@ -472,11 +482,7 @@ def test_node_runs_an_onnx_model_on_odometry(rig, tmp_path):
     sim = frames(scene(robot_velocity=(0.2, 0.1), objects=one), 3.0)
     g = LidarGeometry()
     r.wait_for_node(g)
-    for f in sim:
-        r.pose_pub.publish(odometry(f.stamp, f.robot_pose))
-        r.scan_pub.publish(laser_scan(f.stamp, f.ranges, g))
-        r.paced(f.stamp)
-    r.wait_until(lambda: r.maps and r.maps[-1]["stamp"] >= sim[-1].stamp - 1e-6, 20.0, "the last map")
+    r.play(sim, g)
     poses = {round(f.stamp, 6): f.robot_pose for f in sim}
     settled = [m for m in r.scene_maps() if m["stamp"] >= START + 1.0]
     assert len(settled) >= 0.5 * (len(sim) - RATE), len(settled)  # a floor: mostly in lockstep
@@ -508,11 +514,7 @@ def test_node_runs_a_one_pass_model_and_keeps_two_touching_objects_apart(rig, tm
     sim = frames(scene(robot_velocity=(0.0, 0.0), objects=two), 2.0)
     g = LidarGeometry()
     r.wait_for_node(g)
-    for f in sim:
-        r.pose_pub.publish(pose_stamped(f.stamp, f.robot_pose))
-        r.scan_pub.publish(laser_scan(f.stamp, f.ranges, g))
-        r.paced(f.stamp)
-    r.wait_until(lambda: r.maps and r.maps[-1]["stamp"] >= sim[-1].stamp - 1e-6, 20.0, "the last map")
+    r.play(sim, g)
     truth = {round(f.stamp, 6): f for f in sim}
     settled = [m for m in r.scene_maps() if m["stamp"] >= START + 0.5]
     assert len(settled) >= 0.5 * (len(sim) - RATE / 2), len(settled)  # a floor: mostly in lockstep
