@@ -10,6 +10,7 @@ stages:
       - src/ellipsemap/data/__init__.py
       - src/ellipsemap/data/build.py
       - src/ellipsemap/data/distribution.py
+      - src/ellipsemap/data/shards.py
       - src/ellipsemap/data/store.py
       - src/ellipsemap/data/synthesize.py
       - src/ellipsemap/sensor.py
@@ -28,7 +29,12 @@ stages:
     deps:
       - src/ellipsemap/__init__.py
       - src/ellipsemap/compose.py
-      - src/ellipsemap/data
+      - src/ellipsemap/data/__init__.py
+      - src/ellipsemap/data/distribution.py
+      - src/ellipsemap/data/scene_build.py
+      - src/ellipsemap/data/scenes.py
+      - src/ellipsemap/data/shards.py
+      - src/ellipsemap/data/store.py
       - src/ellipsemap/geometry.py
       - src/ellipsemap/sensor.py
       - src/ellipsemap/stages/__init__.py

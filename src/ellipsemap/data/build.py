@@ -10,24 +10,19 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
-import os
-import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
 
 from ellipsemap import __version__
 from ellipsemap.data.distribution import EllipseDistribution
-from ellipsemap.data.store import (CARD, SHARD_SUFFIX, SPLITS, RangeCodec, atomic_write_json,
-                                   read_shard, sha256_file, write_shard)
+from ellipsemap.data.shards import ShardJob, run_shards, split_sizes
+from ellipsemap.data.store import SPLITS, RangeCodec, read_shard, sha256_file, write_shard
 from ellipsemap.data.synthesize import REJECTIONS, synthesize
 from ellipsemap.sensor import LidarGeometry
 
-GENERATOR_VERSION = 1   # bump when a change alters the files for the same config
+GENERATOR_VERSION = 1  # bump when a change alters the files for the same config
 
 
 @dataclass(frozen=True)
@@ -43,30 +38,11 @@ class DatasetSpec:
 
     def split_sizes(self) -> dict:
         """Scans per split: rounded fractions, the last split taking the remainder."""
-        sizes = {k: int(round(self.n_scans * self.split[k])) for k in SPLITS[:-1]}
-        sizes[SPLITS[-1]] = self.n_scans - sum(sizes.values())
-        return sizes
+        return split_sizes(self.n_scans, self.split)
 
     def fingerprint(self) -> str:
         blob = json.dumps({"spec": _jsonable(self), "generator": GENERATOR_VERSION}, sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
-
-
-@dataclass(frozen=True)
-class ShardJob:
-    split: str
-    index: int
-    n: int
-    file: str
-
-
-def plan(spec: DatasetSpec) -> list[ShardJob]:
-    jobs = []
-    for split, n in spec.split_sizes().items():
-        for i in range(math.ceil(n / spec.shard_size)):
-            size = min(spec.shard_size, n - i * spec.shard_size)
-            jobs.append(ShardJob(split, i, size, f"{split}/{split}-{i:05d}{SHARD_SUFFIX}"))
-    return jobs
 
 
 def _jsonable(spec: DatasetSpec) -> dict:
@@ -85,7 +61,7 @@ def generate_shard(spec: DatasetSpec, job: ShardJob, root: str) -> dict:
             if read_shard(path)[0] == meta:
                 return _summary(job, path, resumed=True)
         except (ValueError, OSError, EOFError):
-            pass   # unreadable: generate it again
+            pass  # unreadable: generate it again
     ss = np.random.SeedSequence(spec.seed, spawn_key=(SPLITS.index(job.split), job.index))
     rng = np.random.Generator(np.random.PCG64(ss))
     scans = synthesize(rng, job.n, spec.geometry, spec.distribution, spec.noise_sd, spec.min_hits)
@@ -99,46 +75,22 @@ def generate_shard(spec: DatasetSpec, job: ShardJob, root: str) -> dict:
 def _summary(job: ShardJob, path: Path, resumed: bool) -> dict:
     meta, first, count, params, ranges = read_shard(path)
     hits = np.add.reduceat((ranges != 65535).astype(np.int64), np.cumsum(count.astype(np.int64)) - count)
-    return {"split": job.split, "file": job.file, "n": int(len(first)), "sha256": sha256_file(path),
-            "bytes": path.stat().st_size, "hits": np.bincount(hits).tolist(),
-            "candidates": meta.get("candidates", 0), "rejected": meta.get("rejected", {}),
-            "resumed": resumed}
+    return {
+        "split": job.split,
+        "file": job.file,
+        "n": int(len(first)),
+        "sha256": sha256_file(path),
+        "bytes": path.stat().st_size,
+        "hits": np.bincount(hits).tolist(),
+        "candidates": meta.get("candidates", 0),
+        "rejected": meta.get("rejected", {}),
+        "resumed": resumed,
+    }
 
 
 def build(spec: DatasetSpec, root, workers: int = 0, progress=None) -> dict:
     """Generate every shard of ``spec`` under ``root`` and write ``root/card.json``."""
-    root = Path(root)
-    root.mkdir(parents=True, exist_ok=True)
-    card_path = root / CARD
-    if card_path.exists():
-        card_path.unlink()   # the dataset is incomplete until the new card is written
-    jobs = plan(spec)
-    wanted = {j.file for j in jobs}
-    for tmp in root.glob("*/.*.tmp-*"):
-        tmp.unlink()   # left by an interrupted run
-    for stale in root.glob(f"*/*{SHARD_SUFFIX}"):
-        if stale.relative_to(root).as_posix() not in wanted:
-            stale.unlink()
-    workers = workers or os.cpu_count() or 1
-    start = time.perf_counter()
-    results = {}
-    if workers == 1:
-        for job in jobs:
-            results[job.file] = generate_shard(spec, job, str(root))
-            if progress:
-                progress(results[job.file])
-    else:
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=get_context("spawn")) as pool:
-            futures = {pool.submit(generate_shard, spec, job, str(root)): job for job in jobs}
-            for future in as_completed(futures):
-                summary = future.result()
-                results[summary["file"]] = summary
-                if progress:
-                    progress(summary)
-    seconds = time.perf_counter() - start
-    card = make_card(spec, [results[j.file] for j in jobs], seconds, workers)
-    atomic_write_json(card_path, card)
-    return card
+    return run_shards(spec, root, generate_shard, make_card, workers, progress)
 
 
 def make_card(spec: DatasetSpec, shards: list[dict], seconds: float, workers: int) -> dict:
@@ -155,9 +107,12 @@ def make_card(spec: DatasetSpec, shards: list[dict], seconds: float, workers: in
         candidates = sum(s["candidates"] for s in mine)
         splits[split] = {
             "n": n,
-            "hits": {"mean": float((values * hist).sum() / n) if n else 0.0,
-                     "min": int(values[hist > 0].min()) if n else 0,
-                     "max": int(values[hist > 0].max()) if n else 0, **pct},
+            "hits": {
+                "mean": float((values * hist).sum() / n) if n else 0.0,
+                "min": int(values[hist > 0].min()) if n else 0,
+                "max": int(values[hist > 0].max()) if n else 0,
+                **pct,
+            },
             "candidates_drawn": candidates,
             "rejected": {k: sum(s["rejected"].get(k, 0) for s in mine) for k in REJECTIONS},
             "bytes": sum(s["bytes"] for s in mine),
@@ -176,16 +131,22 @@ def make_card(spec: DatasetSpec, shards: list[dict], seconds: float, workers: in
         "sensor": {"geometry": spec.geometry.as_dict(), "description": spec.geometry.describe()},
         "distribution": {
             "centre": f"uniform over {'area' if d.centre == 'area' else 'range'} of the field of view, "
-                      f"range [{spec.geometry.range_min}, {spec.geometry.range_max}] m",
-            "psi_rad": [d.psi_min, d.psi_max], "rx_m": [d.rx_min, d.rx_max], "ry_m": [d.ry_min, "rx"],
-            "noise_sd_m": spec.noise_sd, "min_hits": spec.min_hits,
+            f"range [{spec.geometry.range_min}, {spec.geometry.range_max}] m",
+            "psi_rad": [d.psi_min, d.psi_max],
+            "rx_m": [d.rx_min, d.rx_max],
+            "ry_m": [d.ry_min, "rx"],
+            "noise_sd_m": spec.noise_sd,
+            "min_hits": spec.min_hits,
             "rejection": "extent >= 180 deg, outside the field of view, seen outside the range "
-                         "window, or fewer than min_hits returns after noise",
+            "window, or fewer than min_hits returns after noise",
         },
-        "storage": {"format": "NPY records per shard: meta, first u16, count u16, params f32 (n,5), "
-                              "ranges u16 (65535 = miss)",
-                    "range_step_m": codec.step, "bytes": sum(s["bytes"] for s in shards),
-                    "bytes_per_scan": sum(s["bytes"] for s in shards) / max(1, spec.n_scans)},
+        "storage": {
+            "format": "NPY records per shard: meta, first u16, count u16, params f32 (n,5), "
+            "ranges u16 (65535 = miss)",
+            "range_step_m": codec.step,
+            "bytes": sum(s["bytes"] for s in shards),
+            "bytes_per_scan": sum(s["bytes"] for s in shards) / max(1, spec.n_scans),
+        },
         "n_scans": spec.n_scans,
         "split_fractions": dict(spec.split),
         "splits": splits,
@@ -195,8 +156,13 @@ def make_card(spec: DatasetSpec, shards: list[dict], seconds: float, workers: in
 
 def spec_from_config(cfg) -> DatasetSpec:
     geometry = LidarGeometry.from_config(cfg.sensor)
-    return DatasetSpec(geometry=geometry, distribution=EllipseDistribution.from_config(cfg.data),
-                       n_scans=int(cfg.data.n_scans),
-                       split={k: float(cfg.data.split[k]) for k in SPLITS},
-                       noise_sd=float(cfg.data.noise_sd), min_hits=int(cfg.data.min_hits),
-                       shard_size=int(cfg.data.shard_size), seed=int(cfg.seed))
+    return DatasetSpec(
+        geometry=geometry,
+        distribution=EllipseDistribution.from_config(cfg.data),
+        n_scans=int(cfg.data.n_scans),
+        split={k: float(cfg.data.split[k]) for k in SPLITS},
+        noise_sd=float(cfg.data.noise_sd),
+        min_hits=int(cfg.data.min_hits),
+        shard_size=int(cfg.data.shard_size),
+        seed=int(cfg.seed),
+    )

@@ -26,17 +26,20 @@ class EllipseDistribution:
 
     @classmethod
     def from_config(cls, data_cfg) -> "EllipseDistribution":
-        return cls(rx_min=float(data_cfg["rx_min"]), rx_max=float(data_cfg["rx_max"]),
-                   ry_min=float(data_cfg["ry_min"]),
-                   psi_min=math.radians(float(data_cfg["psi_min_deg"])),
-                   psi_max=math.radians(float(data_cfg["psi_max_deg"])),
-                   centre=str(data_cfg["centre"]))
+        return cls(
+            rx_min=float(data_cfg["rx_min"]),
+            rx_max=float(data_cfg["rx_max"]),
+            ry_min=float(data_cfg["ry_min"]),
+            psi_min=math.radians(float(data_cfg["psi_min_deg"])),
+            psi_max=math.radians(float(data_cfg["psi_max_deg"])),
+            centre=str(data_cfg["centre"]),
+        )
 
     def sample(self, rng: np.random.Generator, n: int, geometry: LidarGeometry) -> np.ndarray:
         """``n`` ellipses ``[tx, ty, psi, rx, ry]`` in the sensor frame (before rejection)."""
         r0, r1 = geometry.range_min, geometry.range_max
         u = rng.random((n, 5))
-        if self.centre == "area":   # density proportional to d on [r0, r1]
+        if self.centre == "area":  # density proportional to d on [r0, r1]
             d = np.sqrt(r0 * r0 + u[:, 0] * (r1 * r1 - r0 * r0))
         else:
             d = r0 + u[:, 0] * (r1 - r0)

@@ -11,18 +11,14 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
 
 from ellipsemap import __version__
 from ellipsemap.compose import ConfigError, _number, _require
-from ellipsemap.data.build import ShardJob, plan
 from ellipsemap.data.distribution import EllipseDistribution
 from ellipsemap.data.scenes import (
     BATCH,
@@ -33,7 +29,8 @@ from ellipsemap.data.scenes import (
     synthesize_scenes,
     write_scene_shard,
 )
-from ellipsemap.data.store import CARD, SHARD_SUFFIX, SPLITS, RangeCodec, atomic_write_json, sha256_file
+from ellipsemap.data.shards import ShardJob, run_shards, split_sizes
+from ellipsemap.data.store import SPLITS, RangeCodec, sha256_file
 from ellipsemap.sensor import LidarGeometry
 
 GENERATOR_VERSION = 1  # bump when a change alters the files for the same config
@@ -53,9 +50,7 @@ class SceneSpec:
 
     def split_sizes(self) -> dict:
         """Scenes per split: rounded fractions, the last split taking the remainder."""
-        sizes = {k: int(round(self.n_scenes * self.split[k])) for k in SPLITS[:-1]}
-        sizes[SPLITS[-1]] = self.n_scenes - sum(sizes.values())
-        return sizes
+        return split_sizes(self.n_scenes, self.split)
 
     def fingerprint(self) -> str:
         blob = json.dumps(
@@ -118,40 +113,7 @@ def _summary(job: ShardJob, path: Path, meta: dict, seconds) -> dict:
 
 def build(spec: SceneSpec, root, workers: int = 0, progress=None) -> dict:
     """Synthesise every shard of ``spec`` under ``root`` and write ``root/card.json``."""
-    root = Path(root)
-    root.mkdir(parents=True, exist_ok=True)
-    card_path = root / CARD
-    if card_path.exists():
-        card_path.unlink()  # the dataset is incomplete until the new card is written
-    jobs = plan(spec)
-    wanted = {j.file for j in jobs}
-    for tmp in root.glob("*/.*.tmp-*"):
-        tmp.unlink()  # left by an interrupted run
-    for stale in root.glob(f"*/*{SHARD_SUFFIX}"):
-        if stale.relative_to(root).as_posix() not in wanted:
-            stale.unlink()
-    workers = workers or os.cpu_count() or 1
-    start = time.perf_counter()
-    results = {}
-    if workers == 1:
-        for job in jobs:
-            results[job.file] = generate_shard(spec, job, str(root))
-            if progress:
-                progress(results[job.file])
-    else:
-        with ProcessPoolExecutor(
-            max_workers=min(workers, len(jobs)), mp_context=get_context("spawn")
-        ) as pool:
-            futures = {pool.submit(generate_shard, spec, job, str(root)): job for job in jobs}
-            for future in as_completed(futures):
-                summary = future.result()
-                results[summary["file"]] = summary
-                if progress:
-                    progress(summary)
-    seconds = time.perf_counter() - start
-    card = make_card(spec, [results[j.file] for j in jobs], seconds, workers)
-    atomic_write_json(card_path, card)
-    return card
+    return run_shards(spec, root, generate_shard, make_card, workers, progress)
 
 
 def _sum_rejected(shards) -> dict:

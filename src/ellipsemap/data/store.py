@@ -73,9 +73,13 @@ def atomic_write_json(path: Path, obj) -> None:
 def write_shard(path: Path, meta: dict, first, count, params, ranges_u16) -> str:
     """Write one shard atomically; returns its sha256."""
     blob = json.dumps(meta, sort_keys=True).encode()
-    arrays = [np.frombuffer(blob, dtype=np.uint8), np.asarray(first, np.uint16),
-              np.asarray(count, np.uint16), np.asarray(params, np.float32),
-              np.asarray(ranges_u16, np.uint16)]
+    arrays = [
+        np.frombuffer(blob, dtype=np.uint8),
+        np.asarray(first, np.uint16),
+        np.asarray(count, np.uint16),
+        np.asarray(params, np.float32),
+        np.asarray(ranges_u16, np.uint16),
+    ]
 
     def write(f):
         for a in arrays:
@@ -106,7 +110,8 @@ def read_card(root) -> dict:
     if not path.exists():
         raise FileNotFoundError(
             f"no dataset at {root}: {CARD} is missing (the dataset is complete only once its card "
-            f"is written). Generate it with `dvc repro generate` or `python -m ellipsemap.stages.generate`.")
+            f"is written). Generate it with `dvc repro generate` or `python -m ellipsemap.stages.generate`."
+        )
     return json.loads(path.read_text())
 
 

@@ -28,10 +28,10 @@ class SparseScans:
     """Scans stored as one run of beams each: ``ranges[offset[i] : offset[i] + count[i]]`` are
     beams ``first[i] ...`` of scan ``i`` (NaN inside a run is a miss)."""
 
-    first: np.ndarray    # (N,) int64
-    count: np.ndarray    # (N,) int64
-    ranges: np.ndarray   # (sum(count),) float64
-    params: np.ndarray   # (N, 5) float64, canonical
+    first: np.ndarray  # (N,) int64
+    count: np.ndarray  # (N,) int64
+    ranges: np.ndarray  # (sum(count),) float64
+    params: np.ndarray  # (N, 5) float64, canonical
     candidates: int = 0
     rejected: dict = field(default_factory=lambda: dict.fromkeys(REJECTIONS, 0))
 
@@ -53,8 +53,9 @@ def _runs(lengths):
     return owner, np.arange(int(lengths.sum())) - starts[owner]
 
 
-def synthesize_batch(rng, n_candidates, geometry: LidarGeometry, dist: EllipseDistribution,
-                     noise_sd: float, min_hits: int) -> SparseScans:
+def synthesize_batch(
+    rng, n_candidates, geometry: LidarGeometry, dist: EllipseDistribution, noise_sd: float, min_hits: int
+) -> SparseScans:
     """Draw ``n_candidates`` ellipses and keep the scans that pass every rejection test."""
     params = dist.sample(rng, n_candidates, geometry)
     rejected = dict.fromkeys(REJECTIONS, 0)
@@ -98,22 +99,29 @@ def synthesize_batch(rng, n_candidates, geometry: LidarGeometry, dist: EllipseDi
     np.maximum.at(last_hit, owner[hit], beam[hit])
     accept &= has_run
     take = accept[owner] & (beam >= first_hit[owner]) & (beam <= last_hit[owner])
-    return SparseScans(first=first_hit[accept], count=(last_hit - first_hit + 1)[accept],
-                       ranges=noisy[take], params=params[accept],
-                       candidates=n_candidates, rejected=rejected)
+    return SparseScans(
+        first=first_hit[accept],
+        count=(last_hit - first_hit + 1)[accept],
+        ranges=noisy[take],
+        params=params[accept],
+        candidates=n_candidates,
+        rejected=rejected,
+    )
 
 
 def synthesize(rng, n, geometry, dist, noise_sd, min_hits, batch=65536) -> SparseScans:
     """Exactly ``n`` accepted scans, drawn in batches from ``rng`` (deterministic for a seed)."""
     parts, got = [], 0
     while got < n:
-        size = int(min(batch, max(256, 1.3 * (n - got) + 16)))   # ~0.77 of candidates pass
+        size = int(min(batch, max(256, 1.3 * (n - got) + 16)))  # ~0.77 of candidates pass
         parts.append(synthesize_batch(rng, size, geometry, dist, noise_sd, min_hits))
         got += len(parts[-1])
         if got == 0 and len(parts) >= 8:
             rejected = {k: sum(p.rejected[k] for p in parts) for k in REJECTIONS}
-            raise ValueError(f"no scan of {sum(p.candidates for p in parts)} candidates passes the rejection "
-                             f"tests ({rejected}): check the sensor and data config")
+            raise ValueError(
+                f"no scan of {sum(p.candidates for p in parts)} candidates passes the rejection "
+                f"tests ({rejected}): check the sensor and data config"
+            )
     return _concat_truncate(parts, n)
 
 

@@ -8,11 +8,11 @@ from __future__ import annotations
 import logging
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 from rich.table import Table
 
 from ellipsemap.compose import stage, validate_data, validate_sensor
-from ellipsemap.data.build import build, plan, spec_from_config
+from ellipsemap.data.build import build, spec_from_config
+from ellipsemap.data.shards import build_with_progress
 
 log = logging.getLogger("ellipsemap.generate")
 
@@ -29,17 +29,7 @@ def main(cfg):
         ", ".join(f"{k} {v}" for k, v in spec.split_sizes().items()),
         cfg.paths.data,
     )
-    with Progress(
-        "[progress.description]{task.description}",
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=console,
-    ) as bar:
-        task = bar.add_task("shards", total=len(plan(spec)))
-        card = build(
-            spec, cfg.paths.data, workers=int(cfg.workers), progress=lambda summary: bar.advance(task)
-        )
+    card = build_with_progress(build, spec, cfg.paths.data, int(cfg.workers), console)
     table = Table(title=f"dataset {card['checksum'][:12]} in {cfg.paths.data}")
     for col in ("split", "scans", "hits mean", "hits p5-p95", "accepted", "MB"):
         table.add_column(col, justify="right")

@@ -8,12 +8,11 @@ from __future__ import annotations
 import logging
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 from rich.table import Table
 
 from ellipsemap.compose import stage, validate_data, validate_sensor
-from ellipsemap.data.build import plan
 from ellipsemap.data.scene_build import build, spec_from_config
+from ellipsemap.data.shards import build_with_progress
 
 log = logging.getLogger("ellipsemap.scenes")
 
@@ -30,17 +29,7 @@ def main(cfg):
         ", ".join(f"{k} {v}" for k, v in spec.split_sizes().items()),
         cfg.paths.scenes,
     )
-    with Progress(
-        "[progress.description]{task.description}",
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=console,
-    ) as bar:
-        task = bar.add_task("shards", total=len(plan(spec)))
-        card = build(
-            spec, cfg.paths.scenes, workers=int(cfg.workers), progress=lambda summary: bar.advance(task)
-        )
+    card = build_with_progress(build, spec, cfg.paths.scenes, int(cfg.workers), console)
     table = Table(title=f"scenes {card['checksum'][:12]} in {cfg.paths.scenes}")
     table.caption = (
         f"touching: a gap under {spec.scenes.touching} m; "
