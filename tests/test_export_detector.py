@@ -363,6 +363,56 @@ def test_quantisation_aware_fine_tuning_exports_an_integer_graph(tmp_path):
     assert fused.count("Conv") == 1 and fused.count("QLinearConv") + fused.count("ConvInteger") >= 11
 
 
+def test_qat_ends_at_its_best_validation_state_when_the_fine_tune_drifts_off():
+    """learn/qat.finetune with validation scans: scored against the calibrated net's own answers
+    (validation loss 0 before the first step), a fine-tune on other labels only drifts away, and it
+    ends at that first state; scored against the training labels, it ends at a later step, below
+    where it began."""
+    import copy
+
+    from ellipsemap.learn import qat
+    from ellipsemap.learn.loss import characteristic_points_loss_symmetric as loss_fn
+    from ellipsemap.learn.models import with_normalizer
+
+    x = scans(64, seed=1)
+    y = np.column_stack([np.full(64, 4.0), np.zeros(64), np.zeros(64), np.full(64, 0.3), np.full(64, 0.2)])
+
+    class Split:
+        def __len__(self):
+            return len(x)
+
+        def gather(self, idx, fill=np.nan):
+            return x[idx], y[idx]
+
+    torch.manual_seed(5)
+    det = with_normalizer(
+        build_model("vgg", head="log_radii", init="kaiming", frame="segment"), -0.1, 0.9, relative=True
+    )
+    qat.prepare(det)
+    twin = copy.deepcopy(det)
+    qat.calibrate(twin, Split(), 2, 32, np.random.default_rng(0))  # finetune's calibration, seed 0
+    with torch.no_grad():
+        own = twin.eval()(torch.as_tensor(x, dtype=torch.float32)).numpy()
+
+    def run(det, val):
+        out = qat.finetune(
+            det, Split(), loss_fn, steps=12, lr=1e-3, batch_size=32, calibration_batches=2,
+            val=val, eval_every=4,
+        )  # fmt: skip
+        with torch.no_grad():
+            return out, float(loss_fn(det(torch.as_tensor(x, dtype=torch.float32)), torch.as_tensor(val[1])))
+
+    drifted, final = run(copy.deepcopy(det), (x, own))
+    assert sorted(drifted["val_loss"]) == [0, 4, 8, 12] and drifted["val_loss"][0] < 1e-6
+    assert drifted["best_step"] == 0
+    drift = min(drifted["val_loss"][k] for k in (4, 8, 12))
+    assert final < 0.5 * drift, (final, drifted)  # the first state again, up to freeze's one weight step
+    helped, final = run(det, (x, y))
+    assert helped["best_step"] > 0 and final < helped["val_loss"][0]
+    with pytest.raises(ValueError, match="eval_every"):
+        qat.finetune(None, Split(), loss_fn, 1, 1e-3, 32, 1, val=(x, y), eval_every=0)
+
+
 def test_qat_calibration_fixes_the_median_of_the_batch_ranges():
     """learn/qat.calibrate: each activation range is the median of its per-batch minima and maxima,
     so one batch with a far return (depths many times the others') does not stretch it, and it stays

@@ -21,6 +21,8 @@ qat:                 # quantisation-aware fine-tuning of each net (export.int8=q
   n_train: 400000    # the first n training scans it draws batches from
   seed: 0
   threads: null      # torch threads (null: torch's default)
+  n_val: 2000        # validation scans on which the fake-quantised loss is measured every eval_every steps:
+  eval_every: 20     # the int8 model is the best of those states, the calibrated net before the first step included
 n_calibration: 512   # validation scans that calibrate the int8 activations
 static_weight_bits: 7   # 7 | 8: static int8's weights scaled to [-64, 64], as qat.weight_bits and for its reason
 one_pass: scan       # also export the one-pass detector (models/scan, `train_scan`) as exports/<this>.onnx, with

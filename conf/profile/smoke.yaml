@@ -26,7 +26,7 @@ evaluate:              # every detector on a few scans
 export:
   one_pass_check: 64
   n_check: 64
-  qat: {steps: 3, n_train: 2000, calibration_batches: 2}
+  qat: {steps: 3, n_train: 2000, calibration_batches: 2, n_val: 200}
 legs:                  # every detector on a few real scans
   max_scans: 8
 sitl:                  # one sweep and one scene, a few seconds each

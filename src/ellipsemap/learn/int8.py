@@ -93,6 +93,8 @@ QAT_KEYS = (
     "n_train",
     "seed",
     "threads",
+    "n_val",
+    "eval_every",
 )
 
 
@@ -102,6 +104,10 @@ def int8_mode(value) -> str:
     if mode not in INT8:
         raise ConfigError(f"export.int8={value!r} must be one of: {', '.join(INT8)}")
     return mode
+
+
+def _first_scans(split) -> tuple[np.ndarray, np.ndarray]:
+    return split.gather(np.arange(len(split)), fill=np.nan)
 
 
 def quantize_aware(ckpt: Path, dst: Path, cfg, n_beams: int, check_scans: np.ndarray) -> dict:
@@ -144,6 +150,8 @@ def quantize_aware(ckpt: Path, dst: Path, cfg, n_beams: int, check_scans: np.nda
         int(q.calibration_batches),
         seed=int(q.seed),
         threads=q.threads,
+        val=_first_scans(SparseSplit.open(cfg.paths.data, "val", limit=int(q.n_val))),
+        eval_every=int(q.eval_every),
     )
     tmp = dst.with_name(f".{dst.name}.tmp")
     try:

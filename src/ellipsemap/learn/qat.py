@@ -20,6 +20,7 @@ under 1 % of the net's multiply-adds.
 
 from __future__ import annotations
 
+import copy
 import logging
 import time
 
@@ -194,17 +195,29 @@ def finetune(
     calibration_batches: int,
     seed: int = 0,
     threads: int | None = None,
+    val: tuple[np.ndarray, np.ndarray] | None = None,
+    eval_every: int = 0,
 ) -> dict:
     """Calibrate a :func:`prepare`-d detector's activation ranges on ``calibration_batches``
     batches of ``split`` (a ``SparseSplit``, :func:`calibrate`), then fine-tune it for ``steps``
     steps with Adam at ``lr``: a budget in steps, so that the int8 model is the same on any
-    machine. Returns ``{"steps", "seconds", "loss_last"}``."""
+    machine. With ``val`` (validation scans and labels) the fake-quantised loss is measured before
+    the first step and every ``eval_every`` steps, and the detector ends at the best of those
+    states: a fine-tune that drifts off (Adam moves every weight by about ``lr`` a step, however
+    small) cannot ship worse than the calibrated net it started from. Returns ``{"steps",
+    "seconds", "loss_last"}`` and, with ``val``, ``best_step``, ``val_loss`` (step: loss)."""
     if threads:
         torch.set_num_threads(int(threads))
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
+    if val is not None and int(eval_every) < 1:
+        raise ValueError(f"eval_every must be at least 1 with validation scans, got {eval_every!r}")
     calibrate(detector, split, int(calibration_batches), batch_size, rng)
     opt = torch.optim.Adam(detector.parameters(), lr=lr)
+    history, best = {}, None
+    if val is not None:
+        history[0] = _loss_on(detector, val, loss_fn)
+        best = (0, copy.deepcopy(detector.state_dict()))
     detector.train()
     recent = []
     for step in range(1, int(steps) + 1):
@@ -218,13 +231,37 @@ def finetune(
         recent = (recent + [loss.item()])[-50:]
         if step % 100 == 0:
             log.info("qat step %d, %.0f s, loss %.4f m", step, time.perf_counter() - t0, np.mean(recent))
-    freeze(detector)
-    detector.eval()
-    return {
+        if val is not None and (step % int(eval_every) == 0 or step == int(steps)):
+            history[step] = _loss_on(detector, val, loss_fn)
+            if history[step] < history[best[0]]:
+                best = (step, copy.deepcopy(detector.state_dict()))
+            detector.train()
+    run = {
         "steps": int(steps),
         "seconds": time.perf_counter() - t0,
         "loss_last": float(np.mean(recent)) if recent else None,
     }
+    if val is not None:
+        detector.load_state_dict(best[1])
+        run["best_step"], run["val_loss"] = best[0], history
+        log.info(
+            "qat: validation loss %.4f m before the first step, best %.4f m at step %d of %d",
+            history[0],
+            history[best[0]],
+            best[0],
+            int(steps),
+        )
+    freeze(detector)
+    detector.eval()
+    return run
+
+
+def _loss_on(detector: nn.Module, val, loss_fn) -> float:
+    """``loss_fn`` of the fake-quantised ``detector`` on the validation scans ``val`` = (x, y)."""
+    detector.eval()
+    with torch.no_grad():
+        x, y = (torch.as_tensor(a, dtype=torch.float32) for a in val)
+        return float(loss_fn(detector(x), y))
 
 
 def export_qdq(detector: nn.Sequential, path, n_beams: int, opset: int = 17) -> None:
