@@ -247,6 +247,8 @@ export:
     n_train: 400000
     seed: 0
     threads: null
+    n_val: 2000
+    eval_every: 20
   n_calibration: 512
   static_weight_bits: 7
   one_pass: scan
