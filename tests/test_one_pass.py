@@ -10,7 +10,7 @@ import torch
 from helpers.onnx_models import circles_model, constant_scan_net
 
 from ellipsemap.evaluation.scenes import match_ellipses, summarise
-from ellipsemap.geometry import points_loss
+from ellipsemap.geometry import canonical, points_loss
 from ellipsemap.grouping import GroupingConfig, group_votes
 from ellipsemap.learn.scan_loss import scan_objective
 from ellipsemap.learn.scan_net import ScanNet, macs_of
@@ -140,6 +140,82 @@ def test_an_object_beside_a_nearer_return_is_flagged_occluded():
     groups = group_votes(prob, votes, ranges, GroupingConfig())
     order = np.argsort(groups.ellipses[:, 1])
     assert groups.occluded[order].tolist() == [True, False]
+
+
+def _grouping_by_hand(prob, votes, ranges, cfg):
+    """The grouping of the module docstring, one vote at a time in plain Python: the reference
+    of the vectorised one."""
+    order = sorted(
+        (b for b in range(len(prob)) if _votes_here(prob[b], votes[b], ranges[b], cfg)),
+        key=lambda b: -prob[b],
+    )
+    free, objects = list(order), []
+    while free and len(objects) < cfg.max_objects:
+        seed = free.pop(0)
+        x, y, _, rx, ry = votes[seed]
+        reach = max(cfg.min_reach, cfg.radius * min(rx, ry))
+        mine = [seed] + [b for b in free if math.hypot(votes[b][0] - x, votes[b][1] - y) <= reach]
+        if len(mine) < cfg.min_votes:
+            continue  # the seed is spent, its neighbours stay free
+        free = [b for b in free if b not in mine]
+        objects.append(sorted(mine))
+    ellipses, occluded = [], []
+    for mine in objects:
+        w = np.array([prob[b] for b in mine])
+        e = np.array([canonical(votes[b]) for b in mine])
+        lrx, lry = np.log(e[:, 3]), np.log(e[:, 4])
+        a = w * (lrx - lry + 1e-9)
+        psi = 0.5 * math.atan2((a * np.sin(2 * e[:, 2])).sum(), (a * np.cos(2 * e[:, 2])).sum())
+        mean = lambda v: (w * v).sum() / w.sum()  # noqa: E731
+        ellipses.append(
+            canonical([mean(e[:, 0]), mean(e[:, 1]), psi, math.exp(mean(lrx)), math.exp(mean(lry))])
+        )
+        first, last, n, k = mine[0], mine[-1], len(ranges), cfg.occlusion_beams
+        near = [b for b in range(first - k, first) if 0 <= b and ranges[b] < ranges[first]]
+        near += [b for b in range(last + 1, last + k + 1) if b < n and ranges[b] < ranges[last]]
+        occluded.append(bool(near) or first < k or last > n - 1 - k)
+    return objects, np.array(ellipses).reshape(-1, 5), occluded
+
+
+def _votes_here(p, vote, r, cfg):
+    return (
+        p > cfg.threshold
+        and math.isfinite(r)
+        and all(map(math.isfinite, vote))
+        and vote[3] > 0
+        and vote[4] > 0
+    )
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_grouping_is_the_one_vote_at_a_time_reference(seed):
+    """Random scans of clustered, stray, weak, broken and swapped-radii votes, a few objects near
+    the field's edge: the same objects, members, ellipses and occlusion flags as the reference."""
+    rng = np.random.default_rng(seed)
+    n = 300
+    centres = rng.uniform(-4, 4, (8, 2))
+    votes = np.empty((n, 5))
+    owner = rng.integers(0, len(centres), n)
+    votes[:, :2] = centres[owner] + rng.normal(0, 0.05, (n, 2))
+    votes[:, 2] = rng.uniform(-3, 3, n)
+    votes[:, 3:] = rng.uniform(0.05, 0.5, (n, 2))  # either radius may be the larger
+    prob = rng.uniform(0, 1, n)
+    ranges = rng.uniform(1, 8, n)
+    ranges[rng.random(n) < 0.1] = np.nan
+    votes[rng.random(n) < 0.03, 4] = np.nan
+    votes[rng.random(n) < 0.03, 3] = -0.1
+    cfg = GroupingConfig(
+        min_votes=int(rng.integers(1, 8)),
+        max_objects=int(rng.integers(3, 12)),
+        occlusion_beams=int(rng.integers(0, 4)),
+    )
+    objects, ellipses, occluded = _grouping_by_hand(prob, votes, ranges, cfg)
+    groups = group_votes(prob, votes, ranges, cfg)
+    assert len(objects) >= 2
+    assert [m.tolist() for m in groups.members] == objects
+    np.testing.assert_allclose(groups.ellipses, ellipses, rtol=1e-9, atol=1e-12)
+    assert groups.occluded.tolist() == occluded
+    np.testing.assert_allclose(groups.score, [prob[m].mean() for m in objects])
 
 
 def test_matching_pairs_one_to_one_within_the_objects_radius():

@@ -19,7 +19,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ellipsemap.geometry import canonical
+from ellipsemap.geometry import wrap_half
 
 
 @dataclass(frozen=True)
@@ -76,73 +76,85 @@ class Groups:
 def group_votes(prob, ellipse, ranges, cfg: GroupingConfig = GroupingConfig()) -> Groups:
     """``prob (n,)`` objectness, ``ellipse (n, 5)`` each beam's vote, ``ranges (n,)`` the scan
     (NaN = miss) -> the objects of one scan."""
-    prob = np.asarray(prob, np.float64)
-    ellipse = np.asarray(ellipse, np.float64)
-    ranges = np.asarray(ranges, np.float64)
-    with np.errstate(invalid="ignore"):
-        ok = (prob > cfg.threshold) & np.isfinite(ranges) & np.all(np.isfinite(ellipse), axis=1)
-        ok &= (ellipse[:, 3] > 0) & (ellipse[:, 4] > 0)
-    votes = np.flatnonzero(ok)
-    votes = votes[np.argsort(-prob[votes], kind="stable")]
-    centres = ellipse[votes, :2]
-    reach = np.maximum(cfg.min_reach, cfg.radius * np.minimum(ellipse[votes, 3], ellipse[votes, 4]))
-    free = np.ones(len(votes), bool)
-    label = np.full(len(votes), -1)
+    prob, ranges = np.asarray(prob), np.asarray(ranges)
+    votes = np.flatnonzero(prob > cfg.threshold)  # the few beams that vote, before any other work
+    vote = np.asarray(np.asarray(ellipse)[votes], np.float64)
+    ok = np.isfinite(ranges[votes]) & np.isfinite(vote).all(axis=1) & (vote[:, 3] > 0) & (vote[:, 4] > 0)
+    votes, vote = votes[ok], vote[ok]
+    p = np.asarray(prob[votes], np.float64)
+    order = np.argsort(-p, kind="stable")
+    votes, vote, p = votes[order], vote[order], p[order]
+    label = _seed_and_take(vote, cfg)
+    kept = np.flatnonzero(label >= 0)
+    if len(kept) == 0:
+        return Groups(np.zeros((0, 5)), [], np.zeros(0), np.zeros(0, bool))
+    kept = kept[np.lexsort((votes[kept], label[kept]))]  # by object, then by beam
+    beams, label, p, vote = votes[kept], label[kept], p[kept], vote[kept]
+    counts = np.bincount(label)
+    ends = np.cumsum(counts)
+    starts = ends - counts
+    total, ellipses = _mean_ellipses(p, vote, starts)
+    members = [beams[i:j] for i, j in zip(starts.tolist(), ends.tolist())]
+    occluded = _occluded(beams[starts], beams[ends - 1], ranges, cfg.occlusion_beams)
+    return Groups(ellipses, members, total / counts, occluded)
+
+
+def _seed_and_take(vote, cfg: GroupingConfig) -> np.ndarray:
+    """The object of each vote ``(m, 5)`` sorted by objectness, -1 for none: the strongest vote
+    not yet taken seeds an object and takes the untaken votes within its reach; a seed of fewer
+    than ``min_votes`` takes nothing and leaves the pool. The pool shrinks as it goes, so the
+    cost is the objects times the votes still untaken."""
+    label = np.full(len(vote), -1)
+    centre = vote[:, 0] + 1j * vote[:, 1]
+    reach = np.maximum(cfg.min_reach, cfg.radius * np.minimum(vote[:, 3], vote[:, 4]))
+    pool = np.arange(len(vote))  # untaken votes, strongest first
     k = 0
-    while k < cfg.max_objects and free.any():  # seeds in order of objectness, once per object
-        i = int(np.argmax(free))
-        free[i] = False
-        d = centres - centres[i]
-        take = free & (d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= reach[i] * reach[i])
-        take[i] = True
-        if take.sum() < cfg.min_votes:
+    while k < cfg.max_objects and len(pool):
+        take = np.abs(centre[pool] - centre[pool[0]]) <= reach[pool[0]]  # the seed takes itself
+        if np.count_nonzero(take) < cfg.min_votes:
+            pool = pool[1:]
             continue
-        free &= ~take
-        label[take] = k
+        label[pool[take]] = k
+        pool = pool[~take]
         k += 1
-    kept = label >= 0
-    beams, label = votes[kept], label[kept]
-    ellipses = canonical(_mean_ellipses(prob[beams], ellipse[beams], label, k))
-    order = np.lexsort((beams, label))
-    counts = np.bincount(label, minlength=k)
-    members = np.split(beams[order], np.cumsum(counts)[:-1]) if k else []
-    score = np.bincount(label, prob[beams], minlength=k) / np.maximum(counts, 1)
-    occluded = _occluded(members, ranges, cfg.occlusion_beams)
-    return Groups(ellipses, members, score, occluded)
+    return label
 
 
-def _mean_ellipses(w, votes, label, k):
-    """The weighted mean of the votes ``(m, 5)`` of each of ``k`` objects: centre, log radii,
-    and the doubled-angle orientation weighted by each vote's anisotropy."""
-    if k == 0:
-        return np.zeros((0, 5))
-    v = canonical(votes)
-    total = np.bincount(label, w, minlength=k)
+def _mean_ellipses(w, votes, starts):
+    """The weighted mean of the votes ``(m, 5)``, grouped by object from ``starts``: centre, log
+    radii, and the doubled-angle orientation weighted by each vote's anisotropy -> each
+    object's total weight and its canonical ellipse."""
+    log_r = np.log(votes[:, 3:5])
+    ratio = log_r[:, 0] - log_r[:, 1]
+    # a vote with ry > rx is its canonical form turned by pi/2, which flips the doubled-angle
+    # vector: the signed log ratio weighs it by its anisotropy and turns it back at once
+    aniso = w * (ratio + np.copysign(1e-9, ratio))
+    terms = np.empty((len(w), 7))
+    terms[:, 0] = w
+    terms[:, 1:3] = votes[:, :2] * w[:, None]
+    terms[:, 3] = w * log_r.max(axis=1)
+    terms[:, 4] = w * log_r.min(axis=1)
+    terms[:, 5] = aniso * np.cos(2 * votes[:, 2])
+    terms[:, 6] = aniso * np.sin(2 * votes[:, 2])
+    sums = np.add.reduceat(terms, starts, axis=0)
+    total = sums[:, 0]
+    out = np.empty((len(starts), 5))
+    out[:, 0:2] = sums[:, 1:3] / total[:, None]
+    out[:, 2] = wrap_half(0.5 * np.arctan2(sums[:, 6], sums[:, 5]))
+    out[:, 3:5] = np.exp(sums[:, 3:5] / total[:, None])
+    return total, out
 
-    def mean(x):
-        return np.bincount(label, w * x, minlength=k) / total
 
-    log_rx, log_ry = np.log(v[:, 3]), np.log(v[:, 4])
-    aniso = w * (log_rx - log_ry + 1e-9)
-    c = np.bincount(label, aniso * np.cos(2 * v[:, 2]), minlength=k)
-    s = np.bincount(label, aniso * np.sin(2 * v[:, 2]), minlength=k)
-    return np.stack(
-        [mean(v[:, 0]), mean(v[:, 1]), 0.5 * np.arctan2(s, c), np.exp(mean(log_rx)), np.exp(mean(log_ry))], 1
-    )
-
-
-def _occluded(members, ranges, reach) -> np.ndarray:
-    """Per object: a return nearer than its edge return within ``reach`` beams outside its span,
-    or the span within ``reach`` beams of the field of view's edge (what lies beyond is unseen)."""
-    if not members:
-        return np.zeros(0, bool)
-    first = np.array([m[0] for m in members])
-    last = np.array([m[-1] for m in members])
+def _occluded(first, last, ranges, reach) -> np.ndarray:
+    """Per object of beams ``first..last``: a return nearer than its edge return within ``reach``
+    beams outside its span, or the span within ``reach`` beams of the field of view's edge (what
+    lies beyond is unseen)."""
     n = len(ranges)
     out = (first < reach) | (last > n - 1 - reach)
-    with np.errstate(invalid="ignore"):
-        for step in range(1, reach + 1):
-            before, after = first - step, last + step
-            out |= (before >= 0) & (ranges[np.clip(before, 0, n - 1)] < ranges[first])
-            out |= (after < n) & (ranges[np.clip(after, 0, n - 1)] < ranges[last])
+    if reach == 0 or len(first) == 0:
+        return out
+    step = np.arange(1, reach + 1)
+    before, after = first[:, None] - step, last[:, None] + step
+    out |= ((before >= 0) & (ranges.take(before, mode="clip") < ranges[first][:, None])).any(axis=1)
+    out |= ((after < n) & (ranges.take(after, mode="clip") < ranges[last][:, None])).any(axis=1)
     return out
