@@ -78,6 +78,7 @@ train:
     alexnet: 0.001
     vgg: 0.0005
   weight_decay: 0.0
+  gradient_clip_val: null
   schedule:
     name: onecycle
     warmup:
@@ -298,6 +299,7 @@ legs:
   max_offset: 0.12
   radius_min: 0.02
   radius_max: 0.15
+  label_surface: 0.03
   track_gate: 0.3
   track_max_gap: 1.0
   min_leg_scans: 5
@@ -335,6 +337,7 @@ one_pass:
     - 20
     scans: 200
     warmup: 20
+    rounds: 3
     threads: 2
     models:
     - scan

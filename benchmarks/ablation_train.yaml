@@ -59,3 +59,11 @@ rows:
   alexnet_fp32_batch64_warmup0.1: {net: alexnet, overrides: [model.frame=scaled, model.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, train.schedule.warmup=0.1]}
   fp32_batch64_lr5e-4: [model.frame=scaled, model.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, train.lr=5e-4]
   fp32_batch64_lr7e-4: [model.frame=scaled, model.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, train.lr=7e-4]
+  # the AlexNet-like net's laptop fp32 recipe (batch 64, warm-up 0.1, lr 1e-3) over seeds, with and without
+  # clipping the gradient's norm: is the recipe robust, and does clipping make it so
+  alexnet_fp32_laptop: {net: alexnet, overrides: [model.frame=scaled, model.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, train.schedule.warmup=0.1]}
+  alexnet_fp32_laptop_seed1: {net: alexnet, overrides: [model.frame=scaled, model.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, train.schedule.warmup=0.1, seed=1]}
+  alexnet_fp32_laptop_seed2: {net: alexnet, overrides: [model.frame=scaled, model.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, train.schedule.warmup=0.1, seed=2]}
+  alexnet_fp32_laptop_clip1: {net: alexnet, overrides: [model.frame=scaled, model.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, train.schedule.warmup=0.1, train.gradient_clip_val=1.0]}
+  alexnet_fp32_laptop_clip1_seed1: {net: alexnet, overrides: [model.frame=scaled, model.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, train.schedule.warmup=0.1, train.gradient_clip_val=1.0, seed=1]}
+  alexnet_fp32_laptop_clip1_seed2: {net: alexnet, overrides: [model.frame=scaled, model.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, train.schedule.warmup=0.1, train.gradient_clip_val=1.0, seed=2]}

@@ -10,7 +10,7 @@ from conftest import REPO, run_stage
 from helpers.onnx_models import tiny_model
 
 from ellipsemap.evaluation.labelled import LabelledScan, read_labelled
-from ellipsemap.evaluation.legs import LegCriteria, link_legs, match, score
+from ellipsemap.evaluation.legs import LegCriteria, link_legs, match, miss_causes, off_surface, score
 from ellipsemap.runtime.frames import ScanFrame
 from ellipsemap.sensor import LidarGeometry
 
@@ -65,6 +65,27 @@ def test_match_is_one_to_one_and_needs_a_leg_sized_ellipse_near_the_label():
     assert list(match(legs[:1], too_big, CRITERIA)) == [-1]
     assert list(match(legs[:1], too_far, CRITERIA)) == [-1]
     assert list(match(legs[:0], pair, CRITERIA)) == [] and list(match(legs, pair[:0], CRITERIA)) == [-1, -1]
+
+
+def test_each_missed_label_gets_the_first_cause_that_holds():
+    legs = np.array([[2.0, 0.0], [2.0, 0.3], [2.0, 0.6], [2.0, 0.9], [2.0, 1.05], [5.0, 5.0]])
+    points = np.array([[2.0, 0.0], [2.0, 0.3], [2.0, 0.6], [2.0, 0.9], [2.0, 1.09]])  # none near the last
+    z = np.array(
+        [
+            [2.05, 0.0, 0.0, 0.07, 0.05],  # finds label 0
+            [2.05, 0.6, 0.0, 0.3, 0.1],  # near label 2, too big
+            [2.05, 0.95, 0.0, 0.07, 0.05],  # between labels 3 and 4: label 3 gets it, 4 is left without
+        ]
+    )
+    found = match(legs, z, CRITERIA)
+    assert list(found) == [0, -1, -1, 2, -1, -1]
+    assert miss_causes(legs, z, found, points, CRITERIA) == [
+        "no_detection",
+        "not_leg_sized",
+        "taken",
+        "unseen",
+    ]
+    assert list(off_surface(legs, points, CRITERIA)) == [False] * 4 + [True, True]  # 4 cm and metres off
 
 
 def _scan(stamp, legs):

@@ -229,6 +229,34 @@ def test_config_errors(dataset, tmp_path):
     assert "Traceback" not in proc.stdout + proc.stderr
 
 
+def test_gradient_clipping_reaches_the_trainer_per_net_and_bad_values_are_named(
+    dataset, tmp_path, monkeypatch
+):
+    import ellipsemap.learn.fit as fit_module
+
+    for bad in ("train.gradient_clip_val=0", "train.gradient_clip_val=-1", "train.gradient_clip_val=true"):
+        with pytest.raises(ConfigError, match="gradient_clip_val"):
+            validate_train(make_cfg(dataset, tmp_path, bad))
+    with pytest.raises(ConfigError, match="no entry for net 'vgg'"):
+        validate_train(make_cfg(dataset, tmp_path, "train.gradient_clip_val={alexnet: 1.0}"))
+    cfg = make_cfg(dataset, tmp_path, "train.gradient_clip_val={alexnet: 1.0, vgg: 0.5}")
+    assert validate_train(cfg)["gradient_clip_val"] == 0.5
+    assert validate_train(make_cfg(dataset, tmp_path))["gradient_clip_val"] is None
+
+    built = []
+    real = fit_module.build_trainer
+
+    def spy(*args, **kwargs):
+        built.append(real(*args, **kwargs))
+        return built[-1]
+
+    monkeypatch.setattr(fit_module, "build_trainer", spy)
+    fit(
+        make_cfg(dataset, tmp_path, "train.gradient_clip_val=0.25", "train.max_steps=2", "train.resume=false")
+    )
+    assert built and built[0].gradient_clip_val == 0.25 and built[0].gradient_clip_algorithm == "norm"
+
+
 def test_model_name_picks_the_architecture():
     """One model config for both nets (DVC's train@<net> sets model.name): the name alone picks the
     net, the input keys go to the normaliser, not to the net."""

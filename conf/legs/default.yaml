@@ -20,6 +20,7 @@ threads: 2                      # ONNX Runtime intra-op threads
 max_offset: 0.12                # m
 radius_min: 0.02                # m: a person's leg is 5-8 cm in radius; twice the largest is ...
 radius_max: 0.15                # ... no longer a leg (two legs seen as one, a body)
+label_surface: 0.03             # m: a label farther than this from every return is off the leg's surface (counted)
 # a label is the leg last labelled within track_gate of it, at most track_max_gap before
 track_gate: 0.3                 # m: a walking leg moves up to ~0.3 m in one scan at 7.5 Hz
 track_max_gap: 1.0              # s: a leg unlabelled for longer has ended (a pause in the recording too)

@@ -18,5 +18,6 @@ timing:                  # ellipsemap bench's scenes: objects in view of a hover
   objects: [1, 5, 10, 20]
   scans: 200             # timed scans per scene and model
   warmup: 20
+  rounds: 3              # every model in turn, each row keeps its best round (the machine is shared)
   threads: 2             # ONNX Runtime intra-op threads
   models: [scan, scan.int8, vgg, vgg.int8]

@@ -11,6 +11,8 @@
 batch_size: 128          # per rank; a number or per net {alexnet: n, vgg: n}
 lr: 1.0e-3               # Adam; the peak lr of a schedule
 weight_decay: 0.0
+gradient_clip_val: null  # clip the gradient's global norm to this before each step (Lightning's); null = off;
+                         # a number or per net {alexnet: x, vgg: y}
 schedule:
   name: onecycle         # constant | onecycle | cosine, over the budget (time or steps, see learn/schedule.py)
   warmup: 0.3            # fraction of the budget spent warming up (a number or per net)

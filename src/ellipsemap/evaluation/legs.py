@@ -9,6 +9,12 @@ minus the label's, positive when the centre is behind the mark, as it should be.
 Over a recording, the labels are linked into legs (a leg moves less than ``track_gate`` between
 scans) and the map is run on every scan: a leg's *ids* are the distinct confirmed map elements
 that found it over its life (one is ideal; zero: the map never confirmed it).
+
+Each missed label gets one cause, the first that holds: ``unseen`` (no return of the scan within
+``max_offset`` of it), ``no_detection`` (no detection that near), ``not_leg_sized`` (only detections
+of another size that near), ``taken`` (the leg-sized one near it went to another label). A label
+farther than ``label_surface`` from every return is not on a leg's surface, as labels should be:
+such labels are counted, among all and among the missed.
 """
 
 from __future__ import annotations
@@ -23,16 +29,28 @@ from scipy.optimize import linear_sum_assignment
 from ellipsemap.evaluation.labelled import LabelledScan
 from ellipsemap.runtime.situation_awareness import usable
 
+MISS_CAUSES = ("unseen", "no_detection", "not_leg_sized", "taken")
+
 
 @dataclass(frozen=True)
 class LegCriteria:
     max_offset: float  # m: centre to label
     radius_min: float  # m: the major radius of a leg-sized ellipse
     radius_max: float
+    label_surface: float = 0.03  # m: a label farther than this from every return is off the leg's surface
 
     @classmethod
     def from_config(cls, cfg) -> "LegCriteria":
-        return cls(float(cfg["max_offset"]), float(cfg["radius_min"]), float(cfg["radius_max"]))
+        return cls(
+            float(cfg["max_offset"]),
+            float(cfg["radius_min"]),
+            float(cfg["radius_max"]),
+            float(cfg["label_surface"]),
+        )
+
+    def leg_sized(self, ellipses: np.ndarray) -> np.ndarray:
+        major = np.maximum(ellipses[:, 3], ellipses[:, 4])
+        return (major >= self.radius_min) & (major <= self.radius_max)
 
 
 def match(legs: np.ndarray, ellipses: np.ndarray, criteria: LegCriteria) -> np.ndarray:
@@ -40,15 +58,40 @@ def match(legs: np.ndarray, ellipses: np.ndarray, criteria: LegCriteria) -> np.n
     out = np.full(len(legs), -1, dtype=np.int64)
     if len(legs) == 0 or len(ellipses) == 0:
         return out
-    major = np.maximum(ellipses[:, 3], ellipses[:, 4])
-    sized = (major >= criteria.radius_min) & (major <= criteria.radius_max)
     d = np.linalg.norm(legs[:, None, :] - ellipses[None, :, :2], axis=2)
-    ok = sized[None, :] & (d <= criteria.max_offset)
+    ok = criteria.leg_sized(ellipses)[None, :] & (d <= criteria.max_offset)
     cost = np.where(ok, d, 1e6)  # the gate as a cost no real pairing reaches
     rows, cols = linear_sum_assignment(cost)
     keep = ok[rows, cols]
     out[rows[keep]] = cols[keep]
     return out
+
+
+def miss_causes(
+    legs: np.ndarray, ellipses: np.ndarray, found: np.ndarray, points: np.ndarray, criteria
+) -> list:
+    """The cause of each missed label (``found < 0``), as in the module docstring, in label order."""
+    near = np.linalg.norm(legs[:, None, :] - ellipses[None, :, :2], axis=2) <= criteria.max_offset
+    sized = criteria.leg_sized(ellipses)
+    out = []
+    for i in np.flatnonzero(found < 0):
+        gap = np.linalg.norm(points - legs[i], axis=1)
+        if not (gap <= criteria.max_offset).any():
+            out.append("unseen")
+        elif not near[i].any():
+            out.append("no_detection")
+        elif not (near[i] & sized).any():
+            out.append("not_leg_sized")
+        else:
+            out.append("taken")
+    return out
+
+
+def off_surface(legs: np.ndarray, points: np.ndarray, criteria) -> np.ndarray:
+    """Per label: no return within ``label_surface`` of it."""
+    if len(legs) == 0 or len(points) == 0:
+        return np.ones(len(legs), bool)
+    return np.linalg.norm(legs[:, None, :] - points[None], axis=2).min(axis=1) > criteria.label_surface
 
 
 def link_legs(scans: list[LabelledScan], gate: float, max_gap: float) -> list[np.ndarray]:
@@ -91,6 +134,9 @@ class LegScore:
     ids_per_leg: list = field(default_factory=list)  # distinct confirmed ids that found each leg
     leg_scans: list = field(default_factory=list)  # scans each leg was labelled in
     skipped: dict = field(default_factory=dict)  # the map run's skipped scans, by reason
+    misses: dict = field(default_factory=dict)  # missed labels by cause (MISS_CAUSES)
+    labels_off: int = 0  # labels off every return (label_surface)
+    misses_off: int = 0  # of them, the missed
 
     def add(self, other: "LegScore") -> None:
         """Pool ``other`` (another recording) into this score."""
@@ -133,6 +179,9 @@ class LegScore:
             "legs_one_id": float(np.mean([n == 1 for n in long])) if long else float("nan"),
             "legs_no_id": float(np.mean([n == 0 for n in long])) if long else float("nan"),
             "skipped": dict(self.skipped),
+            "misses": {k: int(self.misses.get(k, 0)) for k in MISS_CAUSES},
+            "labels_off_surface": self.labels_off,
+            "misses_off_surface": self.misses_off,
         }
 
 
@@ -172,10 +221,17 @@ def score(sa, scans: list[LabelledScan], criteria: LegCriteria, leg_ids: list[np
         z = rec.last
         z = z[usable(z)]  # what the map was given
         s.detections += len(z)
-        major = np.maximum(z[:, 3], z[:, 4])
-        s.leg_sized += int(((major >= criteria.radius_min) & (major <= criteria.radius_max)).sum())
+        s.leg_sized += int(criteria.leg_sized(z).sum())
         s.labels += len(scan.legs)
-        for leg, j in zip(scan.legs, match(scan.legs, z, criteria)):
+        found = match(scan.legs, z, criteria)
+        g = scan.frame.geometry
+        points = g.to_points(np.where(scan.frame.ranges >= g.range_min, scan.frame.ranges, np.nan))
+        points = points[np.isfinite(points).all(axis=1)]
+        off = off_surface(scan.legs, points, criteria)
+        s.labels_off += int(off.sum())
+        s.misses_off += int((off & (found < 0)).sum())
+        s.misses = dict(Counter(s.misses) + Counter(miss_causes(scan.legs, z, found, points, criteria)))
+        for leg, j in zip(scan.legs, found):
             if j < 0:
                 continue
             s.found += 1

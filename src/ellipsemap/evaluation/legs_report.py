@@ -69,6 +69,26 @@ def markdown(results: dict, machine: str, criteria: dict) -> str:
             + " | ".join(f"{r[k]['recall']:.3f} ({r[k]['found']}/{r[k]['labels']})" for k in recs)
             + " |"
         )
+    lines += [
+        "",
+        "Missed labels by cause (the first that holds): no return within "
+        f"{criteria['max_offset']:g} m of the label; no detection that near; only detections of another "
+        "size that near; the leg-sized one near it matched another label. Off surface: labels farther "
+        f"than {criteria['label_surface']:g} m from every return (a label should lie on the leg's "
+        "surface), of the missed and of all.",
+        "",
+        "| detector | missed | unseen | no detection near | not leg-sized | taken by another label "
+        "| missed labels off surface | all labels off surface |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for n in names:
+        a = results[n]["all"]
+        m = a["misses"]
+        lines.append(
+            f"| {n} | {a['labels'] - a['found']} | {m['unseen']} | {m['no_detection']} | "
+            f"{m['not_leg_sized']} | {m['taken']} | {a['misses_off_surface']} | "
+            f"{a['labels_off_surface']} of {a['labels']} |"
+        )
     lines += ["", f"Where each detector is best (bold above; among those that saw all {full} scans):", ""]
     for key, heading, _, sign in COLUMNS:
         if key in best:

@@ -72,6 +72,7 @@ TRAIN_KEYS = (
     "batch_size",
     "lr",
     "weight_decay",
+    "gradient_clip_val",
     "schedule.name",
     "schedule.warmup",
     "schedule.div_start",
@@ -274,6 +275,11 @@ def validate_train(cfg) -> dict:
     ):
         _positive_or_null(t, key)
     _positive_or_null(t, "max_time", integer=False)
+    clip = t["gradient_clip_val"] = per_net(t["gradient_clip_val"], net, "train.gradient_clip_val")
+    if clip is not None and (isinstance(clip, bool) or not isinstance(clip, (int, float)) or not clip > 0):
+        raise ConfigError(
+            f"train.gradient_clip_val={clip!r} must be a positive number (a norm) or null (no clipping)"
+        )
     lr = t["lr"] = per_net(t["lr"], net, "train.lr")
     if isinstance(lr, bool) or not isinstance(lr, (int, float)) or not (lr > 0 and math.isfinite(lr)):
         raise ConfigError(f"train.lr={lr!r} must be a positive number")
@@ -547,7 +553,13 @@ def fit(cfg) -> dict:
         float(t["budget_warning"]),
         t["reference_loss"],
     )
-    trainer = build_trainer(t, out_dir, callbacks=[best, last, curves, watch])
+    trainer = build_trainer(
+        t,
+        out_dir,
+        callbacks=[best, last, curves, watch],
+        gradient_clip_val=t["gradient_clip_val"],
+        gradient_clip_algorithm="norm",
+    )
     log.info(
         "training %s (%d parameters) on %d scans of %s; %s (%s), batch %d, lr %g (%s), loss %s; budget: %s",
         net,

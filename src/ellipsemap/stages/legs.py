@@ -119,6 +119,7 @@ def main(cfg):
         "max_offset": criteria.max_offset,
         "radius_min": criteria.radius_min,
         "radius_max": criteria.radius_max,
+        "label_surface": criteria.label_surface,
     }
     out = {
         **results,

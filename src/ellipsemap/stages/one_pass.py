@@ -28,7 +28,6 @@ def main(cfg):
     from ellipsemap.evaluation.one_pass_report import figure, markdown
     from ellipsemap.host import describe
     from ellipsemap.sim.campaign import DetectorSpec
-    from ellipsemap.sim.throughput import bench_scene
 
     c = cfg.one_pass
     specs = {}
@@ -57,29 +56,10 @@ def main(cfg):
     scans, truth = split.gather(np.arange(len(split)), fill=np.nan)
     single = score_single({name: sa.detect for name, sa in runtimes.items()}, scans, truth, float(c.gate_min))
 
-    timing = {}
-    for name in c.timing.models:
-        if name not in specs or specs[name].onnx is None:
-            continue
-        rows = []
-        for n in track(list(c.timing.objects), description=f"timing {name}", console=Console(stderr=True)):
-            r = bench_scene(
-                Path(specs[name].onnx),
-                int(n),
-                n_scans=int(c.timing.scans),
-                warmup=int(c.timing.warmup),
-                threads=int(c.timing.threads),
-            )
-            rows.append(
-                {
-                    "objects": int(n),
-                    "end_to_end_scans_per_s": r["rows"][0]["scans_per_s"],
-                    "end_to_end_ms": r["rows"][0]["ms_mean"],
-                    "detector_ms": r["rows"][2]["ms_mean"],
-                    "onnxruntime_ms": r["rows"][3]["ms_mean"],
-                }
-            )
-        timing[name] = rows
+    timing = _timing(
+        c.timing,
+        {name: Path(specs[name].onnx) for name in c.timing.models if name in specs and specs[name].onnx},
+    )
 
     results = {
         "machine": describe(),
@@ -113,6 +93,36 @@ def main(cfg):
     tmp.replace(report)
     figure(Path(cfg.paths.figures) / "one_pass.png", results)
     Console(stderr=True).print(text, markup=False, highlight=False)
+
+
+def _timing(t, models: dict) -> dict:
+    """Per model, per object count: ms per scan of the detector, of the bare ONNX Runtime call and
+    end to end. Rounds go through every model in turn and each row keeps its best round: the
+    machine is shared, and a burst of other work then slows one round, not one model."""
+    from ellipsemap.sim.throughput import bench_scene  # onnxruntime: only a timing needs it
+
+    rounds = int(t.rounds)
+    if rounds < 1:
+        raise ConfigError(f"one_pass.timing.rounds={rounds} must be >= 1")
+    best: dict = {}
+    jobs = [(name, int(n)) for _ in range(rounds) for name in models for n in t.objects]
+    for name, n in track(jobs, description=f"timing ({rounds} rounds)", console=Console(stderr=True)):
+        r = bench_scene(models[name], n, n_scans=int(t.scans), warmup=int(t.warmup), threads=int(t.threads))
+        row = {
+            "objects": n,
+            "end_to_end_ms": r["rows"][0]["ms_mean"],
+            "detector_ms": r["rows"][2]["ms_mean"],
+            "onnxruntime_ms": r["rows"][3]["ms_mean"],
+        }
+        old = best.get((name, n))
+        best[(name, n)] = row if old is None else {k: min(v, old[k]) for k, v in row.items()}
+    return {
+        name: [
+            {**best[(name, int(n))], "end_to_end_scans_per_s": 1e3 / best[(name, int(n))]["end_to_end_ms"]}
+            for n in t.objects
+        ]
+        for name in models
+    }
 
 
 if __name__ == "__main__":
