@@ -78,7 +78,9 @@ train:
     alexnet: 0.001
     vgg: 0.0005
   weight_decay: 0.0
-  gradient_clip_val: null
+  gradient_clip_val:
+    alexnet: 1.0
+    vgg: null
   schedule:
     name: onecycle
     warmup:

@@ -17,6 +17,9 @@ train:                 # time-budgeted on 2 CPU cores; loading and the final eva
   lr:                  # peak lr halved with the batch (the linear scaling rule): at 1e-3 and batch 64 the VGG-like
     alexnet: 0.001     # net's loss climbed for most of the peak of a long run (docs/training.md)
     vgg: 0.0005
+  gradient_clip_val:   # clipped: the AlexNet-like net's fp32 recipe at batch 64 is not robust without it
+    alexnet: 1.0       # (docs/training.md, reports/ablation.md)
+    vgg: null
   schedule:
     warmup:            # the AlexNet-like net takes off sooner with a shorter warm-up (reports/ablation.md)
       alexnet: 0.1

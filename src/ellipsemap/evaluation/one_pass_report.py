@@ -141,8 +141,9 @@ def markdown(results: dict) -> str:
             "",
             "## Time per scan (`ellipsemap bench` scenes, hovering LIDAR)",
             "",
-            "Detector: the net and, for the one-pass model, the grouping of its votes; end to end: "
-            "`process` + `map`.",
+            "Detector: the net and, for the one-pass model, the grouping of its votes, ms of the "
+            "median scan (mean in parentheses); end to end: `process` + `map`, scans/s over all. "
+            f"Each row is the best of {results.get('timing_rounds', 1)} rounds through every model.",
             "",
             "| model | "
             + " | ".join(f"detector ms, {n} obj." for n in objects)
@@ -152,7 +153,11 @@ def markdown(results: dict) -> str:
             "|---|" + "---:|" * (len(objects) + 1),
         ]
         for name, rows in results["timing"].items():
-            cells = [_f(r["detector_ms"], ".2f") for r in rows]
+            cells = [
+                _f(r["detector_ms"], ".2f")
+                + (f" ({r['detector_ms_mean']:.2f})" if "detector_ms_mean" in r else "")
+                for r in rows
+            ]
             rates = ", ".join(f"{r['end_to_end_scans_per_s']:.0f}" for r in rows)
             lines.append(f"| {name} | " + " | ".join(cells) + f" | {rates} |")
     return "\n".join(lines) + "\n"

@@ -74,6 +74,7 @@ def main(cfg):
         },
         "single": single,
         "timing": timing,
+        "timing_rounds": int(c.timing.rounds),
         "reference": str(c.reference),
         "one_pass": str(c.one_pass),
         "n_scenes": len(scenes),
@@ -96,9 +97,10 @@ def main(cfg):
 
 
 def _timing(t, models: dict) -> dict:
-    """Per model, per object count: ms per scan of the detector, of the bare ONNX Runtime call and
-    end to end. Rounds go through every model in turn and each row keeps its best round: the
-    machine is shared, and a burst of other work then slows one round, not one model."""
+    """Per model, per object count: ms per scan of the detector (the median scan, and the mean),
+    of the bare ONNX Runtime call and end to end (the mean: the throughput). Rounds go through
+    every model in turn and each row keeps its best round: the machine is shared, and a burst of
+    other work then slows one round, not one model; the median resists a burst inside one."""
     from ellipsemap.sim.throughput import bench_scene  # onnxruntime: only a timing needs it
 
     rounds = int(t.rounds)
@@ -111,8 +113,9 @@ def _timing(t, models: dict) -> dict:
         row = {
             "objects": n,
             "end_to_end_ms": r["rows"][0]["ms_mean"],
-            "detector_ms": r["rows"][2]["ms_mean"],
-            "onnxruntime_ms": r["rows"][3]["ms_mean"],
+            "detector_ms": r["rows"][2]["ms_p50"],
+            "detector_ms_mean": r["rows"][2]["ms_mean"],
+            "onnxruntime_ms": r["rows"][3]["ms_p50"],
         }
         old = best.get((name, n))
         best[(name, n)] = row if old is None else {k: min(v, old[k]) for k, v in row.items()}
