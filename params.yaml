@@ -239,6 +239,7 @@ export:
   - 8
   - 10.5
   int8: qat
+  int8_max_ratio: 1.5
   qat:
     steps: 120
     lr: 2.0e-05

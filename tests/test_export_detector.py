@@ -562,3 +562,14 @@ def test_static_int8_weights_keep_to_the_bits_asked(tmp_path):
     assert np.median(np.abs(got[:, :2] - ref[:, :2])) < 0.02  # m: the centre of an untrained net
     with pytest.raises(ConfigError, match="static_weight_bits"):
         quantize_int8(tmp_path / "f.onnx", tmp_path / "q6.onnx", x, 6)
+
+
+def test_an_int8_model_that_loses_too_much_is_named_with_the_fix():
+    from ellipsemap.compose import ConfigError
+    from ellipsemap.learn.int8 import int8_warning
+
+    assert int8_warning("vgg", 0.0688, 0.0969, 1.5) is None  # 1.4x: the shipped int8 VGG's cost
+    said = int8_warning("alexnet", 0.0695, 0.2146, 1.5)
+    assert said and "alexnet.int8" in said and "3.1x" in said and "export.qat.steps" in said
+    with pytest.raises(ConfigError, match="int8_max_ratio"):
+        int8_warning("vgg", 0.07, 0.07, 0.5)

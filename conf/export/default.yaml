@@ -8,6 +8,7 @@ noise_ranges: [0, 2, 4, 6, 8, 10.5]   # m: bins of the card's detection noise pe
 int8: qat            # also write exports/<net>.int8.onnx and measure its cost: qat (fine-tuned with fake
                      # quantisation, learn/qat.py) | static (post-training, calibrated: the deep convs lose the
                      # shape; the int8 card's `check` says how much) | none
+int8_max_ratio: 1.5  # warn when an int8 model's eq. (1) on the check scans is above this times its fp32 model's
 qat:                 # quantisation-aware fine-tuning of each net (export.int8=qat), fp32 on the CPU
   steps: 120         # per net: a budget in steps, the same int8 model on any machine
   lr: 2.0e-5         # Adam, constant: a nudge of the trained weights

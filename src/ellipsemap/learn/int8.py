@@ -80,6 +80,21 @@ def quantize_int8(
         tmp.unlink(missing_ok=True)
 
 
+def int8_warning(name: str, fp32_loss: float, int8_loss: float, max_ratio: float) -> str | None:
+    """What to say when the int8 model of ``name`` loses too much: its eq. (1) above
+    ``max_ratio`` times the fp32 model's on the same check scans (None when it does not)."""
+    if not max_ratio >= 1.0:
+        raise ConfigError(f"export.int8_max_ratio={max_ratio!r} must be >= 1 (int8 eq. (1) over fp32's)")
+    if int8_loss <= max_ratio * fp32_loss:
+        return None
+    return (
+        f"{name}.int8: eq. (1) {int8_loss:.4f} m against {fp32_loss:.4f} m in fp32 "
+        f"({int8_loss / fp32_loss:.1f}x, over export.int8_max_ratio={max_ratio:g}): deploy the fp32 model "
+        "or another net's int8 one; or raise export.qat.steps (the card's qat val_loss shows whether the "
+        "fine-tune was still improving), or try export.int8=static"
+    )
+
+
 INT8 = ("qat", "static", "none")
 # conf/export/default.yaml's export.qat keys: read as they are, the code holds no default for any
 QAT_KEYS = (

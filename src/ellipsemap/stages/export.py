@@ -24,7 +24,7 @@ from ellipsemap.data import SparseSplit, read_card
 from ellipsemap.data.store import atomic_write_json
 from ellipsemap.evaluation import errors as detection_metrics
 from ellipsemap.learn.export import export_onnx, parity
-from ellipsemap.learn.int8 import int8_mode, latency_ms, quantize_aware, quantize_int8
+from ellipsemap.learn.int8 import int8_mode, int8_warning, latency_ms, quantize_aware, quantize_int8
 
 log = logging.getLogger("ellipsemap.export")
 
@@ -117,6 +117,9 @@ def main(cfg):
             qrun = lambda x, s=qsess: s.run(None, {"ranges": x})[0]  # noqa: E731
             qpred = qrun(x32)
             q = detection_metrics.summarize(qpred, targets)
+            warning = int8_warning(net, card["check"]["loss"], q["loss"], float(e.int8_max_ratio))
+            if warning:
+                log.warning(warning)
             card["int8"] = {
                 "file": qpath.name,
                 "method": mode,
