@@ -80,7 +80,7 @@ train:
   weight_decay: 0.0
   gradient_clip_val:
     alexnet: 1.0
-    vgg: null
+    vgg: 1.0
   schedule:
     name: onecycle
     warmup:
@@ -96,21 +96,21 @@ train:
   max_epochs: -1
   max_steps: -1
   max_time:
-    alexnet: 17.5
+    alexnet: 11
     vgg: 22.5
   max_samples: null
   tuned_samples:
-    alexnet: 460000
+    alexnet: 289000
     vgg: 1020000
   budget_warning: 0.5
   reference_loss:
     alexnet:
       samples:
-      - 33024
-      - 145984
+      - 29440
+      - 149632
       loss:
-      - 0.113
-      - 0.0871
+      - 0.0984
+      - 0.0683
     vgg:
       samples:
       - 69248
@@ -245,6 +245,7 @@ export:
     lr: 2.0e-05
     batch_size: 128
     calibration_batches: 50
+    range_quantile: 0.5
     float_first_conv: true
     weight_bits: 7
     loss: symmetric

@@ -166,7 +166,8 @@ def main(argv):
     scans, target = test.gather(np.arange(len(test)), fill=np.nan)
     target = target.astype(np.float64)
     results_path = ROOT / "metrics" / "ablation.json"
-    results = json.loads(results_path.read_text()) if results_path.exists() else {}
+    # rows run before (their folders may be gone) stay, as long as the spec still has them
+    results = json.loads(results_path.read_text()).get("rows", {}) if results_path.exists() else {}
     results = {k: v for k, v in results.items() if k in spec["rows"]}
     for name in spec["rows"]:
         if (WORK / name / "metrics" / f"train_{row_net(spec, name)}.json").exists():

@@ -67,3 +67,9 @@ rows:
   alexnet_fp32_laptop_clip1: {net: alexnet, overrides: [model.frame=scaled, model.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, train.schedule.warmup=0.1, train.gradient_clip_val=1.0]}
   alexnet_fp32_laptop_clip1_seed1: {net: alexnet, overrides: [model.frame=scaled, model.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, train.schedule.warmup=0.1, train.gradient_clip_val=1.0, seed=1]}
   alexnet_fp32_laptop_clip1_seed2: {net: alexnet, overrides: [model.frame=scaled, model.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, train.schedule.warmup=0.1, train.gradient_clip_val=1.0, seed=2]}
+  # the VGG-like net's laptop fp32 recipe (batch 64, lr 5e-4, warm-up 0.3) over two seeds, with and without
+  # clipping the gradient's norm, as for the AlexNet-like net
+  vgg_fp32_laptop: [model.frame=scaled, model.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64]
+  vgg_fp32_laptop_seed1: [model.frame=scaled, model.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, seed=1]
+  vgg_fp32_laptop_clip1: [model.frame=scaled, model.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, train.gradient_clip_val=1.0]
+  vgg_fp32_laptop_clip1_seed1: [model.frame=scaled, model.normalization=scaled, model.head=log_shape, train.loss=symmetric, train.precision=32-true, train.batch_size=64, train.gradient_clip_val=1.0, seed=1]

@@ -455,15 +455,25 @@ def test_qat_calibration_fixes_the_median_of_the_batch_ranges():
             self.k += 1
             return batches[self.k], None
 
-    inputs = det[1].features[-1].quant.activation_post_process
-    seen = []
-    hook = (
-        det[1]
-        .features[-1]
-        .register_forward_pre_hook(lambda m, i: seen.append((float(i[0].min()), float(i[0].max()))))
-    )
-    qat.calibrate(det, Split(), 5, 16, np.random.default_rng(0))
-    hook.remove()
+    def calibrated(net, range_quantile=0.5):
+        seen = []
+        hook = (
+            net[1]
+            .features[-1]
+            .register_forward_pre_hook(lambda m, i: seen.append((float(i[0].min()), float(i[0].max()))))
+        )
+        qat.calibrate(net, Split(), 5, 16, np.random.default_rng(0), range_quantile)
+        hook.remove()
+        return seen, net[1].features[-1].quant.activation_post_process
+
+    # the highest quantile keeps the far returns' batch: the range is every batch's
+    whole, tail = calibrated(detector(True), range_quantile=1.0)
+    assert float(tail.activation_post_process.max_val) == pytest.approx(max(h for _, h in whole), rel=1e-5)
+    assert float(tail.activation_post_process.min_val) == pytest.approx(min(lo for lo, _ in whole), abs=1e-6)
+    with pytest.raises(ValueError, match="range_quantile"):
+        qat.calibrate(detector(True), Split(), 5, 16, np.random.default_rng(0), 1.5)
+
+    seen, inputs = calibrated(det)
     lo, hi = np.median(seen, axis=0)
     assert seen[-1][1] > 2 * hi  # the far returns' batch, left out by the median
     got = inputs.activation_post_process
@@ -482,6 +492,21 @@ def test_qat_calibration_fixes_the_median_of_the_batch_ranges():
         for m in det.modules()
         if isinstance(m, tq.FakeQuantize) and m.dtype != torch.qint8
     )
+
+
+def test_the_calibration_quantile_is_one_value_or_one_per_net():
+    from omegaconf import OmegaConf
+
+    from ellipsemap.compose import ConfigError
+    from ellipsemap.learn.int8 import _quantile
+
+    per_net = OmegaConf.create({"alexnet": 0.9, "vgg": 0.5})
+    assert _quantile(per_net, "alexnet", "k") == 0.9 and _quantile(per_net, "vgg", "k") == 0.5
+    assert _quantile(0.75, "vgg", "k") == 0.75
+    with pytest.raises(ConfigError, match="no entry for net 'scan'"):
+        _quantile(per_net, "scan", "export.qat.range_quantile")
+    with pytest.raises(ConfigError, match=r"export.qat.range_quantile=2 must be a number in \[0, 1\]"):
+        _quantile(2, "vgg", "export.qat.range_quantile")
 
 
 def test_int8_mode_reads_the_names_and_the_earlier_booleans():

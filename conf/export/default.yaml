@@ -13,8 +13,10 @@ qat:                 # quantisation-aware fine-tuning of each net (export.int8=q
   steps: 120         # per net: a budget in steps, the same int8 model on any machine
   lr: 2.0e-5         # Adam, constant: a nudge of the trained weights
   batch_size: 128
-  calibration_batches: 50   # training batches whose mean per-batch min / max fix the activation ranges
+  calibration_batches: 50   # training batches whose per-batch min / max fix the activation ranges
                             # before the first step (then only the weights move)
+  range_quantile: 0.5       # which per-batch maximum fixes a range (its complement: the minimum); 0.5 the
+                            # median; one value, or one per net ({alexnet: .., vgg: ..})
   float_first_conv: true    # the first conv (it sees the raw, heavy-tailed depth) stays float
   weight_bits: 7     # 7 | 8: the weights scaled to [-64, 64] (exported as int8): ONNX Runtime's u8s8 kernels on
                      # AVX2 sum uint8 x int8 pairs in int16, which saturates with full 8-bit weights (learn/qat.py)

@@ -4,7 +4,7 @@ profile_name: laptop
 train:                 # time-budgeted on 2 CPU cores; loading and the final evaluation come on top
   max_epochs: -1
   max_time:            # minutes of training per net: what keeps the default pipeline laptop-sized
-    alexnet: 17.5
+    alexnet: 11        # clipped, the AlexNet-like net is within its target in fewer scans (docs/training.md)
     vgg: 22.5
   epoch_scans: 50000   # per-epoch curves; epochs walk on through all 2.8M training scans
   n_val: 5000          # every epoch, inside the budget: small, it is time taken from training
@@ -17,18 +17,18 @@ train:                 # time-budgeted on 2 CPU cores; loading and the final eva
   lr:                  # peak lr halved with the batch (the linear scaling rule): at 1e-3 and batch 64 the VGG-like
     alexnet: 0.001     # net's loss climbed for most of the peak of a long run (docs/training.md)
     vgg: 0.0005
-  gradient_clip_val:   # clipped: the AlexNet-like net's fp32 recipe at batch 64 is not robust without it
+  gradient_clip_val:   # clipped: neither net's fp32 recipe at batch 64 is robust without it
     alexnet: 1.0       # (docs/training.md, reports/ablation.md)
-    vgg: null
+    vgg: 1.0
   schedule:
     warmup:            # the AlexNet-like net takes off sooner with a shorter warm-up (reports/ablation.md)
       alexnet: 0.1
       vgg: 0.3
   tuned_samples:       # scans the budgets buy on a CPU with native bf16
-    alexnet: 460000
+    alexnet: 289000
     vgg: 1020000
   reference_loss:      # test eq. (1) at batch 64 in fp32 at two budgets: the budget warning's expected loss
-    alexnet: {samples: [33024, 145984], loss: [0.1130, 0.0871]}
+    alexnet: {samples: [29440, 149632], loss: [0.0984, 0.0683]}
     vgg: {samples: [69248, 392896], loss: [0.1359, 0.0813]}
 scan_net:              # the one-pass detector, time-budgeted like the per-segment nets
   max_time: 15         # minutes of training

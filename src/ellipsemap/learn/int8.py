@@ -102,6 +102,7 @@ QAT_KEYS = (
     "lr",
     "batch_size",
     "calibration_batches",
+    "range_quantile",
     "float_first_conv",
     "weight_bits",
     "loss",
@@ -111,6 +112,20 @@ QAT_KEYS = (
     "n_val",
     "eval_every",
 )
+
+
+def _quantile(value, net: str | None, key: str) -> float:
+    """``value``, or its entry for ``net`` where it is a mapping by net name, in [0, 1]."""
+    from omegaconf import DictConfig, OmegaConf
+
+    from ellipsemap.learn.fit import per_net
+
+    if isinstance(value, DictConfig):
+        value = OmegaConf.to_container(value)
+    value = per_net(value, net, key)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= float(value) <= 1.0:
+        raise ConfigError(f"{key}={value!r} must be a number in [0, 1] (or one per net)")
+    return float(value)
 
 
 def int8_mode(value) -> str:
@@ -125,7 +140,9 @@ def _first_scans(split) -> tuple[np.ndarray, np.ndarray]:
     return split.gather(np.arange(len(split)), fill=np.nan)
 
 
-def quantize_aware(ckpt: Path, dst: Path, cfg, n_beams: int, check_scans: np.ndarray) -> dict:
+def quantize_aware(
+    ckpt: Path, dst: Path, cfg, n_beams: int, check_scans: np.ndarray, net: str | None = None
+) -> dict:
     """The checkpoint fine-tuned with fake quantisation (``export.qat``) and exported as QDQ to
     ``dst`` (atomically); returns the run's summary (:func:`ellipsemap.learn.qat.finetune`) with,
     on ``check_scans``, the max abs difference of the QDQ graph run in float from the
@@ -154,6 +171,7 @@ def quantize_aware(ckpt: Path, dst: Path, cfg, n_beams: int, check_scans: np.nda
             f"export.qat.loss=eq1 with {ckpt}'s log-shape head brings back eq. (1)'s psi jump at "
             "+-90 deg: use export.qat.loss=symmetric (the default follows train.loss)"
         )
+    quantile = _quantile(q.range_quantile, net, "export.qat.range_quantile")
     detector = qat.prepare(trained, int(q.weight_bits), bool(q.float_first_conv))
     run = qat.finetune(
         detector,
@@ -167,7 +185,9 @@ def quantize_aware(ckpt: Path, dst: Path, cfg, n_beams: int, check_scans: np.nda
         threads=q.threads,
         val=_first_scans(SparseSplit.open(cfg.paths.data, "val", limit=int(q.n_val))),
         eval_every=int(q.eval_every),
+        range_quantile=quantile,
     )
+    run["range_quantile"] = quantile
     tmp = dst.with_name(f".{dst.name}.tmp")
     try:
         qat.export_qdq(detector, tmp, n_beams, opset=int(cfg.export.opset))

@@ -155,14 +155,20 @@ def _activation_quantisers(module: nn.Module):
     return [m for m in module.modules() if isinstance(m, tq.FakeQuantize) and m.dtype != torch.qint8]
 
 
-def calibrate(detector: nn.Sequential, split, batches: int, batch_size: int, rng) -> None:
-    """Set the activation ranges of a :func:`prepare`-d detector to the median of the per-batch
-    minima and maxima over ``batches`` batches of ``split`` (no step taken), then fix them
-    (:func:`freeze_activations`). The median, not the mean or a moving average: the per-batch
-    maximum is heavy-tailed (a batch with a large object near the sensor), and a range stretched to
-    such a batch leaves the other scans' shapes a few steps of 8 bits."""
+def calibrate(
+    detector: nn.Sequential, split, batches: int, batch_size: int, rng, range_quantile: float = 0.5
+) -> None:
+    """Set the activation ranges of a :func:`prepare`-d detector to a quantile of the per-batch
+    maxima (``range_quantile``; of the minima, its complement) over ``batches`` batches of
+    ``split`` (no step taken), then fix them (:func:`freeze_activations`). The median by default,
+    not the mean or a moving average: the per-batch maximum is heavy-tailed (a batch with a large
+    object near the sensor), and a range stretched to such a batch leaves the other scans' shapes a
+    few steps of 8 bits; a higher quantile keeps more of a net's tail, for nets whose shape lives
+    there."""
     if batches < 1:
         raise ValueError(f"calibration needs at least one batch, got {batches!r}")
+    if not 0.0 <= range_quantile <= 1.0:
+        raise ValueError(f"range_quantile={range_quantile!r} must be in [0, 1]")
     detector.train()
     quantisers = _activation_quantisers(detector)
     for fq in quantisers:
@@ -177,7 +183,9 @@ def calibrate(detector: nn.Sequential, split, batches: int, batch_size: int, rng
                 for fq in quantisers
             ]
     freeze_activations(detector)
-    for fq, (lo, hi) in zip(quantisers, np.median(seen, axis=0)):
+    lows = np.quantile(seen[:, :, 0], 1.0 - range_quantile, axis=0)
+    highs = np.quantile(seen[:, :, 1], range_quantile, axis=0)
+    for fq, lo, hi in zip(quantisers, lows, highs):
         fq.activation_post_process.min_val.fill_(lo)
         fq.activation_post_process.max_val.fill_(hi)
         scale, zero_point = fq.calculate_qparams()  # the fake quantiser's scale from the fixed range
@@ -197,6 +205,7 @@ def finetune(
     threads: int | None = None,
     val: tuple[np.ndarray, np.ndarray] | None = None,
     eval_every: int = 0,
+    range_quantile: float = 0.5,
 ) -> dict:
     """Calibrate a :func:`prepare`-d detector's activation ranges on ``calibration_batches``
     batches of ``split`` (a ``SparseSplit``, :func:`calibrate`), then fine-tune it for ``steps``
@@ -212,7 +221,7 @@ def finetune(
     t0 = time.perf_counter()
     if val is not None and int(eval_every) < 1:
         raise ValueError(f"eval_every must be at least 1 with validation scans, got {eval_every!r}")
-    calibrate(detector, split, int(calibration_batches), batch_size, rng)
+    calibrate(detector, split, int(calibration_batches), batch_size, rng, range_quantile)
     opt = torch.optim.Adam(detector.parameters(), lr=lr)
     history, best = {}, None
     if val is not None:

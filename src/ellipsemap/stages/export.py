@@ -111,7 +111,7 @@ def main(cfg):
                 quantize_int8(path, qpath, calibration, bits)
                 how = f"int8 (static QDQ, {bits}-bit weights, calibrated on validation scans)"
             else:
-                qat_run = quantize_aware(ckpt, qpath, cfg, test.geometry.n_beams, scans)
+                qat_run = quantize_aware(ckpt, qpath, cfg, test.geometry.n_beams, scans, net)
                 how = "int8 (QDQ after quantisation-aware fine-tuning on training scans)"
             qsess = ort.InferenceSession(str(qpath), providers=["CPUExecutionProvider"])
             qrun = lambda x, s=qsess: s.run(None, {"ranges": x})[0]  # noqa: E731
