@@ -245,7 +245,10 @@ export:
     lr: 2.0e-05
     batch_size: 128
     calibration_batches: 50
-    range_quantile: 0.5
+    range_quantile:
+    - 0.25
+    - 0.5
+    - 0.75
     float_first_conv: true
     weight_bits: 7
     loss: symmetric

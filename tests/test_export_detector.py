@@ -473,6 +473,28 @@ def test_qat_calibration_fixes_the_median_of_the_batch_ranges():
     with pytest.raises(ValueError, match="range_quantile"):
         qat.calibrate(detector(True), Split(), 5, 16, np.random.default_rng(0), 1.5)
 
+    # several quantiles: the one with the lowest fake-quantised validation loss, its ranges as if
+    # it had been the only one asked
+    import copy
+
+    from ellipsemap.learn import loss as losses
+
+    val = (wild[:8], np.tile([[2.0, 0.5, 0.3, 0.4, 0.2]], (8, 1)))
+    loss_fn = losses.characteristic_points_loss_symmetric
+    template, alone = detector(True), {}
+    for q in (0.0, 0.5, 1.0):
+        _, fq = calibrated(single := copy.deepcopy(template), range_quantile=q)
+        alone[q] = (qat._loss_on(single, val, loss_fn), float(fq.activation_post_process.max_val))
+    assert len({loss for loss, _ in alone.values()}) == 3  # the quantiles differ: the choice means something
+    chooser = copy.deepcopy(template)
+    picked = qat.calibrate(chooser, Split(), 5, 16, np.random.default_rng(0), [0.0, 0.5, 1.0], val, loss_fn)
+    assert picked == min(alone, key=lambda q: alone[q][0])
+    chosen = chooser[1].features[-1].quant.activation_post_process.activation_post_process
+    assert float(chosen.max_val) == pytest.approx(alone[picked][1], rel=1e-6)
+    assert qat._loss_on(chooser, val, loss_fn) == pytest.approx(alone[picked][0], rel=1e-6)
+    with pytest.raises(ValueError, match="validation scans"):
+        qat.calibrate(detector(True), Split(), 5, 16, np.random.default_rng(0), [0.5, 1.0])
+
     seen, inputs = calibrated(det)
     lo, hi = np.median(seen, axis=0)
     assert seen[-1][1] > 2 * hi  # the far returns' batch, left out by the median
@@ -500,13 +522,15 @@ def test_the_calibration_quantile_is_one_value_or_one_per_net():
     from ellipsemap.compose import ConfigError
     from ellipsemap.learn.int8 import _quantile
 
-    per_net = OmegaConf.create({"alexnet": 0.9, "vgg": 0.5})
-    assert _quantile(per_net, "alexnet", "k") == 0.9 and _quantile(per_net, "vgg", "k") == 0.5
-    assert _quantile(0.75, "vgg", "k") == 0.75
+    per_net = OmegaConf.create({"alexnet": [0.25, 0.5], "vgg": 0.5})
+    assert _quantile(per_net.alexnet, "vgg", "k") == [0.25, 0.5]
+    assert _quantile(per_net, "alexnet", "k") == [0.25, 0.5] and _quantile(per_net, "vgg", "k") == [0.5]
+    assert _quantile(0.75, "vgg", "k") == [0.75]
     with pytest.raises(ConfigError, match="no entry for net 'scan'"):
         _quantile(per_net, "scan", "export.qat.range_quantile")
-    with pytest.raises(ConfigError, match=r"export.qat.range_quantile=2 must be a number in \[0, 1\]"):
-        _quantile(2, "vgg", "export.qat.range_quantile")
+    for bad in (2, [0.5, -0.1], []):
+        with pytest.raises(ConfigError, match=r"export.qat.range_quantile=.* must be a number in \[0, 1\]"):
+            _quantile(bad, "vgg", "export.qat.range_quantile")
 
 
 def test_int8_mode_reads_the_names_and_the_earlier_booleans():

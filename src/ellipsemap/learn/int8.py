@@ -91,7 +91,8 @@ def int8_warning(name: str, fp32_loss: float, int8_loss: float, max_ratio: float
         f"{name}.int8: eq. (1) {int8_loss:.4f} m against {fp32_loss:.4f} m in fp32 "
         f"({int8_loss / fp32_loss:.1f}x, over export.int8_max_ratio={max_ratio:g}): deploy the fp32 model "
         "or another net's int8 one; or raise export.qat.steps (the card's qat val_loss shows whether the "
-        "fine-tune was still improving), or try export.int8=static"
+        "fine-tune was still improving), give export.qat.range_quantile more choices "
+        "(benchmarks/qat_calibration.py sweeps them), or try export.int8=static"
     )
 
 
@@ -114,18 +115,22 @@ QAT_KEYS = (
 )
 
 
-def _quantile(value, net: str | None, key: str) -> float:
-    """``value``, or its entry for ``net`` where it is a mapping by net name, in [0, 1]."""
-    from omegaconf import DictConfig, OmegaConf
+def _quantile(value, net: str | None, key: str) -> list[float]:
+    """``value`` (a quantile or a list of them), or its entry for ``net`` where it is a mapping by
+    net name: the quantiles, each in [0, 1]."""
+    from omegaconf import DictConfig, ListConfig, OmegaConf
 
     from ellipsemap.learn.fit import per_net
 
-    if isinstance(value, DictConfig):
+    if isinstance(value, (DictConfig, ListConfig)):
         value = OmegaConf.to_container(value)
     value = per_net(value, net, key)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= float(value) <= 1.0:
-        raise ConfigError(f"{key}={value!r} must be a number in [0, 1] (or one per net)")
-    return float(value)
+    values = value if isinstance(value, list) else [value]
+    if not values or any(
+        isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= float(v) <= 1.0 for v in values
+    ):
+        raise ConfigError(f"{key}={value!r} must be a number in [0, 1] or a list of them (or one per net)")
+    return [float(v) for v in values]
 
 
 def int8_mode(value) -> str:
@@ -187,7 +192,6 @@ def quantize_aware(
         eval_every=int(q.eval_every),
         range_quantile=quantile,
     )
-    run["range_quantile"] = quantile
     tmp = dst.with_name(f".{dst.name}.tmp")
     try:
         qat.export_qdq(detector, tmp, n_beams, opset=int(cfg.export.opset))

@@ -156,19 +156,30 @@ def _activation_quantisers(module: nn.Module):
 
 
 def calibrate(
-    detector: nn.Sequential, split, batches: int, batch_size: int, rng, range_quantile: float = 0.5
-) -> None:
+    detector: nn.Sequential,
+    split,
+    batches: int,
+    batch_size: int,
+    rng,
+    range_quantile=0.5,
+    val: tuple[np.ndarray, np.ndarray] | None = None,
+    loss_fn=None,
+) -> float:
     """Set the activation ranges of a :func:`prepare`-d detector to a quantile of the per-batch
     maxima (``range_quantile``; of the minima, its complement) over ``batches`` batches of
     ``split`` (no step taken), then fix them (:func:`freeze_activations`). The median by default,
     not the mean or a moving average: the per-batch maximum is heavy-tailed (a batch with a large
     object near the sensor), and a range stretched to such a batch leaves the other scans' shapes a
-    few steps of 8 bits; a higher quantile keeps more of a net's tail, for nets whose shape lives
-    there."""
+    few steps of 8 bits. Several quantiles (a list) need ``val`` and ``loss_fn``: the ranges are
+    those of the quantile whose fake-quantised ``loss_fn`` on ``val`` is lowest (which one is
+    best differs between trained nets). Returns the quantile used."""
+    quantiles = [float(q) for q in np.atleast_1d(range_quantile)]
     if batches < 1:
         raise ValueError(f"calibration needs at least one batch, got {batches!r}")
-    if not 0.0 <= range_quantile <= 1.0:
-        raise ValueError(f"range_quantile={range_quantile!r} must be in [0, 1]")
+    if not quantiles or not all(0.0 <= q <= 1.0 for q in quantiles):
+        raise ValueError(f"range_quantile={range_quantile!r} must be in [0, 1] (or a list of such)")
+    if len(quantiles) > 1 and (val is None or loss_fn is None):
+        raise ValueError("choosing among several range quantiles needs validation scans and a loss")
     detector.train()
     quantisers = _activation_quantisers(detector)
     for fq in quantisers:
@@ -183,8 +194,23 @@ def calibrate(
                 for fq in quantisers
             ]
     freeze_activations(detector)
-    lows = np.quantile(seen[:, :, 0], 1.0 - range_quantile, axis=0)
-    highs = np.quantile(seen[:, :, 1], range_quantile, axis=0)
+    if len(quantiles) > 1:
+        losses = {}
+        for q in quantiles:
+            _fix_ranges(quantisers, seen, q)
+            losses[q] = _loss_on(detector, val, loss_fn)
+        rounded = {q: round(v, 4) for q, v in losses.items()}
+        log.info("qat calibration: validation loss by range quantile %s", rounded)
+        quantiles = [min(losses, key=losses.get)]
+        detector.train()
+    _fix_ranges(quantisers, seen, quantiles[0])
+    return quantiles[0]
+
+
+def _fix_ranges(quantisers, seen: np.ndarray, quantile: float) -> None:
+    """Each fake quantiser's range from ``seen`` (batches, quantisers, min / max) at ``quantile``."""
+    lows = np.quantile(seen[:, :, 0], 1.0 - quantile, axis=0)
+    highs = np.quantile(seen[:, :, 1], quantile, axis=0)
     for fq, lo, hi in zip(quantisers, lows, highs):
         fq.activation_post_process.min_val.fill_(lo)
         fq.activation_post_process.max_val.fill_(hi)
@@ -205,7 +231,7 @@ def finetune(
     threads: int | None = None,
     val: tuple[np.ndarray, np.ndarray] | None = None,
     eval_every: int = 0,
-    range_quantile: float = 0.5,
+    range_quantile=0.5,
 ) -> dict:
     """Calibrate a :func:`prepare`-d detector's activation ranges on ``calibration_batches``
     batches of ``split`` (a ``SparseSplit``, :func:`calibrate`), then fine-tune it for ``steps``
@@ -213,15 +239,18 @@ def finetune(
     machine. With ``val`` (validation scans and labels) the fake-quantised loss is measured before
     the first step and every ``eval_every`` steps, and the detector ends at the best of those
     states: a fine-tune that drifts off (Adam moves every weight by about ``lr`` a step, however
-    small) cannot ship worse than the calibrated net it started from. Returns ``{"steps",
-    "seconds", "loss_last"}`` and, with ``val``, ``best_step``, ``val_loss`` (step: loss)."""
+    small) cannot ship worse than the calibrated net it started from. ``range_quantile``: one
+    quantile, or several to choose from on ``val`` (:func:`calibrate`). Returns ``{"range_quantile",
+    "steps", "seconds", "loss_last"}`` and, with ``val``, ``best_step``, ``val_loss`` (step: loss)."""
     if threads:
         torch.set_num_threads(int(threads))
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
     if val is not None and int(eval_every) < 1:
         raise ValueError(f"eval_every must be at least 1 with validation scans, got {eval_every!r}")
-    calibrate(detector, split, int(calibration_batches), batch_size, rng, range_quantile)
+    quantile = calibrate(
+        detector, split, int(calibration_batches), batch_size, rng, range_quantile, val, loss_fn
+    )
     opt = torch.optim.Adam(detector.parameters(), lr=lr)
     history, best = {}, None
     if val is not None:
@@ -246,6 +275,7 @@ def finetune(
                 best = (step, copy.deepcopy(detector.state_dict()))
             detector.train()
     run = {
+        "range_quantile": quantile,
         "steps": int(steps),
         "seconds": time.perf_counter() - t0,
         "loss_last": float(np.mean(recent)) if recent else None,
