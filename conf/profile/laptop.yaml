@@ -29,6 +29,6 @@ train:                 # time-budgeted on 2 CPU cores; loading and the final eva
     vgg: 1020000
   reference_loss:      # test eq. (1) at batch 64 in fp32 at two budgets: the budget warning's expected loss
     alexnet: {samples: [29440, 149632], loss: [0.0984, 0.0683]}
-    vgg: {samples: [69248, 392896], loss: [0.1359, 0.0813]}
+    vgg: {samples: [74560, 343168], loss: [0.0880, 0.0587]}
 scan_net:              # the one-pass detector, time-budgeted like the per-segment nets
   max_time: 15         # minutes of training
