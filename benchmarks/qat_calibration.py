@@ -28,6 +28,7 @@ from ellipsemap.data import SparseSplit
 from ellipsemap.host import describe
 from ellipsemap.learn import loss as losses
 from ellipsemap.learn import qat
+from ellipsemap.learn.int8 import finetune_as_configured
 from ellipsemap.learn.module import load_detector
 
 
@@ -64,19 +65,7 @@ def main(argv=None) -> None:
             det = qat.prepare(copy.deepcopy(trained), int(q.weight_bits), bool(q.float_first_conv))
             tuned = "-"
             if quantile in args.finetune:
-                run = qat.finetune(
-                    det,
-                    train,
-                    loss_fn,
-                    int(q.steps),
-                    float(q.lr),
-                    int(q.batch_size),
-                    int(q.calibration_batches),
-                    seed=int(q.seed),
-                    val=val,
-                    eval_every=int(q.eval_every),
-                    range_quantile=quantile,
-                )
+                run = finetune_as_configured(det, train, loss_fn, q, val, quantile)
                 calibrated = run["val_loss"][0]
                 tuned = f"{run['val_loss'][run['best_step']]:.4f} (step {run['best_step']})"
             else:

@@ -145,6 +145,25 @@ def _first_scans(split) -> tuple[np.ndarray, np.ndarray]:
     return split.gather(np.arange(len(split)), fill=np.nan)
 
 
+def finetune_as_configured(detector, train, loss_fn, q, val, range_quantile) -> dict:
+    """:func:`ellipsemap.learn.qat.finetune` of a prepared ``detector`` with the ``export.qat``
+    settings ``q``, scored on ``val`` (scans, labels), calibrated at ``range_quantile``."""
+    return qat.finetune(
+        detector,
+        train,
+        loss_fn,
+        int(q.steps),
+        float(q.lr),
+        int(q.batch_size),
+        int(q.calibration_batches),
+        seed=int(q.seed),
+        threads=q.threads,
+        val=val,
+        eval_every=int(q.eval_every),
+        range_quantile=range_quantile,
+    )
+
+
 def quantize_aware(
     ckpt: Path, dst: Path, cfg, n_beams: int, check_scans: np.ndarray, net: str | None = None
 ) -> dict:
@@ -178,20 +197,8 @@ def quantize_aware(
         )
     quantile = _quantile(q.range_quantile, net, "export.qat.range_quantile")
     detector = qat.prepare(trained, int(q.weight_bits), bool(q.float_first_conv))
-    run = qat.finetune(
-        detector,
-        train,
-        loss_fn,
-        int(q.steps),
-        float(q.lr),
-        int(q.batch_size),
-        int(q.calibration_batches),
-        seed=int(q.seed),
-        threads=q.threads,
-        val=_first_scans(SparseSplit.open(cfg.paths.data, "val", limit=int(q.n_val))),
-        eval_every=int(q.eval_every),
-        range_quantile=quantile,
-    )
+    val = _first_scans(SparseSplit.open(cfg.paths.data, "val", limit=int(q.n_val)))
+    run = finetune_as_configured(detector, train, loss_fn, q, val, quantile)
     tmp = dst.with_name(f".{dst.name}.tmp")
     try:
         qat.export_qdq(detector, tmp, n_beams, opset=int(cfg.export.opset))
