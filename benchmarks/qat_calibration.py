@@ -43,9 +43,7 @@ def main(argv=None) -> None:
 
     cfg = OmegaConf.load(args.params)
     q = cfg.export.qat
-    loss_fn = (
-        losses.characteristic_points_loss if q.loss == "eq1" else losses.characteristic_points_loss_symmetric
-    )
+    loss_fn = losses.OBJECTIVES[q.loss]
     train = SparseSplit.open(cfg.paths.data, "train", limit=int(q.n_train))
     val_split = SparseSplit.open(cfg.paths.data, "val", limit=int(q.n_val))
     val = val_split.gather(np.arange(len(val_split)), fill=np.nan)
@@ -56,9 +54,7 @@ def main(argv=None) -> None:
     for net in args.nets:
         ckpt = Path(args.models) / net / "best.ckpt"
         trained = load_detector(ckpt)
-        x, y = (torch.as_tensor(a, dtype=torch.float32) for a in val)
-        with torch.no_grad():
-            float_loss = float(loss_fn(trained(x), y))
+        float_loss = qat._loss_on(trained, val, loss_fn)
         for quantile in args.quantiles:
             t0 = time.perf_counter()
             torch.manual_seed(int(q.seed))

@@ -16,8 +16,8 @@ qat:                 # quantisation-aware fine-tuning of each net (export.int8=q
   calibration_batches: 50   # training batches whose per-batch min / max fix the activation ranges
                             # before the first step (then only the weights move)
   range_quantile: [0.25, 0.5, 0.75]   # which per-batch maximum fixes a range (its complement: the minimum);
-                            # several: the one whose fake-quantised validation loss is lowest (the best one
-                            # differs between trained nets); a value, a list, or either per net
+                            # several: the one whose fake-quantised validation loss is lowest (a net's loss at
+                            # a given quantile is known only once measured); a value, a list, or either per net
   float_first_conv: true    # the first conv (it sees the raw, heavy-tailed depth) stays float
   weight_bits: 7     # 7 | 8: the weights scaled to [-64, 64] (exported as int8): ONNX Runtime's u8s8 kernels on
                      # AVX2 sum uint8 x int8 pairs in int16, which saturates with full 8-bit weights (learn/qat.py)

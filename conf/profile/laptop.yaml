@@ -24,7 +24,7 @@ train:                 # time-budgeted on 2 CPU cores; loading and the final eva
     warmup:            # the AlexNet-like net takes off sooner with a shorter warm-up (reports/ablation.md)
       alexnet: 0.1
       vgg: 0.3
-  tuned_samples:       # scans the budgets buy on a CPU with native bf16
+  tuned_samples:       # scans the budgets buy on a CPU with native bf16 (the AlexNet-like net's: scaled to its 11 min)
     alexnet: 289000
     vgg: 1020000
   reference_loss:      # test eq. (1) at batch 64 in fp32 at two budgets: the budget warning's expected loss

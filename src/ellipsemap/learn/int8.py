@@ -182,11 +182,9 @@ def quantize_aware(
             f"{', '.join('export.qat.' + k for k in missing)} missing: the key(s) belong in "
             "conf/export/default.yaml (the code holds no default for them)"
         )
-    if q.loss not in ("eq1", "symmetric"):
-        raise ConfigError(f"export.qat.loss={q.loss!r} must be eq1 or symmetric")
-    loss_fn = (
-        losses.characteristic_points_loss if q.loss == "eq1" else losses.characteristic_points_loss_symmetric
-    )
+    if q.loss not in losses.OBJECTIVES:
+        raise ConfigError(f"export.qat.loss={q.loss!r} must be one of {', '.join(losses.OBJECTIVES)}")
+    loss_fn = losses.OBJECTIVES[q.loss]
     train = SparseSplit.open(cfg.paths.data, "train", limit=q.n_train)
     torch.manual_seed(int(q.seed))
     trained = load_detector(ckpt)

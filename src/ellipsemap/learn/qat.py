@@ -171,8 +171,8 @@ def calibrate(
     not the mean or a moving average: the per-batch maximum is heavy-tailed (a batch with a large
     object near the sensor), and a range stretched to such a batch leaves the other scans' shapes a
     few steps of 8 bits. Several quantiles (a list) need ``val`` and ``loss_fn``: the ranges are
-    those of the quantile whose fake-quantised ``loss_fn`` on ``val`` is lowest (which one is
-    best differs between trained nets). Returns the quantile used."""
+    those of the quantile whose fake-quantised ``loss_fn`` on ``val`` is lowest (a trained net's
+    loss at any one quantile is not known before it is measured). Returns the quantile used."""
     quantiles = [float(q) for q in np.atleast_1d(range_quantile)]
     if batches < 1:
         raise ValueError(f"calibration needs at least one batch, got {batches!r}")
@@ -194,17 +194,20 @@ def calibrate(
                 for fq in quantisers
             ]
     freeze_activations(detector)
+    chosen = quantiles[0]
     if len(quantiles) > 1:
         losses = {}
         for q in quantiles:
             _fix_ranges(quantisers, seen, q)
             losses[q] = _loss_on(detector, val, loss_fn)
-        rounded = {q: round(v, 4) for q, v in losses.items()}
-        log.info("qat calibration: validation loss by range quantile %s", rounded)
-        quantiles = [min(losses, key=losses.get)]
+        log.info(
+            "qat calibration: validation loss by range quantile %s",
+            {q: round(v, 4) for q, v in losses.items()},
+        )
+        chosen = min(losses, key=losses.get)
         detector.train()
-    _fix_ranges(quantisers, seen, quantiles[0])
-    return quantiles[0]
+    _fix_ranges(quantisers, seen, chosen)
+    return chosen
 
 
 def _fix_ranges(quantisers, seen: np.ndarray, quantile: float) -> None:
