@@ -96,12 +96,12 @@ train:
   max_epochs: -1
   max_steps: -1
   max_time:
-    alexnet: 11
-    vgg: 22.5
+    alexnet: 7
+    vgg: 21
   max_samples: null
   tuned_samples:
-    alexnet: 289000
-    vgg: 1020000
+    alexnet: 184000
+    vgg: 952000
   budget_warning: 0.5
   reference_loss:
     alexnet:
@@ -121,8 +121,8 @@ train:
   n_train: null
   epoch_scans: 50000
   n_val: 5000
-  n_test: 20000
-  n_eval_train: 10000
+  n_test: 10000
+  n_eval_train: 5000
   eval_batch_size: 1024
   num_workers: 0
   accelerator: auto
@@ -241,7 +241,9 @@ export:
   int8: qat
   int8_max_ratio: 1.5
   qat:
-    steps: 120
+    steps:
+      alexnet: 0
+      vgg: 60
     lr: 2.0e-05
     batch_size: 128
     calibration_batches: 50
@@ -275,9 +277,15 @@ evaluate:
   - train
   - val
   - test
-  n_classical: 2000
-  n_cnn: 20000
-  timing_repeats: 200
+  n_classical:
+    train: 1000
+    val: 1000
+    test: 2000
+  n_cnn:
+    train: 5000
+    val: 5000
+    test: 20000
+  timing_repeats: 100
   n_mean_radii: 100000
   threads: 2
 legs:
@@ -298,8 +306,8 @@ legs:
   - sensor_aware
   max_scans: null
   scan_limit:
-    least_squares: 20
-    ransac: 20
+    least_squares: 10
+    ransac: 10
   models: null
   runtime: null
   threads: 2
@@ -325,7 +333,7 @@ one_pass:
   - sensor_aware
   reference: vgg
   one_pass: scan
-  n_scenes: 3000
+  n_scenes: 2000
   n_single: 3000
   min_visible: 5
   gate_min: 0.1
@@ -362,7 +370,6 @@ sitl:
   detectors:
   - vgg
   - vgg.int8
-  - alexnet
   - scan
   - sensor_aware
   families:

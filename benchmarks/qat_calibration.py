@@ -61,7 +61,7 @@ def main(argv=None) -> None:
             det = qat.prepare(copy.deepcopy(trained), int(q.weight_bits), bool(q.float_first_conv))
             tuned = "-"
             if quantile in args.finetune:
-                run = finetune_as_configured(det, train, loss_fn, q, val, quantile)
+                run = finetune_as_configured(det, train, loss_fn, q, val, quantile, net)
                 calibrated = run["val_loss"][0]
                 tuned = f"{run['val_loss'][run['best_step']]:.4f} (step {run['best_step']})"
             else:

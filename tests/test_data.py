@@ -165,3 +165,25 @@ def test_card_describes_the_dataset(smoke_dataset):
     assert card["sensor"]["geometry"]["n_beams"] == 1081
     assert card["splits"]["train"]["hits"]["min"] >= 5
     assert 0 < card["storage"]["bytes_per_scan"] < 100  # 0.4 GB / 4M scans = 100 bytes
+
+
+def test_the_evaluation_sees_a_count_of_scans_or_one_per_split(smoke_dataset):
+    """evaluate.n_cnn / n_classical: one count for every split, or a count per split; a split left
+    out, or a count below 1, is a config error naming the key."""
+    from omegaconf import OmegaConf
+
+    from ellipsemap.compose import ConfigError
+    from ellipsemap.evaluation.compare import ScanCache
+    from ellipsemap.stages.evaluate import _per_split
+
+    splits = ["train", "val", "test"]
+    per_split = _per_split(OmegaConf.create({"train": 7, "val": 5, "test": 11}), splits, "evaluate.n_cnn")
+    cache = ScanCache(smoke_dataset, splits, {"cnn": per_split, "classical": _per_split(3, splits, "k")})
+    assert {s: len(cache("cnn")[s][1]) for s in splits} == {"train": 7, "val": 5, "test": 11}
+    assert {s: len(cache("classical")[s][1]) for s in splits} == {"train": 3, "val": 3, "test": 3}
+    first, _ = load_split(smoke_dataset, "test", limit=11)
+    assert np.array_equal(cache("cnn")["test"][0], first, equal_nan=True)  # the first scans of the split
+    with pytest.raises(ConfigError, match="evaluate.n_cnn has no count for split.*val"):
+        _per_split({"train": 7, "test": 11}, splits, "evaluate.n_cnn")
+    with pytest.raises(ConfigError, match="evaluate.n_cnn=.*whole number >= 1"):
+        _per_split({"train": 7, "val": 0, "test": 11}, splits, "evaluate.n_cnn")

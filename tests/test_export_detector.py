@@ -533,6 +533,59 @@ def test_the_calibration_quantile_is_one_value_or_one_per_net():
             _quantile(bad, "vgg", "export.qat.range_quantile")
 
 
+def test_the_fine_tune_steps_are_one_count_or_one_per_net_and_zero_keeps_the_calibrated_weights():
+    """export.qat.steps per net (int8.finetune_as_configured): 0 steps ends at the calibrated net
+    with its weights untouched, a count steps it; a net without an entry, or a negative count, is a
+    config error naming the key."""
+    import copy
+
+    from omegaconf import OmegaConf
+
+    from ellipsemap.compose import ConfigError
+    from ellipsemap.learn import qat
+    from ellipsemap.learn.int8 import finetune_as_configured
+    from ellipsemap.learn.loss import characteristic_points_loss_symmetric as loss_fn
+    from ellipsemap.learn.models import with_normalizer
+
+    x = scans(64, seed=2)
+    y = np.column_stack([np.full(64, 4.0), np.zeros(64), np.zeros(64), np.full(64, 0.3), np.full(64, 0.2)])
+
+    class Split:
+        def __len__(self):
+            return len(x)
+
+        def gather(self, idx, fill=np.nan):
+            return x[idx], y[idx]
+
+    q = OmegaConf.create(
+        {"steps": {"alexnet": 0, "vgg": 3}, "lr": 1e-3, "batch_size": 16, "calibration_batches": 2,
+         "seed": 0, "threads": None, "eval_every": 1}
+    )  # fmt: skip
+    torch.manual_seed(3)
+    det = with_normalizer(
+        build_model("vgg", head="log_radii", init="kaiming", frame="segment"), -0.1, 0.9, relative=True
+    )
+    qat.prepare(det)
+    weights = {k: v.clone() for k, v in det.state_dict().items() if k.endswith("weight")}
+
+    def moved(d):
+        return max(float((d.state_dict()[k] - w).abs().max()) for k, w in weights.items())
+
+    kept = copy.deepcopy(det)
+    run = finetune_as_configured(kept, Split(), loss_fn, q, (x, y), 0.5, "alexnet")
+    assert run["steps"] == 0 and run["best_step"] == 0 and sorted(run["val_loss"]) == [0]
+    assert run["loss_last"] is None
+    stepped = copy.deepcopy(det)
+    run = finetune_as_configured(stepped, Split(), loss_fn, q, (x, y), 0.5, "vgg")
+    assert run["steps"] == 3 and sorted(run["val_loss"]) == [0, 1, 2, 3]
+    assert moved(kept) == 0.0  # no step taken: the float weights are the trained ones
+    with pytest.raises(ConfigError, match="export.qat.steps has no entry for net 'scan'"):
+        finetune_as_configured(copy.deepcopy(det), Split(), loss_fn, q, (x, y), 0.5, "scan")
+    q.steps = -1
+    with pytest.raises(ConfigError, match=r"export.qat.steps=-1 must be a whole number"):
+        finetune_as_configured(copy.deepcopy(det), Split(), loss_fn, q, (x, y), 0.5, "vgg")
+
+
 def test_int8_mode_reads_the_names_and_the_earlier_booleans():
     from ellipsemap.compose import ConfigError
     from ellipsemap.learn.int8 import int8_mode

@@ -10,7 +10,8 @@ int8: qat            # also write exports/<net>.int8.onnx and measure its cost: 
                      # shape; the int8 card's `check` says how much) | none
 int8_max_ratio: 1.5  # warn when an int8 model's eq. (1) on the check scans is above this times its fp32 model's
 qat:                 # quantisation-aware fine-tuning of each net (export.int8=qat), fp32 on the CPU
-  steps: 120         # per net: a budget in steps, the same int8 model on any machine
+  steps: 120         # per net: a budget in steps, the same int8 model on any machine (a count, or one per net;
+                     # 0: the calibrated net as it is)
   lr: 2.0e-5         # Adam, constant: a nudge of the trained weights
   batch_size: 128
   calibration_batches: 50   # training batches whose per-batch min / max fix the activation ranges

@@ -145,14 +145,30 @@ def _first_scans(split) -> tuple[np.ndarray, np.ndarray]:
     return split.gather(np.arange(len(split)), fill=np.nan)
 
 
-def finetune_as_configured(detector, train, loss_fn, q, val, range_quantile) -> dict:
+def _steps(value, net: str | None) -> int:
+    """``export.qat.steps``, or its entry for ``net`` where it is a mapping by net name: a count
+    of steps, 0 for the calibrated net as it is."""
+    from omegaconf import DictConfig, OmegaConf
+
+    from ellipsemap.learn.fit import per_net
+
+    if isinstance(value, DictConfig):
+        value = OmegaConf.to_container(value)
+    value = per_net(value, net, "export.qat.steps")
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ConfigError(f"export.qat.steps={value!r} must be a whole number of steps >= 0 (or one per net)")
+    return value
+
+
+def finetune_as_configured(detector, train, loss_fn, q, val, range_quantile, net: str | None = None) -> dict:
     """:func:`ellipsemap.learn.qat.finetune` of a prepared ``detector`` with the ``export.qat``
-    settings ``q``, scored on ``val`` (scans, labels), calibrated at ``range_quantile``."""
+    settings ``q`` (those given per net: ``net``'s), scored on ``val`` (scans, labels), calibrated
+    at ``range_quantile``."""
     return qat.finetune(
         detector,
         train,
         loss_fn,
-        int(q.steps),
+        _steps(q.steps, net),
         float(q.lr),
         int(q.batch_size),
         int(q.calibration_batches),
@@ -196,7 +212,7 @@ def quantize_aware(
     quantile = _quantile(q.range_quantile, net, "export.qat.range_quantile")
     detector = qat.prepare(trained, int(q.weight_bits), bool(q.float_first_conv))
     val = _first_scans(SparseSplit.open(cfg.paths.data, "val", limit=int(q.n_val)))
-    run = finetune_as_configured(detector, train, loss_fn, q, val, quantile)
+    run = finetune_as_configured(detector, train, loss_fn, q, val, quantile, net)
     tmp = dst.with_name(f".{dst.name}.tmp")
     try:
         qat.export_qdq(detector, tmp, n_beams, opset=int(cfg.export.opset))

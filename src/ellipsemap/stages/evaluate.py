@@ -10,6 +10,7 @@ import os
 import platform
 from pathlib import Path
 
+from omegaconf import DictConfig, OmegaConf
 from rich.console import Console
 from rich.progress import track
 
@@ -25,6 +26,22 @@ def machine() -> str:
     return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
 
 
+LIMITS = {"classical": "n_classical", "cnn": "n_cnn"}  # scans each kind of detector sees
+
+
+def _per_split(value, splits, key: str):
+    """A count of scans, or a mapping with one for every split in ``splits``."""
+    value = OmegaConf.to_container(value) if isinstance(value, DictConfig) else value
+    counts = value if isinstance(value, dict) else {split: value for split in splits}
+    missing = [split for split in splits if split not in counts]
+    if missing:
+        raise ConfigError(f"{key} has no count for split(s) {', '.join(missing)} (got {sorted(counts)})")
+    bad = {s: n for s, n in counts.items() if isinstance(n, bool) or not isinstance(n, int) or n < 1}
+    if bad:
+        raise ConfigError(f"{key}={value!r}: a count of scans must be a whole number >= 1 (got {bad})")
+    return value if isinstance(value, dict) else int(value)
+
+
 @stage
 def main(cfg):
     from ellipsemap.baselines import build_detector  # scipy (so does the runtime): only a run needs it
@@ -34,7 +51,9 @@ def main(cfg):
     card = read_card(cfg.paths.data)
     console = Console(stderr=True)
     scans = compare.ScanCache(
-        cfg.paths.data, ev.splits, {"classical": int(ev.n_classical), "cnn": int(ev.n_cnn)}
+        cfg.paths.data,
+        ev.splits,
+        {kind: _per_split(ev[key], ev.splits, f"evaluate.{key}") for kind, key in LIMITS.items()},
     )
     geometry = scans.geometry
     mean_radii = scans.mean_radii(int(ev.n_mean_radii))
