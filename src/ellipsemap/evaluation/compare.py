@@ -102,7 +102,8 @@ class ScanCache:
             out = {}
             for split in self.splits:
                 limit = self.limits[kind]
-                ds = SparseSplit.open(self.root, split, limit=limit[split] if isinstance(limit, dict) else limit)
+                limit = limit[split] if isinstance(limit, dict) else limit
+                ds = SparseSplit.open(self.root, split, limit=limit)
                 out[split] = ds.gather(np.arange(len(ds)), fill=np.nan)
             self._data[kind] = out
         return self._data[kind]
