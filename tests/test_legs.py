@@ -130,6 +130,24 @@ def test_score_counts_what_the_runtime_detected_and_one_id_per_followed_leg(reco
     assert 0.0 < summary["depth_median"] < 0.12  # centres behind the marks on the legs' surface
 
 
+def test_min_hits_for_this_lidar_lets_the_three_return_legs_through(recording):
+    """The recordings' LIDAR has 0.35 deg beams: a far leg's 3 returns are 4 of the model's
+    beams once resampled, refused at the front end's 5 and kept at legs.runtime's 4."""
+    from ellipsemap.runtime import SituationAwareness
+
+    def segment_sizes(min_hits):
+        sa = SituationAwareness.with_classical("direct", min_hits=min_hits)
+        assert sa.front_end.segmenter.min_hits == min_hits
+        sizes = []
+        for x in recording[:60]:
+            level = sa.front_end(sa._scan(x.frame.ranges, x.frame.geometry), (0, 0, 0, 0, 0, 0))
+            sizes += [seg.hits for seg in level.segmentation.segments]
+        return sizes
+
+    five, four = segment_sizes(5), segment_sizes(4)
+    assert min(five) >= 5 and 4 in four and len(four) > len(five)
+
+
 def test_the_legs_stage_writes_its_report_for_every_detector(tmp_path):
     model, _ = tiny_model(tmp_path)
     out = tmp_path / "out"
@@ -153,6 +171,8 @@ def test_the_legs_stage_writes_its_report_for_every_detector(tmp_path):
     assert results["direct"]["all"]["found"] > 0
     table = (out / "legs.md").read_text()
     assert "| direct |" in table and "| tiny |" in table and "leg recall" in table
+    # conf/legs' runtime settings (min_hits scaled to this LIDAR's beams) reach the report
+    assert results["_meta"]["runtime_overrides"] == {"min_hits": 4} and "min_hits=4" in table
     assert (out / "legs.png").stat().st_size > 10_000
 
 

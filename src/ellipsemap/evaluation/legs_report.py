@@ -28,9 +28,9 @@ def _cell(value, fmt) -> str:
     return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else fmt.format(value)
 
 
-def markdown(results: dict, machine: str, criteria: dict) -> str:
+def markdown(results: dict, machine: str, criteria: dict, runtime: dict | None = None) -> str:
     """One row per detector (all recordings pooled), then recall per recording, then where each
-    detector is best."""
+    detector is best. ``runtime``: the settings over conf/runtime/ that every detector ran with."""
     names = list(results)
     recs = list(next(iter(results.values()))["recordings"]) if results else []
     lines = [
@@ -40,7 +40,14 @@ def markdown(results: dict, machine: str, criteria: dict) -> str:
         f"with a major radius in [{criteria['radius_min']:g}, {criteria['radius_max']:g}] m, one to one. "
         "Every detector runs through the runtime's path (resampling onto its model's beams, front end, "
         "detector, map); scans/s is that whole step's rate, one scan at a time. Map ids: the distinct "
-        "confirmed map elements that found a labelled leg over its life (1 is ideal).",
+        "confirmed map elements that found a labelled leg over its life (1 is ideal)."
+        + (
+            " Runtime settings for these recordings (over conf/runtime/): "
+            + ", ".join(f"{k}={v}" for k, v in runtime.items())
+            + "."
+            if runtime
+            else ""
+        ),
         "",
         "| detector | " + " | ".join(h for _, h, _, _ in COLUMNS) + " |",
         "|---|" + "---:|" * len(COLUMNS),

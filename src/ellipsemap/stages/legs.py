@@ -136,7 +136,7 @@ def main(cfg):
     metrics = Path(cfg.paths.metrics)
     metrics.mkdir(parents=True, exist_ok=True)
     atomic_write_json(metrics / "legs.json", out)
-    table = legs_report.markdown(results, out["_meta"]["machine"], crit)
+    table = legs_report.markdown(results, out["_meta"]["machine"], crit, runtime_overrides(lg))
     reports = Path(cfg.paths.reports)
     reports.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(reports / "legs.md", lambda f: f.write(table.encode()))
