@@ -309,7 +309,8 @@ legs:
     least_squares: 10
     ransac: 10
   models: null
-  runtime:
+  runtime: null
+  resampled_runtime:
     min_hits: 4
   threads: 2
   max_offset: 0.12

@@ -130,22 +130,35 @@ def test_score_counts_what_the_runtime_detected_and_one_id_per_followed_leg(reco
     assert 0.0 < summary["depth_median"] < 0.12  # centres behind the marks on the legs' surface
 
 
-def test_min_hits_for_this_lidar_lets_the_three_return_legs_through(recording):
-    """The recordings' LIDAR has 0.35 deg beams: a far leg's 3 returns are 4 of the model's
-    beams once resampled, refused at the front end's 5 and kept at legs.runtime's 4."""
+def test_min_hits_4_lets_the_far_legs_of_the_coarser_lidar_through():
+    """The recordings' LIDAR has 0.35 deg beams: some labelled far legs of the third recording are
+    clusters of 4 of the model's beams once resampled, refused at the front end's 5 and kept at
+    legs.resampled_runtime's 4."""
     from ellipsemap.runtime import SituationAwareness
 
-    def segment_sizes(min_hits):
+    scans = read_labelled(REPO / "data/real/labelled/legs_positive_3_extracted.bag", *TOPICS)
+
+    def legs_in_segments_of(min_hits):
         sa = SituationAwareness.with_classical("direct", min_hits=min_hits)
         assert sa.front_end.segmenter.min_hits == min_hits
         sizes = []
-        for x in recording[:60]:
-            level = sa.front_end(sa._scan(x.frame.ranges, x.frame.geometry), (0, 0, 0, 0, 0, 0))
-            sizes += [seg.hits for seg in level.segmentation.segments]
+        for x in scans:
+            front = sa.front_end(sa._scan(x.frame.ranges, x.frame.geometry), (0, 0, 0, 0, 0, 0))
+            pts = sa.geometry.to_points(front.level)
+            for seg in front.segmentation.segments:
+                p = pts[seg.first : seg.last + 1]
+                p = p[np.isfinite(p).all(axis=1)]
+                near = (
+                    np.linalg.norm(x.legs[:, None] - p[None], axis=2).min(axis=1) < 0.03
+                    if len(x.legs)
+                    else []
+                )
+                sizes += [seg.hits] * int(np.sum(near))
         return sizes
 
-    five, four = segment_sizes(5), segment_sizes(4)
-    assert min(five) >= 5 and 4 in four and len(four) > len(five)
+    five, four = legs_in_segments_of(5), legs_in_segments_of(4)
+    assert min(five) >= 5 and four.count(4) >= 3  # labels on 4-beam clusters: refused before
+    assert len(four) >= len(five) + four.count(4)
 
 
 def test_the_legs_stage_writes_its_report_for_every_detector(tmp_path):
@@ -171,9 +184,39 @@ def test_the_legs_stage_writes_its_report_for_every_detector(tmp_path):
     assert results["direct"]["all"]["found"] > 0
     table = (out / "legs.md").read_text()
     assert "| direct |" in table and "| tiny |" in table and "leg recall" in table
-    # conf/legs' runtime settings (min_hits scaled to this LIDAR's beams) reach the report
-    assert results["_meta"]["runtime_overrides"] == {"min_hits": 4} and "min_hits=4" in table
+    # conf/legs' settings for the resampled detectors reach the report
+    assert results["_meta"]["resampled_runtime_overrides"] == {"min_hits": 4} and "min_hits=4" in table
     assert (out / "legs.png").stat().st_size > 10_000
+
+
+def test_the_resampled_settings_go_to_the_detectors_of_other_beams_only(tmp_path):
+    """legs.resampled_runtime: a model of the UTM-30LX's beams and a classical fit configured for
+    them get it on the recordings' 0.35 deg scans; a model of the recordings' own beams does not."""
+    from omegaconf import OmegaConf
+
+    from ellipsemap.compose import compose_params
+    from ellipsemap.stages.legs import detectors
+
+    utm, _ = tiny_model(tmp_path, name="utm")
+    own = read_labelled(BAG, *TOPICS)[0].frame.geometry
+    native, card = tiny_model(tmp_path, n_beams=own.n_beams, name="native")
+    card_path = native.with_suffix(".json")
+    card = json.loads(card_path.read_text())
+    card["sensor"] = own.as_dict()
+    card_path.write_text(json.dumps(card))
+    cfg = OmegaConf.create(
+        compose_params(
+            ["legs.nets=[]", "legs.classical=[direct]", f"legs.models={{utm: {utm}, native: {native}}}"]
+        )
+    )
+    built = detectors(cfg, own)
+    min_hits = {name: build().front_end.segmenter.min_hits for name, build in built.items()}
+    assert min_hits == {"utm": 4, "direct": 4, "native": 5}
+    assert {name: build().front_end.segmenter.min_hits for name, build in detectors(cfg).items()} == {
+        "utm": 5,
+        "direct": 5,
+        "native": 5,
+    }
 
 
 def test_the_legs_stage_names_a_missing_model(tmp_path):

@@ -13,9 +13,10 @@ scan_limit:                     # fewer for the slow fits (the first scans of ea
   least_squares: 20
   ransac: 20
 models: null                    # more ONNX models to score, name: path (another sensor's net)
-runtime:                        # runtime overrides for these recordings, as from_model takes
-  min_hits: 4                   # the front end's 5 scaled by the beams' ratio (0.25 / 0.3516 deg), rounded up: a
-                                # leg 4-5 m away shows this LIDAR 3 returns, 4 of the model's beams once resampled
+runtime: null                   # runtime overrides for every detector on these recordings, as from_model takes
+resampled_runtime:              # and for those of other beams than the recordings' (resampled onto the model's)
+  min_hits: 4                   # a far leg's few returns of this coarser LIDAR fill 4 model beams: one below
+                                # the nets' training minimum, kept (docs/design.md)
 threads: 2                      # ONNX Runtime intra-op threads
 # a label is found by a detection whose centre lies within max_offset of it (the label is on the
 # leg's surface, its centre about one radius behind) and whose major radius is leg-sized

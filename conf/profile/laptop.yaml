@@ -34,7 +34,7 @@ scan_net:              # the one-pass detector, time-budgeted like the per-segme
   max_time: 15         # minutes of training
 export:
   qat:
-    steps:             # the calibrated AlexNet-like net is the best state of its fine-tune (docs/training.md)
+    steps:             # fine-tune only where steps have beaten the calibrated net (docs/training.md)
       alexnet: 0
       vgg: 60
 evaluate:              # the train and val rows (Table IV's "close to these") on fewer scans than the test's
@@ -44,6 +44,6 @@ evaluate:              # the train and val rows (Table IV's "close to these") on
 legs:
   scan_limit: {least_squares: 10, ransac: 10}   # the algebraic fits find no leg; a few scans show it
 sitl:
-  detectors: [vgg, vgg.int8, scan, sensor_aware]   # per-segment VGG-like (fp32, int8), one-pass, the best fit
+  detectors: [vgg, vgg.int8, scan, sensor_aware]   # the AlexNet-like net's minutes go elsewhere (evaluate, legs score it)
 one_pass:
   n_scenes: 2000       # multi-object test scenes (thousands of touching objects)

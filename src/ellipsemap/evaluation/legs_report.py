@@ -28,9 +28,12 @@ def _cell(value, fmt) -> str:
     return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else fmt.format(value)
 
 
-def markdown(results: dict, machine: str, criteria: dict, runtime: dict | None = None) -> str:
+def markdown(
+    results: dict, machine: str, criteria: dict, runtime: dict | None = None, resampled: dict | None = None
+) -> str:
     """One row per detector (all recordings pooled), then recall per recording, then where each
-    detector is best. ``runtime``: the settings over conf/runtime/ that every detector ran with."""
+    detector is best. ``runtime``: the settings over conf/runtime/ that every detector ran with;
+    ``resampled``: those over them for the detectors whose scans were resampled onto other beams."""
     names = list(results)
     recs = list(next(iter(results.values()))["recordings"]) if results else []
     lines = [
@@ -46,6 +49,13 @@ def markdown(results: dict, machine: str, criteria: dict, runtime: dict | None =
             + ", ".join(f"{k}={v}" for k, v in runtime.items())
             + "."
             if runtime
+            else ""
+        )
+        + (
+            " For the detectors of other beams than the recordings' (resampled): "
+            + ", ".join(f"{k}={v}" for k, v in resampled.items())
+            + "."
+            if resampled
             else ""
         ),
         "",

@@ -153,7 +153,7 @@ def _steps(value, net: str | None) -> int:
     from ellipsemap.learn.fit import per_net
 
     if isinstance(value, DictConfig):
-        value = OmegaConf.to_container(value)
+        value = OmegaConf.to_container(value, resolve=True)
     value = per_net(value, net, "export.qat.steps")
     if isinstance(value, bool) or not isinstance(value, int) or value < 0:
         raise ConfigError(f"export.qat.steps={value!r} must be a whole number of steps >= 0 (or one per net)")

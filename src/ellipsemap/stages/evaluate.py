@@ -31,7 +31,7 @@ LIMITS = {"classical": "n_classical", "cnn": "n_cnn"}  # scans each kind of dete
 
 def _per_split(value, splits, key: str):
     """A count of scans, or a mapping with one for every split in ``splits``."""
-    value = OmegaConf.to_container(value) if isinstance(value, DictConfig) else value
+    value = OmegaConf.to_container(value, resolve=True) if isinstance(value, DictConfig) else value
     counts = value if isinstance(value, dict) else {split: value for split in splits}
     missing = [split for split in splits if split not in counts]
     if missing:

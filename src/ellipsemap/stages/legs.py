@@ -27,12 +27,25 @@ def runtime_overrides(lg) -> dict:
     return OmegaConf.to_container(lg.runtime, resolve=True) if lg.runtime else {}
 
 
-def detectors(cfg) -> dict:
-    """name -> a function that builds a fresh runtime for that detector."""
+def resampled_overrides(lg) -> dict:
+    return OmegaConf.to_container(lg.resampled_runtime, resolve=True) if lg.resampled_runtime else {}
+
+
+def detectors(cfg, recorded: LidarGeometry | None = None) -> dict:
+    """name -> a function that builds a fresh runtime for that detector: ``legs.runtime``'s
+    settings for every one, and ``legs.resampled_runtime``'s too for those whose beams are not
+    the ``recorded`` geometry's (their scans are resampled onto the model's beams)."""
+    import json
+
     from ellipsemap.runtime import SituationAwareness  # onnxruntime, scipy: only a run needs them
+    from ellipsemap.runtime.detector import card_path_for
 
     lg = cfg.legs
-    runtime = runtime_overrides(lg)
+
+    def settings(geometry: LidarGeometry) -> dict:
+        resampled = recorded is not None and not geometry.same_as(recorded)
+        return {**runtime_overrides(lg), **(resampled_overrides(lg) if resampled else {})}
+
     out = {}
     models = {}
     for net in lg.nets:
@@ -45,7 +58,10 @@ def detectors(cfg) -> dict:
             raise ConfigError(
                 f"legs lists the model {name!r}, but {path} does not exist: run `dvc repro export`"
             )
-        out[name] = lambda p=path: SituationAwareness.from_model(p, threads=int(lg.threads), **runtime)
+        own = LidarGeometry(**json.loads(card_path_for(path).read_text())["sensor"])
+        out[name] = lambda p=path, o=settings(own): SituationAwareness.from_model(
+            p, threads=int(lg.threads), **o
+        )
     geometry = LidarGeometry.from_config(cfg.sensor)
     for name in lg.classical:
         if name not in cfg.detectors:
@@ -54,8 +70,8 @@ def detectors(cfg) -> dict:
                 f"(configured: {', '.join(cfg.detectors)})"
             )
         dc = OmegaConf.to_container(cfg.detectors[name], resolve=True)
-        out[name] = lambda n=name, d=dc: SituationAwareness.with_classical(
-            n, geometry=geometry, detector_config=d, **runtime
+        out[name] = lambda n=name, d=dc, o=settings(geometry): SituationAwareness.with_classical(
+            n, geometry=geometry, detector_config=d, **o
         )
     return out
 
@@ -99,13 +115,15 @@ def main(cfg):
             legs.link_legs(scans, float(lg.track_gate), float(lg.track_max_gap)),
         )
 
+    # each recording's detectors, with the settings for a model of other beams than its own
+    built = {rec: detectors(cfg, scans[0].frame.geometry) for rec, (scans, _) in recordings.items()}
     results = {}
-    for name, build in track(builds.items(), description="detectors", console=console):
+    for name in track(builds, description="detectors", console=console):
         per, pooled = {}, legs.LegScore()  # every recording's scans together
         limits = [x for x in ((lg.scan_limit or {}).get(name), lg.max_scans) if x is not None]
         for rec, (scans, leg_ids) in recordings.items():
             n = min([len(scans), *map(int, limits)])
-            s = legs.score(build(), scans[:n], criteria, leg_ids[:n])
+            s = legs.score(built[rec][name](), scans[:n], criteria, leg_ids[:n])
             per[rec] = s.summary(int(lg.min_leg_scans))
             pooled.add(s)
         results[name] = {"all": pooled.summary(int(lg.min_leg_scans)), "recordings": per}
@@ -127,6 +145,7 @@ def main(cfg):
             "machine": describe(),
             "criteria": crit,
             "runtime_overrides": runtime_overrides(lg),
+            "resampled_runtime_overrides": resampled_overrides(lg),
             "recordings": {
                 k: {"scans": len(v[0]), "labels": int(sum(len(s.legs) for s in v[0]))}
                 for k, v in recordings.items()
@@ -136,7 +155,9 @@ def main(cfg):
     metrics = Path(cfg.paths.metrics)
     metrics.mkdir(parents=True, exist_ok=True)
     atomic_write_json(metrics / "legs.json", out)
-    table = legs_report.markdown(results, out["_meta"]["machine"], crit, runtime_overrides(lg))
+    table = legs_report.markdown(
+        results, out["_meta"]["machine"], crit, runtime_overrides(lg), resampled_overrides(lg)
+    )
     reports = Path(cfg.paths.reports)
     reports.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(reports / "legs.md", lambda f: f.write(table.encode()))
@@ -145,7 +166,7 @@ def main(cfg):
     labelled = [s for s in first[int(lg.example_scan) :] if len(s.legs)] or [s for s in first if len(s.legs)]
     scan = labelled[0] if labelled else first[0]
     shown = {
-        n: builds[n]().detect(scan.frame.ranges, geometry=scan.frame.geometry)
+        n: built[next(iter(recordings))][n]().detect(scan.frame.ranges, geometry=scan.frame.geometry)
         for n in lg.figure_detectors
         if n in builds
     }
