@@ -363,6 +363,21 @@ def test_quantisation_aware_fine_tuning_exports_an_integer_graph(tmp_path):
     assert fused.count("Conv") == 1 and fused.count("QLinearConv") + fused.count("ConvInteger") >= 11
 
 
+def _fixed_label_split(seed):
+    """64 scans, every label one ellipse 4 m ahead, and a split class that draws from them."""
+    x = scans(64, seed=seed)
+    y = np.column_stack([np.full(64, 4.0), np.zeros(64), np.zeros(64), np.full(64, 0.3), np.full(64, 0.2)])
+
+    class Split:
+        def __len__(self):
+            return len(x)
+
+        def gather(self, idx, fill=np.nan):
+            return x[idx], y[idx]
+
+    return x, y, Split
+
+
 def test_qat_ends_at_its_best_validation_state_when_the_fine_tune_drifts_off():
     """learn/qat.finetune with validation scans: scored against the calibrated net's own answers
     (validation loss 0 before the first step), a fine-tune on other labels only drifts away, and it
@@ -374,15 +389,7 @@ def test_qat_ends_at_its_best_validation_state_when_the_fine_tune_drifts_off():
     from ellipsemap.learn.loss import characteristic_points_loss_symmetric as loss_fn
     from ellipsemap.learn.models import with_normalizer
 
-    x = scans(64, seed=1)
-    y = np.column_stack([np.full(64, 4.0), np.zeros(64), np.zeros(64), np.full(64, 0.3), np.full(64, 0.2)])
-
-    class Split:
-        def __len__(self):
-            return len(x)
-
-        def gather(self, idx, fill=np.nan):
-            return x[idx], y[idx]
+    x, y, Split = _fixed_label_split(seed=1)
 
     torch.manual_seed(5)
     det = with_normalizer(
@@ -547,15 +554,7 @@ def test_the_fine_tune_steps_are_one_count_or_one_per_net_and_zero_keeps_the_cal
     from ellipsemap.learn.loss import characteristic_points_loss_symmetric as loss_fn
     from ellipsemap.learn.models import with_normalizer
 
-    x = scans(64, seed=2)
-    y = np.column_stack([np.full(64, 4.0), np.zeros(64), np.zeros(64), np.full(64, 0.3), np.full(64, 0.2)])
-
-    class Split:
-        def __len__(self):
-            return len(x)
-
-        def gather(self, idx, fill=np.nan):
-            return x[idx], y[idx]
+    x, y, Split = _fixed_label_split(seed=2)
 
     q = OmegaConf.create(
         {"steps": {"alexnet": 0, "vgg": 3}, "lr": 1e-3, "batch_size": 16, "calibration_batches": 2,

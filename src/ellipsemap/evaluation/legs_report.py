@@ -28,6 +28,10 @@ def _cell(value, fmt) -> str:
     return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else fmt.format(value)
 
 
+def _settings(lead: str, settings: dict | None) -> str:
+    return lead + ", ".join(f"{k}={v}" for k, v in settings.items()) + "." if settings else ""
+
+
 def markdown(
     results: dict, machine: str, criteria: dict, runtime: dict | None = None, resampled: dict | None = None
 ) -> str:
@@ -44,20 +48,8 @@ def markdown(
         "Every detector runs through the runtime's path (resampling onto its model's beams, front end, "
         "detector, map); scans/s is that whole step's rate, one scan at a time. Map ids: the distinct "
         "confirmed map elements that found a labelled leg over its life (1 is ideal)."
-        + (
-            " Runtime settings for these recordings (over conf/runtime/): "
-            + ", ".join(f"{k}={v}" for k, v in runtime.items())
-            + "."
-            if runtime
-            else ""
-        )
-        + (
-            " For the detectors of other beams than the recordings' (resampled): "
-            + ", ".join(f"{k}={v}" for k, v in resampled.items())
-            + "."
-            if resampled
-            else ""
-        ),
+        + _settings(" Runtime settings for these recordings (over conf/runtime/): ", runtime)
+        + _settings(" For the detectors of other beams than the recordings' (resampled): ", resampled),
         "",
         "| detector | " + " | ".join(h for _, h, _, _ in COLUMNS) + " |",
         "|---|" + "---:|" * len(COLUMNS),
