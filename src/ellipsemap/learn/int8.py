@@ -115,16 +115,21 @@ QAT_KEYS = (
 )
 
 
-def _quantile(value, net: str | None, key: str) -> list[float]:
-    """``value`` (a quantile or a list of them), or its entry for ``net`` where it is a mapping by
-    net name: the quantiles, each in [0, 1]."""
+def _for_net(value, net: str | None, key: str):
+    """``value`` as plain Python, or its entry for ``net`` where it is a mapping by net name."""
     from omegaconf import DictConfig, ListConfig, OmegaConf
 
     from ellipsemap.learn.fit import per_net
 
     if isinstance(value, (DictConfig, ListConfig)):
-        value = OmegaConf.to_container(value)
-    value = per_net(value, net, key)
+        value = OmegaConf.to_container(value, resolve=True)
+    return per_net(value, net, key)
+
+
+def _quantile(value, net: str | None, key: str) -> list[float]:
+    """``value`` (a quantile or a list of them), or its entry for ``net`` where it is a mapping by
+    net name: the quantiles, each in [0, 1]."""
+    value = _for_net(value, net, key)
     values = value if isinstance(value, list) else [value]
     if not values or any(
         isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= float(v) <= 1.0 for v in values
@@ -148,13 +153,7 @@ def _first_scans(split) -> tuple[np.ndarray, np.ndarray]:
 def _steps(value, net: str | None) -> int:
     """``export.qat.steps``, or its entry for ``net`` where it is a mapping by net name: a count
     of steps, 0 for the calibrated net as it is."""
-    from omegaconf import DictConfig, OmegaConf
-
-    from ellipsemap.learn.fit import per_net
-
-    if isinstance(value, DictConfig):
-        value = OmegaConf.to_container(value, resolve=True)
-    value = per_net(value, net, "export.qat.steps")
+    value = _for_net(value, net, "export.qat.steps")
     if isinstance(value, bool) or not isinstance(value, int) or value < 0:
         raise ConfigError(f"export.qat.steps={value!r} must be a whole number of steps >= 0 (or one per net)")
     return value

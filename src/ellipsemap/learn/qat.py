@@ -173,6 +173,12 @@ def calibrate(
     few steps of 8 bits. Several quantiles (a list) need ``val`` and ``loss_fn``: the ranges are
     those of the quantile whose fake-quantised ``loss_fn`` on ``val`` is lowest (a trained net's
     loss at any one quantile is not known before it is measured). Returns the quantile used."""
+    return _calibrate(detector, split, batches, batch_size, rng, range_quantile, val, loss_fn)[0]
+
+
+def _calibrate(detector, split, batches, batch_size, rng, range_quantile, val, loss_fn):
+    """:func:`calibrate`, returning the quantile used and, where several were scored, its
+    validation loss (else None)."""
     quantiles = [float(q) for q in np.atleast_1d(range_quantile)]
     if batches < 1:
         raise ValueError(f"calibration needs at least one batch, got {batches!r}")
@@ -194,7 +200,7 @@ def calibrate(
                 for fq in quantisers
             ]
     freeze_activations(detector)
-    chosen = quantiles[0]
+    chosen, loss = quantiles[0], None
     if len(quantiles) > 1:
         losses = {}
         for q in quantiles:
@@ -205,9 +211,10 @@ def calibrate(
             {q: round(v, 4) for q, v in losses.items()},
         )
         chosen = min(losses, key=losses.get)
+        loss = losses[chosen]
         detector.train()
     _fix_ranges(quantisers, seen, chosen)
-    return chosen
+    return chosen, loss
 
 
 def _fix_ranges(quantisers, seen: np.ndarray, quantile: float) -> None:
@@ -251,13 +258,14 @@ def finetune(
     t0 = time.perf_counter()
     if val is not None and int(eval_every) < 1:
         raise ValueError(f"eval_every must be at least 1 with validation scans, got {eval_every!r}")
-    quantile = calibrate(
+    quantile, calibrated = _calibrate(
         detector, split, int(calibration_batches), batch_size, rng, range_quantile, val, loss_fn
     )
     opt = torch.optim.Adam(detector.parameters(), lr=lr)
     history, best = {}, None
     if val is not None:
-        history[0] = _loss_on(detector, val, loss_fn)
+        # the calibration scored the chosen ranges on these scans already when it had a choice
+        history[0] = _loss_on(detector, val, loss_fn) if calibrated is None else calibrated
         best = (0, copy.deepcopy(detector.state_dict()))
     detector.train()
     recent = []
