@@ -191,7 +191,8 @@ def test_the_legs_stage_writes_its_report_for_every_detector(tmp_path):
 
 def test_the_resampled_settings_go_to_the_detectors_of_other_beams_only(tmp_path):
     """legs.resampled_runtime: a model of the UTM-30LX's beams and a classical fit configured for
-    them get it on the recordings' 0.35 deg scans; a model of the recordings' own beams does not."""
+    them get it on the recordings' 0.35 deg scans; a model of the recordings' own beams does not,
+    until it is given scans of other beams."""
     from omegaconf import OmegaConf
 
     from ellipsemap.compose import compose_params
@@ -209,13 +210,15 @@ def test_the_resampled_settings_go_to_the_detectors_of_other_beams_only(tmp_path
             ["legs.nets=[]", "legs.classical=[direct]", f"legs.models={{utm: {utm}, native: {native}}}"]
         )
     )
-    built = detectors(cfg, own)
-    min_hits = {name: build().front_end.segmenter.min_hits for name, build in built.items()}
+    built = detectors(cfg)
+    min_hits = {name: build(own).front_end.segmenter.min_hits for name, build in built.items()}
     assert min_hits == {"utm": 4, "direct": 4, "native": 5}
-    assert {name: build().front_end.segmenter.min_hits for name, build in detectors(cfg).items()} == {
+    # on a recording of the UTM-30LX's own beams, it is the 768-beam net whose scans are resampled
+    utm_geometry = LidarGeometry()
+    assert {name: build(utm_geometry).front_end.segmenter.min_hits for name, build in built.items()} == {
         "utm": 5,
         "direct": 5,
-        "native": 5,
+        "native": 4,
     }
 
 

@@ -31,10 +31,10 @@ def resampled_overrides(lg) -> dict:
     return OmegaConf.to_container(lg.resampled_runtime, resolve=True) if lg.resampled_runtime else {}
 
 
-def detectors(cfg, recorded: LidarGeometry | None = None) -> dict:
-    """name -> a function that builds a fresh runtime for that detector: ``legs.runtime``'s
-    settings for every one, and ``legs.resampled_runtime``'s too for those whose beams are not
-    the ``recorded`` geometry's (their scans are resampled onto the model's beams)."""
+def detectors(cfg) -> dict:
+    """name -> a function of a recording's geometry that builds a fresh runtime for that detector:
+    ``legs.runtime``'s settings for every one, and ``legs.resampled_runtime``'s too where the
+    detector's beams are not the recording's (its scans are resampled onto the model's beams)."""
     import json
 
     from ellipsemap.runtime import SituationAwareness  # onnxruntime, scipy: only a run needs them
@@ -42,8 +42,8 @@ def detectors(cfg, recorded: LidarGeometry | None = None) -> dict:
 
     lg = cfg.legs
 
-    def settings(geometry: LidarGeometry) -> dict:
-        resampled = recorded is not None and not geometry.same_as(recorded)
+    def settings(geometry: LidarGeometry, recorded: LidarGeometry) -> dict:
+        resampled = not geometry.same_as(recorded)  # the runtime's own test (SituationAwareness._scan)
         return {**runtime_overrides(lg), **(resampled_overrides(lg) if resampled else {})}
 
     out = {}
@@ -59,8 +59,8 @@ def detectors(cfg, recorded: LidarGeometry | None = None) -> dict:
                 f"legs lists the model {name!r}, but {path} does not exist: run `dvc repro export`"
             )
         own = LidarGeometry(**json.loads(card_path_for(path).read_text())["sensor"])
-        out[name] = lambda p=path, o=settings(own): SituationAwareness.from_model(
-            p, threads=int(lg.threads), **o
+        out[name] = lambda recorded, p=path, o=own: SituationAwareness.from_model(
+            p, threads=int(lg.threads), **settings(o, recorded)
         )
     geometry = LidarGeometry.from_config(cfg.sensor)
     for name in lg.classical:
@@ -70,8 +70,8 @@ def detectors(cfg, recorded: LidarGeometry | None = None) -> dict:
                 f"(configured: {', '.join(cfg.detectors)})"
             )
         dc = OmegaConf.to_container(cfg.detectors[name], resolve=True)
-        out[name] = lambda n=name, d=dc, o=settings(geometry): SituationAwareness.with_classical(
-            n, geometry=geometry, detector_config=d, **o
+        out[name] = lambda recorded, n=name, d=dc: SituationAwareness.with_classical(
+            n, geometry=geometry, detector_config=d, **settings(geometry, recorded)
         )
     return out
 
@@ -115,15 +115,13 @@ def main(cfg):
             legs.link_legs(scans, float(lg.track_gate), float(lg.track_max_gap)),
         )
 
-    # each recording's detectors, with the settings for a model of other beams than its own
-    built = {rec: detectors(cfg, scans[0].frame.geometry) for rec, (scans, _) in recordings.items()}
     results = {}
-    for name in track(builds, description="detectors", console=console):
+    for name, build in track(builds.items(), description="detectors", console=console):
         per, pooled = {}, legs.LegScore()  # every recording's scans together
         limits = [x for x in ((lg.scan_limit or {}).get(name), lg.max_scans) if x is not None]
         for rec, (scans, leg_ids) in recordings.items():
             n = min([len(scans), *map(int, limits)])
-            s = legs.score(built[rec][name](), scans[:n], criteria, leg_ids[:n])
+            s = legs.score(build(scans[0].frame.geometry), scans[:n], criteria, leg_ids[:n])
             per[rec] = s.summary(int(lg.min_leg_scans))
             pooled.add(s)
         results[name] = {"all": pooled.summary(int(lg.min_leg_scans)), "recordings": per}
@@ -166,7 +164,7 @@ def main(cfg):
     labelled = [s for s in first[int(lg.example_scan) :] if len(s.legs)] or [s for s in first if len(s.legs)]
     scan = labelled[0] if labelled else first[0]
     shown = {
-        n: built[next(iter(recordings))][n]().detect(scan.frame.ranges, geometry=scan.frame.geometry)
+        n: builds[n](scan.frame.geometry).detect(scan.frame.ranges, geometry=scan.frame.geometry)
         for n in lg.figure_detectors
         if n in builds
     }
