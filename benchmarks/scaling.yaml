@@ -1,5 +1,5 @@
-# Finished training runs for benchmarks/scaling.py: test eq. (1) on the first test scans (5,000 for the
-# ablation's rows, 10,000 or 20,000 for the pipeline's) against scans seen. A run is a metrics file
+# Finished training runs for benchmarks/scaling.py: the train stage's test eq. (1) on the first test scans
+# (20,000; 10,000 for a pipeline run since the laptop profile's n_test is 10,000) against scans seen. A run is a metrics file
 # (read at run time) or numbers recorded from one; `recipe` groups the runs a line is fitted through.
 # All on the laptop profile's data and split.
 target_loss: 0.01408     # the paper's VGG-like test loss (the paper's Table IV)
