@@ -151,10 +151,10 @@ scan_net:
     objectness: 1.0
     aux_radii: 1.0
   grouping:
-    threshold: 0.5
+    threshold: 0.3
     radius: 1.3
     min_reach: 0.04
-    min_votes: 4
+    min_votes: 3
     max_objects: 32
     occlusion_beams: 2
   batch_size: 32

@@ -674,3 +674,15 @@ def test_an_int8_model_that_loses_too_much_is_named_with_the_fix():
     assert said and "alexnet.int8" in said and "3.1x" in said and "export.qat.steps" in said
     with pytest.raises(ConfigError, match="int8_max_ratio"):
         int8_warning("vgg", 0.07, 0.07, 0.5)
+
+
+def test_the_int8_card_says_what_the_quantisation_aware_run_did():
+    from ellipsemap.stages.export import qat_precision
+
+    base = {"range_quantile": 0.75, "steps": 0, "best_step": 0}
+    calibrated = qat_precision(base)
+    assert "no fine-tuning" in calibrated and "0.75" in calibrated
+    kept = qat_precision({**base, "steps": 60})
+    assert "60 fine-tuning steps did not beat the calibrated net" in kept
+    tuned = qat_precision({**base, "steps": 60, "best_step": 40})
+    assert "step 40 of 60" in tuned and "did not beat" not in tuned

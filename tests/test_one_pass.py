@@ -284,6 +284,43 @@ def test_export_matches_a_float64_torch_run(tmp_path):
     assert diff["objectness"] < 1e-4 and diff["votes"] < 1e-3
 
 
+def test_the_exported_graph_reads_no_shapes_and_its_int8_graph_keeps_no_float_relu(tmp_path):
+    """The levels' lengths are constants of the beams, so no slice of the graph reads a tensor's
+    shape at run time; static int8 quantises the ReLUs that feed the float upsampling and skip concats, so
+    ONNX Runtime folds every one into its integer conv (a float ReLU would sit between a
+    dequantize and a quantize, costing both) and the int8 votes stay near the float ones."""
+    import onnx
+    import onnxruntime as ort
+
+    from ellipsemap.learn.int8 import quantize_int8
+    from ellipsemap.learn.scan_export import export_scan_onnx
+
+    torch.manual_seed(0)
+    net = ScanNet(G, channels=(8, 12, 16)).eval()
+    export_scan_onnx(net, tmp_path / "scan.onnx")
+    graph = onnx.load(str(tmp_path / "scan.onnx")).graph
+    constants = {o for n in graph.node if n.op_type == "Constant" for o in n.output}
+    constants |= {t.name for t in graph.initializer}
+    slices = [n for n in graph.node if n.op_type == "Slice"]
+    assert slices and all(n.input[2] in constants for n in slices)  # every slice's end is a constant
+    rng = np.random.default_rng(0)
+    scans = rng.uniform(0.5, 9.5, (64, G.n_beams)).astype(np.float32)
+    scans[:, 500:700] = np.nan
+    quantize_int8(tmp_path / "scan.onnx", tmp_path / "scan.int8.onnx", scans, 7)
+    opts = ort.SessionOptions()
+    opts.optimized_model_filepath = str(tmp_path / "optimized.onnx")
+    opts.log_severity_level = 3
+    ort.InferenceSession(str(tmp_path / "scan.int8.onnx"), opts, providers=["CPUExecutionProvider"])
+    optimized = [n.op_type for n in onnx.load(str(tmp_path / "optimized.onnx")).graph.node]
+    assert "Relu" not in optimized
+    assert optimized.count("QLinearConv") == 2 * 3 + 2 + 1  # every conv, the head too (none kept float here)
+    outs = {}
+    for name in ("scan", "scan.int8"):
+        sess = ort.InferenceSession(str(tmp_path / f"{name}.onnx"), providers=["CPUExecutionProvider"])
+        outs[name] = sess.run(None, {"ranges": scans[:8]})
+    assert np.abs(outs["scan.int8"][0] - outs["scan"][0]).max() < 0.05
+
+
 def test_the_runtime_runs_the_one_pass_detector_on_the_level_scan_without_segmentation(tmp_path):
     """Through ONNX Runtime, the front end and the map: the map gets exactly the grouped votes
     of the level scan, two touching circles that segmentation merges into one segment give

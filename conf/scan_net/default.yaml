@@ -9,10 +9,11 @@ loss:
   objectness: 1.0        # weight of the per-return objectness cross-entropy
   aux_radii: 1.0         # weight of the mean |r - r*| of the radii (m), beside eq. (1)
 grouping:                # votes to objects (src/ellipsemap/grouping.py), written into the model card; conf/runtime/grouping.yaml overrides it at run time
-  threshold: 0.5         # objectness above which a return votes
+  threshold: 0.3         # objectness above which a return votes: low, so that a far or mostly hidden
+                         # object's few returns still vote (min_votes, not the threshold, keeps stray ones out)
   radius: 1.3            # votes within this share of the seed vote's minor radius are one object
   min_reach: 0.04        # m: and at least this far
-  min_votes: 4           # an object needs this many votes
+  min_votes: 3           # an object needs this many votes
   max_objects: 32        # objects per scan at most
   occlusion_beams: 2     # a nearer return within this many beams of an object's edge: it may be cut off
 batch_size: 32           # scenes per step (per rank)

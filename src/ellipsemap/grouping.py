@@ -27,10 +27,10 @@ class GroupingConfig:
     """Every number of the grouping: ``scan_net.grouping``, written into the model card;
     ``conf/runtime/grouping.yaml`` overrides it at run time."""
 
-    threshold: float = 0.5
+    threshold: float = 0.3
     radius: float = 1.3
     min_reach: float = 0.04
-    min_votes: int = 4
+    min_votes: int = 3
     max_objects: int = 32
     occlusion_beams: int = 2
 
@@ -78,70 +78,80 @@ def group_votes(prob, ellipse, ranges, cfg: GroupingConfig = GroupingConfig()) -
     (NaN = miss) -> the objects of one scan."""
     prob, ranges = np.asarray(prob), np.asarray(ranges)
     votes = np.flatnonzero(prob > cfg.threshold)  # the few beams that vote, before any other work
-    vote = np.asarray(np.asarray(ellipse)[votes], np.float64)
-    ok = np.isfinite(ranges[votes]) & np.isfinite(vote).all(axis=1) & (vote[:, 3] > 0) & (vote[:, 4] > 0)
-    votes, vote = votes[ok], vote[ok]
-    p = np.asarray(prob[votes], np.float64)
+    vote = np.asarray(ellipse).take(votes, axis=0).astype(np.float64)
+    # a NaN or inf in a vote or its range makes the sum non-finite; a NaN radius fails the > 0
+    ok = np.isfinite(vote @ _ONES + ranges.take(votes)) & (np.minimum(vote[:, 3], vote[:, 4]) > 0)
+    if not ok.all():
+        votes, vote = votes[ok], vote[ok]
+    p = prob.take(votes).astype(np.float64)
     order = np.argsort(-p, kind="stable")
-    votes, vote, p = votes[order], vote[order], p[order]
-    label = _seed_and_take(vote, cfg)
+    votes, p = votes.take(order), p.take(order)
+    cols = np.ascontiguousarray(vote.T).take(order, axis=1)  # (5, m): one contiguous row per field
+    label = _seed_and_take(cols, cfg)
     kept = np.flatnonzero(label >= 0)
     if len(kept) == 0:
         return Groups(np.zeros((0, 5)), [], np.zeros(0), np.zeros(0, bool))
-    kept = kept[np.lexsort((votes[kept], label[kept]))]  # by object, then by beam
-    beams, label, p, vote = votes[kept], label[kept], p[kept], vote[kept]
+    kept = kept.take(np.argsort(label.take(kept) * len(prob) + votes.take(kept)))  # by object, then beam
+    beams, label, p, cols = votes.take(kept), label.take(kept), p.take(kept), cols.take(kept, axis=1)
     counts = np.bincount(label)
     ends = np.cumsum(counts)
     starts = ends - counts
-    total, ellipses = _mean_ellipses(p, vote, starts)
+    total, ellipses = _mean_ellipses(p, cols, starts)
     members = [beams[i:j] for i, j in zip(starts.tolist(), ends.tolist())]
-    occluded = _occluded(beams[starts], beams[ends - 1], ranges, cfg.occlusion_beams)
+    occluded = _occluded(beams.take(starts), beams.take(ends - 1), ranges, cfg.occlusion_beams)
     return Groups(ellipses, members, total / counts, occluded)
 
 
-def _seed_and_take(vote, cfg: GroupingConfig) -> np.ndarray:
-    """The object of each vote ``(m, 5)`` sorted by objectness, -1 for none: the strongest vote
-    not yet taken seeds an object and takes the untaken votes within its reach; a seed of fewer
-    than ``min_votes`` takes nothing and leaves the pool. The pool shrinks as it goes, so the
-    cost is the objects times the votes still untaken."""
-    label = np.full(len(vote), -1)
-    centre = vote[:, 0] + 1j * vote[:, 1]
-    reach = np.maximum(cfg.min_reach, cfg.radius * np.minimum(vote[:, 3], vote[:, 4]))
-    pool = np.arange(len(vote))  # untaken votes, strongest first
+_ONES = np.ones(5)
+
+
+def _seed_and_take(cols, cfg: GroupingConfig) -> np.ndarray:
+    """The object of each vote (``cols (5, m)``, sorted by objectness), -1 for none: the strongest
+    vote not yet taken seeds an object and takes the untaken votes within its reach; a seed of
+    fewer than ``min_votes`` takes nothing and leaves the pool. The pool shrinks as it goes, so
+    the cost is the objects times the votes still untaken."""
+    label = np.full(cols.shape[1], -1)
+    centre = cols[0] + 1j * cols[1]
+    reach = np.maximum(cfg.min_reach, cfg.radius * np.minimum(cols[3], cols[4]))
+    pool = np.arange(cols.shape[1])  # untaken votes, strongest first
     k = 0
     while k < cfg.max_objects and len(pool):
-        take = np.abs(centre[pool] - centre[pool[0]]) <= reach[pool[0]]  # the seed takes itself
-        if np.count_nonzero(take) < cfg.min_votes:
+        seed = pool[0]
+        near = np.abs(centre.take(pool) - centre[seed]) <= reach[seed]  # the seed takes itself
+        if np.count_nonzero(near) < cfg.min_votes:
             pool = pool[1:]
             continue
-        label[pool[take]] = k
-        pool = pool[~take]
+        label[pool[near]] = k
+        pool = pool[~near]
         k += 1
     return label
 
 
-def _mean_ellipses(w, votes, starts):
-    """The weighted mean of the votes ``(m, 5)``, grouped by object from ``starts``: centre, log
-    radii, and the doubled-angle orientation weighted by each vote's anisotropy -> each
-    object's total weight and its canonical ellipse."""
-    log_r = np.log(votes[:, 3:5])
-    ratio = log_r[:, 0] - log_r[:, 1]
+def _mean_ellipses(w, cols, starts):
+    """The weighted mean of the votes (``cols (5, m)``), grouped by object from ``starts``:
+    centre, log radii, and the doubled-angle orientation weighted by each vote's anisotropy ->
+    each object's total weight and its canonical ellipse."""
+    log_rx, log_ry = np.log(cols[3]), np.log(cols[4])
+    ratio = log_rx - log_ry
     # a vote with ry > rx is its canonical form turned by pi/2, which flips the doubled-angle
     # vector: the signed log ratio weighs it by its anisotropy and turns it back at once
     aniso = w * (ratio + np.copysign(1e-9, ratio))
-    terms = np.empty((len(w), 7))
-    terms[:, 0] = w
-    terms[:, 1:3] = votes[:, :2] * w[:, None]
-    terms[:, 3] = w * log_r.max(axis=1)
-    terms[:, 4] = w * log_r.min(axis=1)
-    terms[:, 5] = aniso * np.cos(2 * votes[:, 2])
-    terms[:, 6] = aniso * np.sin(2 * votes[:, 2])
-    sums = np.add.reduceat(terms, starts, axis=0)
-    total = sums[:, 0]
+    two_psi = 2.0 * cols[2]
+    terms = np.empty((7, len(w)))
+    terms[0] = w
+    np.multiply(cols[:2], w, out=terms[1:3])
+    np.multiply(np.maximum(log_rx, log_ry), w, out=terms[3])
+    np.multiply(np.minimum(log_rx, log_ry), w, out=terms[4])
+    np.multiply(np.cos(two_psi), aniso, out=terms[5])
+    np.multiply(np.sin(two_psi), aniso, out=terms[6])
+    sums = np.add.reduceat(terms, starts, axis=1)
+    total = sums[0]
+    mean = sums[1:5] / total
     out = np.empty((len(starts), 5))
-    out[:, 0:2] = sums[:, 1:3] / total[:, None]
-    out[:, 2] = wrap_half(0.5 * np.arctan2(sums[:, 6], sums[:, 5]))
-    out[:, 3:5] = np.exp(sums[:, 3:5] / total[:, None])
+    out[:, 0] = mean[0]
+    out[:, 1] = mean[1]
+    out[:, 2] = wrap_half(0.5 * np.arctan2(sums[6], sums[5]))
+    out[:, 3:5] = np.exp(mean[2:4]).T
     return total, out
 
 

@@ -68,7 +68,9 @@ def quantize_int8(
             Reader(),
             quant_format=QuantFormat.QDQ,
             per_channel=True,
-            op_types_to_quantize=["Conv", "Gemm", "MatMul"],
+            # Relu too: one that feeds a float op (a U-Net's upsampling, its skip concat) is
+            # otherwise left in float between a dequantize and a quantize; quantized, it folds into the conv
+            op_types_to_quantize=["Conv", "Gemm", "MatMul", "Relu"],
             activation_type=QuantType.QUInt8,
             weight_type=QuantType.QInt8,
             nodes_to_exclude=list(exclude),

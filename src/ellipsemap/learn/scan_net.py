@@ -33,7 +33,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ellipsemap.learn.models import shape_to_ellipse
+from ellipsemap.learn.models import LOG_RADIUS_MAX, bearing
 from ellipsemap.sensor import LidarGeometry
 
 
@@ -77,6 +77,11 @@ class ScanNet(nn.Module):
         self.register_buffer("cos_phi", torch.cos(phi), persistent=False)
         self.register_buffer("sin_phi", torch.sin(phi), persistent=False)
         c = self.channels
+        # beams per level: a k3 conv at stride 2 and padding 1 halves them, rounding up
+        lengths = [geometry.n_beams]
+        for _ in c[1:]:
+            lengths.append((lengths[-1] - 1) // 2 + 1)
+        self.lengths = tuple(lengths)
         self.down = nn.ModuleList(
             [_block(N_FEATURES, c[0], 1)] + [_block(c[i - 1], c[i], 2) for i in range(1, len(c))]
         )
@@ -93,13 +98,12 @@ class ScanNet(nn.Module):
     def features(self, ranges):
         """``(B, N_FEATURES, n_beams)`` of raw ranges, and the returns' mask and ranges."""
         hit = torch.isfinite(ranges) & (ranges > 0)
-        r = torch.where(hit, ranges, torch.zeros_like(ranges))
-        both_prev = hit[:, 1:] & hit[:, :-1]
-        step = torch.where(both_prev, r[:, 1:] - r[:, :-1], torch.zeros_like(r[:, 1:]))
+        r = torch.where(hit, ranges, 0.0)
+        both = hit[:, 1:] & hit[:, :-1]
+        step = torch.where(both, r[:, 1:] - r[:, :-1], 0.0)
         step = torch.clamp(step, -self.step_clip, self.step_clip) / self.step_clip
-        zero = torch.zeros_like(r[:, :1])
-        prev = torch.cat([zero, step], dim=1)  # r_i - r_{i-1}
-        nxt = torch.cat([step, zero], dim=1)  # r_{i+1} - r_i
+        prev = F.pad(step, (1, 0))  # r_i - r_{i-1}, 0 before the first beam
+        nxt = F.pad(step, (0, 1))  # r_{i+1} - r_i, 0 after the last
         x = torch.stack([hit.to(r.dtype), r / self.geometry.range_max, prev, nxt], dim=1)
         return x, hit, r
 
@@ -110,22 +114,26 @@ class ScanNet(nn.Module):
             x = block(x)
             skips.append(x)
         x = skips.pop()
-        for merge in self.up:
-            skip = skips.pop()
-            x = F.interpolate(x, scale_factor=2.0, mode="nearest")[:, :, : skip.shape[2]]
-            x = merge(torch.cat([x, skip], dim=1))
-        out = self.head(x)
-        logit = out[:, 0]
-        z0, z1 = out[:, 1], out[:, 2]
-        psi, radii = shape_to_ellipse(out[:, 3:6].transpose(1, 2))
-        psi = psi.squeeze(-1).to(r.dtype) + self.phi.to(r.dtype)
-        along = r + z0.to(r.dtype)
-        z1 = z1.to(r.dtype)
+        for merge, n in zip(self.up, reversed(self.lengths[:-1])):
+            # the level's length is fixed by the beams: a constant, not a shape read in the graph
+            x = F.interpolate(x, scale_factor=2.0, mode="nearest")[:, :, :n]
+            x = merge(torch.cat([x, skips.pop()], dim=1))
+        out = self.head(x)  # (B, 6, n_beams): logit, z0, z1, then the log shape (u, a, b)
+        if out.dtype not in (torch.float32, torch.float64):
+            out = out.float()  # under bf16 autocast: the geometry in float32, as shape_to_ellipse
+        out = out.to(r.dtype)
+        # shape_to_ellipse on the channel axis (no transposes in the exported graph)
+        u, a, b = out[:, 3:4], out[:, 4:5], out[:, 5:6]
+        d = torch.sqrt(a * a + b * b + 1e-12)
+        psi = 0.5 * bearing(b, a) + self.phi.to(r.dtype)
+        log_r = torch.clamp(torch.cat([u + d, u - d], dim=1), max=LOG_RADIUS_MAX)
+        along = r.unsqueeze(1) + out[:, 1:2]
+        z1 = out[:, 2:3]
         cos_phi, sin_phi = self.cos_phi.to(r.dtype), self.sin_phi.to(r.dtype)
         tx = along * cos_phi - z1 * sin_phi
         ty = along * sin_phi + z1 * cos_phi
-        ellipse = torch.stack([tx, ty, psi, radii[..., 0].to(r.dtype), radii[..., 1].to(r.dtype)], dim=-1)
-        return logit, ellipse
+        ellipse = torch.cat([tx, ty, psi, torch.exp(log_r)], dim=1).transpose(1, 2)
+        return out[:, 0], ellipse
 
 
 def macs_of(net: ScanNet) -> int:

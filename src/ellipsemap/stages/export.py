@@ -29,6 +29,22 @@ from ellipsemap.learn.int8 import int8_mode, int8_warning, latency_ms, quantize_
 log = logging.getLogger("ellipsemap.export")
 
 
+def qat_precision(qat_run: dict) -> str:
+    """The int8 card's ``precision``: what the quantisation-aware run made of the model."""
+    ranges = f"ranges at the {qat_run['range_quantile']:g} quantile of training batches"
+    if not qat_run["steps"]:
+        return f"int8 (QDQ, fake-quantised calibration: {ranges}; no fine-tuning)"
+    if qat_run["best_step"] == 0:
+        return (
+            f"int8 (QDQ, fake-quantised calibration: {ranges}; {qat_run['steps']} fine-tuning steps "
+            "did not beat the calibrated net, which it keeps)"
+        )
+    return (
+        f"int8 (QDQ, fake-quantised calibration: {ranges}, then quantisation-aware fine-tuning on "
+        f"training scans: step {qat_run['best_step']} of {qat_run['steps']})"
+    )
+
+
 @stage
 def main(cfg):
     import onnxruntime as ort  # slow to import: only a run needs it
@@ -112,7 +128,7 @@ def main(cfg):
                 how = f"int8 (static QDQ, {bits}-bit weights, calibrated on validation scans)"
             else:
                 qat_run = quantize_aware(ckpt, qpath, cfg, test.geometry.n_beams, scans, net)
-                how = "int8 (QDQ after quantisation-aware fine-tuning on training scans)"
+                how = qat_precision(qat_run)
             qsess = ort.InferenceSession(str(qpath), providers=["CPUExecutionProvider"])
             qrun = lambda x, s=qsess: s.run(None, {"ranges": x})[0]  # noqa: E731
             qpred = qrun(x32)
