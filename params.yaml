@@ -264,6 +264,7 @@ export:
   one_pass: scan
   one_pass_check: 2000
   one_pass_parity: 64
+  one_pass_sigma_hidden: 0.01
 evaluate:
   classical:
   - least_squares

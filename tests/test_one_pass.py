@@ -218,6 +218,38 @@ def test_the_grouping_is_the_one_vote_at_a_time_reference(seed):
     np.testing.assert_allclose(groups.score, [prob[m].mean() for m in objects])
 
 
+def test_matched_pairs_carry_each_found_objects_hidden_share():
+    """The export measures the detection noise on whole views: each pair comes with the hidden
+    share of its own object, an unfound or unused slot with none."""
+    from types import SimpleNamespace
+
+    from ellipsemap.learn.scan_export import matched_pairs
+
+    nan = [np.nan] * 5
+    objects = np.array(
+        [
+            [[3.0, 0.0, 0.0, 0.3, 0.2], [5.0, 2.0, 0.0, 0.3, 0.2], nan],
+            [[2.0, -1.0, 0.0, 0.2, 0.1], [6.0, 0.0, 0.0, 0.4, 0.2], [4.0, 3.0, 0.0, 0.2, 0.2]],
+        ]
+    )
+
+    class Scenes(SimpleNamespace):
+        def __len__(self):
+            return len(self.objects)
+
+    scenes = Scenes(
+        objects=objects,
+        visible=np.array([[20, 9, 0], [12, 30, 7]]),
+        hidden=np.array([[0.0, 0.6, np.nan], [0.3, np.nan, 0.0]]),
+    )
+    found = {0: objects[0][[1, 0]] + [0.02, 0, 0, 0, 0], 1: objects[1][[2, 0]]}  # scene 1's second unfound
+    det, truth, hidden = matched_pairs(lambda i: found[i], scenes, 2)
+    assert len(det) == len(truth) == len(hidden) == 4
+    by_x = {float(t[0]): h for t, h in zip(truth, hidden)}
+    assert by_x == {3.0: 0.0, 5.0: pytest.approx(0.6), 2.0: pytest.approx(0.3), 4.0: 0.0}
+    np.testing.assert_allclose(det[:, 1:], truth[:, 1:])
+
+
 def test_matching_pairs_one_to_one_within_the_objects_radius():
     objects = np.array(
         [[3.0, 0.0, 0.0, 0.3, 0.2], [3.0, 0.7, 0.0, 0.3, 0.2], [8.0, 0.0, 0.0, 0.2, 0.1], [np.nan] * 5]

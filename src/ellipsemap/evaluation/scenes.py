@@ -65,12 +65,13 @@ def match_ellipses(detections, objects, visible, min_visible=MIN_VISIBLE, gate_m
     return SceneMatch(found, counts, loss, len(det), false, faint, paired)
 
 
-def pairs(detections, objects, visible, min_visible=MIN_VISIBLE) -> tuple[np.ndarray, np.ndarray]:
-    """``(detections, objects)`` of the found objects, paired as :func:`match_ellipses` pairs them."""
+def pairs(detections, objects, visible, min_visible=MIN_VISIBLE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(detections, objects, found)`` of the found objects, paired as :func:`match_ellipses` pairs
+    them; ``found`` the label slots they fill."""
     det = np.asarray(detections, np.float64).reshape(-1, 5)
     m = match_ellipses(det, objects, visible, min_visible)
     obj = np.asarray(objects, np.float64).reshape(-1, 5)
-    return det[m.detection[m.found]], obj[m.found]
+    return det[m.detection[m.found]], obj[m.found], np.flatnonzero(m.found)
 
 
 def match_scene(prob, ellipse, ranges, owner, objects, grouping) -> SceneMatch:

@@ -101,17 +101,20 @@ def scan_parity(net: ScanNet, onnx_path, scans: np.ndarray) -> dict:
     }
 
 
-def matched_pairs(detect_scene, scenes, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(detections, truths)`` ``(M, 5)`` of the objects found in the first ``n`` scenes,
-    ``detect_scene(i) -> (K, 5)`` (the pairs of :func:`ellipsemap.evaluation.scenes.match_ellipses`)."""
+def matched_pairs(detect_scene, scenes, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(detections, truths, hidden)``, ``(M, 5)``, ``(M, 5)`` and ``(M,)``, of the objects found in
+    the first ``n`` scenes, ``detect_scene(i) -> (K, 5)`` (the pairs of
+    :func:`ellipsemap.evaluation.scenes.match_ellipses`); ``hidden`` the share of each object hidden
+    behind nearer ones."""
     from ellipsemap.evaluation.scenes import pairs
 
-    det, truth = [], []
+    det, truth, hidden = [], [], []
     for i in range(min(n, len(scenes))):
-        d, t = pairs(detect_scene(i), scenes.objects[i], scenes.visible[i])
+        d, t, slots = pairs(detect_scene(i), scenes.objects[i], scenes.visible[i])
         det.append(d)
         truth.append(t)
-    return np.concatenate(det), np.concatenate(truth)
+        hidden.append(np.nan_to_num(np.asarray(scenes.hidden[i], np.float64)[slots], nan=0.0))
+    return np.concatenate(det), np.concatenate(truth), np.concatenate(hidden)
 
 
 def export_one_pass(ckpt: Path, out_dir: Path, scenes_root, e, grouping: dict, metrics: dict | None) -> dict:
@@ -162,22 +165,28 @@ def export_one_pass(ckpt: Path, out_dir: Path, scenes_root, e, grouping: dict, m
             p, v = sess.run(names, {INPUT: test.ranges[i : i + 1]})
             return group_votes(p[0], v[0], test.ranges[i], cfg).ellipses
 
-        det, truth = matched_pairs(detect_scene, test, len(test))
+        det, truth, hidden = matched_pairs(detect_scene, test, len(test))
         x1 = test.ranges[:1]
         out = {
             "check": {**errors.summarize(det, truth), "objects": int(len(truth))},
             "latency_ms": {"scan": latency_ms(lambda x: sess.run(names, {INPUT: x}), x1)},
         }
-        sigma = np.array(errors.detection_sigma(det, truth)) if len(truth) else np.full(5, np.nan)
+        # R of a whole view, as the per-segment cards' (single-object scans): the map widens it
+        # itself for a view cut off by a nearer object (mapping.partial_inflation)
+        whole = hidden < float(e.one_pass_sigma_hidden)
+        sigma = np.full(5, np.nan)
+        if whole.any():
+            sigma = np.array(errors.detection_sigma(det[whole], truth[whole]))
+        out["detection_sigma_objects"] = int(whole.sum())
         if np.all(np.isfinite(sigma) & (sigma > 0)):
             out["detection_sigma"] = sigma.tolist()
         else:  # a net that finds (almost) nothing: the map keeps conf/runtime/mapping.yaml's noise
             log.warning(
-                "%s: %d objects found in %d test scenes, too few to measure the detection noise; "
+                "%s: %d whole objects found in %d test scenes, too few to measure the detection noise; "
                 "the card has none (the runtime uses mapping.yaml's): train longer or raise "
                 "export.one_pass_check",
                 model_path.name,
-                len(truth),
+                int(whole.sum()),
                 len(test),
             )
             out["detection_sigma"] = None
