@@ -220,15 +220,16 @@ def test_the_grouping_is_the_one_vote_at_a_time_reference(seed):
 
 def test_matched_pairs_carry_each_found_objects_hidden_share():
     """The export measures the detection noise on whole views: each pair comes with the hidden
-    share of its own object, an unfound or unused slot with none."""
+    share of its own object (an unfound one before it in the slots shifts nothing), and a share
+    outside (0, 1] is a config error before any work."""
     from types import SimpleNamespace
 
-    from ellipsemap.learn.scan_export import matched_pairs
+    from ellipsemap.compose import ConfigError
+    from ellipsemap.learn.scan_export import export_one_pass, matched_pairs
 
-    nan = [np.nan] * 5
     objects = np.array(
         [
-            [[3.0, 0.0, 0.0, 0.3, 0.2], [5.0, 2.0, 0.0, 0.3, 0.2], nan],
+            [[3.0, 0.0, 0.0, 0.3, 0.2], [5.0, 2.0, 0.0, 0.3, 0.2], [7.0, -2.0, 0.0, 0.4, 0.2]],
             [[2.0, -1.0, 0.0, 0.2, 0.1], [6.0, 0.0, 0.0, 0.4, 0.2], [4.0, 3.0, 0.0, 0.2, 0.2]],
         ]
     )
@@ -239,15 +240,41 @@ def test_matched_pairs_carry_each_found_objects_hidden_share():
 
     scenes = Scenes(
         objects=objects,
-        visible=np.array([[20, 9, 0], [12, 30, 7]]),
-        hidden=np.array([[0.0, 0.6, np.nan], [0.3, np.nan, 0.0]]),
+        visible=np.array([[20, 9, 15], [12, 30, 7]]),
+        hidden=np.array([[0.0, 0.5, 0.6], [0.3, 0.8, 0.0]]),
     )
-    found = {0: objects[0][[1, 0]] + [0.02, 0, 0, 0, 0], 1: objects[1][[2, 0]]}  # scene 1's second unfound
+    # slot 1 of each scene goes unfound: the found slots after it keep their own shares
+    found = {0: objects[0][[2, 0]] + [0.02, 0, 0, 0, 0], 1: objects[1][[2, 0]]}
     det, truth, hidden = matched_pairs(lambda i: found[i], scenes, 2)
     assert len(det) == len(truth) == len(hidden) == 4
     by_x = {float(t[0]): h for t, h in zip(truth, hidden)}
-    assert by_x == {3.0: 0.0, 5.0: pytest.approx(0.6), 2.0: pytest.approx(0.3), 4.0: 0.0}
+    assert by_x == {3.0: 0.0, 7.0: pytest.approx(0.6), 2.0: pytest.approx(0.3), 4.0: 0.0}
     np.testing.assert_allclose(det[:, 1:], truth[:, 1:])
+    for bad in (0.0, 1.5):
+        with pytest.raises(ConfigError, match="one_pass_sigma_hidden"):
+            export_one_pass(None, None, None, SimpleNamespace(one_pass_sigma_hidden=bad), {}, None)
+
+
+def test_the_net_decodes_its_head_as_shape_to_ellipse():
+    """The net decodes the log shape on the channel axis; it must stay the per-segment heads'
+    :func:`shape_to_ellipse` (the same psi and radii from the same head output)."""
+    from ellipsemap.learn.models import shape_to_ellipse
+
+    torch.manual_seed(0)
+    net = ScanNet(G, channels=(4, 8)).eval()
+    with torch.no_grad():
+        net.head.weight.normal_(0, 2.0)  # shapes from circles to needles, radii up to the clamp
+        net.head.bias[3] = 9.0  # some beams past LOG_RADIUS_MAX: the clamp is compared too
+    head = {}
+    net.head.register_forward_hook(lambda m, i, out: head.setdefault("out", out))
+    ranges = torch.as_tensor(np.random.default_rng(0).uniform(0.5, 9.5, (3, G.n_beams)), dtype=torch.float32)
+    with torch.no_grad():
+        _, ellipse = net(ranges)
+    psi, radii = shape_to_ellipse(head["out"][:, 3:6].transpose(1, 2))
+    phi = torch.as_tensor(np.asarray(G.angles), dtype=torch.float32)
+    torch.testing.assert_close(ellipse[..., 2], psi.squeeze(-1) + phi)
+    torch.testing.assert_close(ellipse[..., 3:], radii)
+    assert (radii[..., 0] > radii[..., 1]).any() and torch.isclose(radii, torch.exp(torch.tensor(10.0))).any()
 
 
 def test_matching_pairs_one_to_one_within_the_objects_radius():

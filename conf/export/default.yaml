@@ -34,5 +34,6 @@ one_pass: scan       # also export the one-pass detector (models/scan, `train_sc
                      # an int8 model unless int8=none (static: calibrated on validation scenes); null: not
 one_pass_check: 2000 # test scenes for its accuracy check and detection noise, validation scenes for int8 calibration
 one_pass_parity: 64  # validation scenes for its parity check (votes against 10 x parity_tol, objectness parity_tol)
-one_pass_sigma_hidden: 0.01  # its detection noise R is measured on found objects hidden less than this share
-                     # (whole views, as the per-segment nets' single-object scans; the map widens R for a cut-off view)
+one_pass_sigma_hidden: 0.01  # its detection noise R: on the found objects hidden less than this share
+                     # (whole views, as the per-segment nets' single-object scans; the map widens R
+                     # for a cut-off view)

@@ -10,7 +10,8 @@ loss:
   aux_radii: 1.0         # weight of the mean |r - r*| of the radii (m), beside eq. (1)
 grouping:                # votes to objects (src/ellipsemap/grouping.py), written into the model card; conf/runtime/grouping.yaml overrides it at run time
   threshold: 0.3         # objectness above which a return votes: low, so that a far or mostly hidden
-                         # object's few returns still vote (min_votes, not the threshold, keeps stray ones out)
+                         # object's few returns still vote (min_votes, not the threshold, keeps
+                         # stray ones out)
   radius: 1.3            # votes within this share of the seed vote's minor radius are one object
   min_reach: 0.04        # m: and at least this far
   min_votes: 3           # an object needs this many votes

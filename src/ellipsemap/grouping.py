@@ -79,8 +79,10 @@ def group_votes(prob, ellipse, ranges, cfg: GroupingConfig = GroupingConfig()) -
     prob, ranges = np.asarray(prob), np.asarray(ranges)
     votes = np.flatnonzero(prob > cfg.threshold)  # the few beams that vote, before any other work
     vote = np.asarray(ellipse).take(votes, axis=0).astype(np.float64)
-    # a NaN or inf in a vote or its range makes the sum non-finite; a NaN radius fails the > 0
-    ok = np.isfinite(vote @ _ONES + ranges.take(votes)) & (np.minimum(vote[:, 3], vote[:, 4]) > 0)
+    # a NaN or inf in a vote or its range makes the sum non-finite (inf - inf: NaN, not a warning);
+    # a NaN radius fails the > 0
+    with np.errstate(invalid="ignore", over="ignore"):
+        ok = np.isfinite(vote @ _ONES + ranges.take(votes)) & (np.minimum(vote[:, 3], vote[:, 4]) > 0)
     if not ok.all():
         votes, vote = votes[ok], vote[ok]
     p = prob.take(votes).astype(np.float64)

@@ -17,6 +17,7 @@ import torch
 from torch import nn
 
 from ellipsemap import __version__
+from ellipsemap.compose import ConfigError
 from ellipsemap.data.store import atomic_write_json
 from ellipsemap.learn.export import write_onnx
 from ellipsemap.learn.scan_net import ScanNet, macs_of
@@ -130,6 +131,12 @@ def export_one_pass(ckpt: Path, out_dir: Path, scenes_root, e, grouping: dict, m
     from ellipsemap.learn.int8 import int8_mode, latency_ms, quantize_int8
     from ellipsemap.learn.scan_fit import load_scan_net
 
+    sigma_hidden = float(e.one_pass_sigma_hidden)
+    if not 0.0 < sigma_hidden <= 1.0:
+        raise ConfigError(
+            f"export.one_pass_sigma_hidden={sigma_hidden!r} must be in (0, 1]: the hidden share below "
+            "which a found object is a whole view, the views the detection noise is measured on"
+        )
     net = load_scan_net(ckpt)
     grouping = dict(grouping)
     val = read_scenes(scenes_root, "val", limit=int(e.one_pass_check))
@@ -173,7 +180,7 @@ def export_one_pass(ckpt: Path, out_dir: Path, scenes_root, e, grouping: dict, m
         }
         # R of a whole view, as the per-segment cards' (single-object scans): the map widens it
         # itself for a view cut off by a nearer object (mapping.partial_inflation)
-        whole = hidden < float(e.one_pass_sigma_hidden)
+        whole = hidden < sigma_hidden
         sigma = np.full(5, np.nan)
         if whole.any():
             sigma = np.array(errors.detection_sigma(det[whole], truth[whole]))
