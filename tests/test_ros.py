@@ -306,3 +306,49 @@ def test_bad_pose_messages_are_counted(fake_rclpy):
     assert "4 poses received, 2 refused" in summary
     received, refused = (int(n) for n in re.search(r"(\d+) poses received, (\d+) refused", summary).groups())
     assert received - refused == 2  # the poses that were taken
+
+
+@pytest.mark.parametrize("context_down", [True, False])
+def test_a_shutdown_landing_while_the_executor_waits_is_a_clean_stop(
+    fake_rclpy, monkeypatch, capsys, context_down
+):
+    """SIGINT's handler shuts the context down; landing while the executor builds its wait set,
+    rclpy raises RCLError ("the given context is not valid"), not ExternalShutdownException: the
+    node still stops with exit 0 and its summary. The same error with the context alive is a
+    real failure and propagates."""
+    from ellipsemap.runtime.ros import node as node_module
+
+    class RCLError(RuntimeError):
+        pass
+
+    alive = {"ok": True}
+
+    def spin(_node):
+        alive["ok"] = not context_down
+        raise RCLError("failed to initialize wait set: the given context is not valid")
+
+    executors = types.ModuleType("rclpy.executors")
+    executors.ExternalShutdownException = type("ExternalShutdownException", (Exception,), {})
+    monkeypatch.setitem(sys.modules, "rclpy.executors", executors)
+    rclpy = fake_rclpy["rclpy"]
+    for name, fn in {
+        "init": lambda args=None: None,
+        "spin": spin,
+        "ok": lambda: alive["ok"],
+        "try_shutdown": lambda: None,
+    }.items():
+        monkeypatch.setattr(rclpy, name, fn, raising=False)
+
+    class Node:
+        node = types.SimpleNamespace(destroy_node=lambda: None)
+
+        def summary(self):
+            return "ellipsemap: 3 scans received"
+
+    monkeypatch.setattr(node_module, "SituationAwarenessNode", Node)
+    if context_down:
+        assert node_module.node_main([]) == 0
+    else:
+        with pytest.raises(RCLError):
+            node_module.node_main([])
+    assert "3 scans received" in capsys.readouterr().err  # the summary, either way

@@ -332,6 +332,11 @@ def node_main(args=None) -> int:
         rclpy.spin(node.node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # rclpy's signal handler shuts the context down on SIGINT / SIGTERM: a clean stop
+    except Exception:
+        # that shutdown can land while the executor builds its wait set: rclpy then raises
+        # RCLError ("the given context is not valid"); once the context is down, a clean stop too
+        if rclpy.ok():
+            raise
     finally:
         print(node.summary(), file=sys.stderr, flush=True)
         node.node.destroy_node()
