@@ -90,8 +90,8 @@ def to_json(scored: list[Scored], sizes: dict) -> dict:
 
 
 class ScanCache:
-    """The first ``limits[kind]`` scans of every split (a count, or one per split), gathered once
-    per kind of detector (the classical fits are slow and see a subsample; the CNNs see more)."""
+    """The first ``limits[kind][split]`` scans of every split, gathered once per kind of detector
+    (the classical fits are slow and see a subsample; the CNNs see more)."""
 
     def __init__(self, root, splits, limits: dict):
         self.root, self.splits, self.limits, self._data = Path(root), list(splits), dict(limits), {}
@@ -101,9 +101,7 @@ class ScanCache:
         if kind not in self._data:
             out = {}
             for split in self.splits:
-                limit = self.limits[kind]
-                limit = limit[split] if isinstance(limit, dict) else limit
-                ds = SparseSplit.open(self.root, split, limit=limit)
+                ds = SparseSplit.open(self.root, split, limit=self.limits[kind][split])
                 out[split] = ds.gather(np.arange(len(ds)), fill=np.nan)
             self._data[kind] = out
         return self._data[kind]

@@ -29,8 +29,9 @@ def machine() -> str:
 LIMITS = {"classical": "n_classical", "cnn": "n_cnn"}  # scans each kind of detector sees
 
 
-def _per_split(value, splits, key: str):
-    """A count of scans, or a mapping with one for every split in ``splits``."""
+def _per_split(value, splits, key: str) -> dict:
+    """``{split: count}`` of a count of scans for every split in ``splits``, or a mapping with one
+    for each."""
     value = OmegaConf.to_container(value, resolve=True) if isinstance(value, DictConfig) else value
     counts = value if isinstance(value, dict) else {split: value for split in splits}
     missing = [split for split in splits if split not in counts]
@@ -39,7 +40,7 @@ def _per_split(value, splits, key: str):
     bad = {s: n for s, n in counts.items() if isinstance(n, bool) or not isinstance(n, int) or n < 1}
     if bad:
         raise ConfigError(f"{key}={value!r}: a count of scans must be a whole number >= 1 (got {bad})")
-    return value if isinstance(value, dict) else int(value)
+    return {split: int(counts[split]) for split in splits}
 
 
 @stage

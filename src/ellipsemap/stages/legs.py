@@ -23,12 +23,9 @@ from ellipsemap.sensor import LidarGeometry
 log = logging.getLogger("ellipsemap.legs")
 
 
-def runtime_overrides(lg) -> dict:
-    return OmegaConf.to_container(lg.runtime, resolve=True) if lg.runtime else {}
-
-
-def resampled_overrides(lg) -> dict:
-    return OmegaConf.to_container(lg.resampled_runtime, resolve=True) if lg.resampled_runtime else {}
+def overrides(node) -> dict:
+    """A ``legs.runtime``-like node (runtime settings, as from_model takes them) as a dict; {} for none."""
+    return OmegaConf.to_container(node, resolve=True) if node else {}
 
 
 def detectors(cfg) -> dict:
@@ -41,10 +38,11 @@ def detectors(cfg) -> dict:
     from ellipsemap.runtime.detector import card_path_for
 
     lg = cfg.legs
+    runtime, resampled = overrides(lg.runtime), overrides(lg.resampled_runtime)
 
     def settings(geometry: LidarGeometry, recorded: LidarGeometry) -> dict:
-        resampled = not geometry.same_as(recorded)  # the runtime's own test (SituationAwareness._scan)
-        return {**runtime_overrides(lg), **(resampled_overrides(lg) if resampled else {})}
+        # the runtime's own test of another geometry (SituationAwareness._scan)
+        return {**runtime, **(resampled if not geometry.same_as(recorded) else {})}
 
     out = {}
     models = {}
@@ -142,8 +140,8 @@ def main(cfg):
         "_meta": {
             "machine": describe(),
             "criteria": crit,
-            "runtime_overrides": runtime_overrides(lg),
-            "resampled_runtime_overrides": resampled_overrides(lg),
+            "runtime_overrides": overrides(lg.runtime),
+            "resampled_runtime_overrides": overrides(lg.resampled_runtime),
             "recordings": {
                 k: {"scans": len(v[0]), "labels": int(sum(len(s.legs) for s in v[0]))}
                 for k, v in recordings.items()
@@ -154,7 +152,7 @@ def main(cfg):
     metrics.mkdir(parents=True, exist_ok=True)
     atomic_write_json(metrics / "legs.json", out)
     table = legs_report.markdown(
-        results, out["_meta"]["machine"], crit, runtime_overrides(lg), resampled_overrides(lg)
+        results, out["_meta"]["machine"], crit, overrides(lg.runtime), overrides(lg.resampled_runtime)
     )
     reports = Path(cfg.paths.reports)
     reports.mkdir(parents=True, exist_ok=True)
