@@ -149,6 +149,7 @@ scan_net:
     radius_init: 0.2
   loss:
     objectness: 1.0
+    objectness_objects: 1.0
     aux_radii: 1.0
   grouping:
     threshold: 0.3

@@ -71,6 +71,30 @@ def test_every_object_weighs_the_same_in_the_loss_whatever_its_returns():
     assert total.item() == pytest.approx(0.5 + math.log(2.0), abs=1e-6)
 
 
+def test_objectness_per_object_weighs_a_thin_far_object_as_a_near_one():
+    """Object 0: 100 returns, all right (logit +20); object 1: 4 returns, all wrong (logit 0).
+    Per return the 4 are 4 / 104 of the positives; per object they are half: ln 2 / 2."""
+    n = 200
+    truth = torch.tensor([[3.0, 0.0, 0.0, 0.3, 0.2], [5.0, 1.0, 0.5, 0.2, 0.1]])
+    owner = torch.full((1, n), -1)
+    owner[0, :100] = 0
+    owner[0, 150:154] = 1
+    logit = torch.full((1, n), -20.0)
+    logit[0, :100] = 20.0
+    logit[0, 150:154] = 0.0
+    hit = torch.ones(1, n, dtype=torch.bool)
+    ellipse = torch.zeros(1, n, 5)
+    per_return = 4 * math.log(2.0) / n
+    total, terms = scan_objective(logit, ellipse, hit, owner, truth[None], objectness_objects=0.0)
+    assert terms["objectness"].item() == pytest.approx(per_return, rel=1e-4)
+    assert terms["objectness_objects"].item() == pytest.approx(math.log(2.0) / 2, rel=1e-4)
+    weighted, _ = scan_objective(logit, ellipse, hit, owner, truth[None], objectness_objects=2.0)
+    assert (weighted - total).item() == pytest.approx(math.log(2.0), rel=1e-4)
+    hit[0, 150:154] = False  # returns that did not come back are on no object in either term
+    _, terms = scan_objective(logit, ellipse, hit, owner, truth[None], objectness_objects=1.0)
+    assert terms["objectness_objects"].item() < 1e-6
+
+
 def test_misses_are_out_of_the_objectness_loss():
     owner = torch.full((1, 10), -1)
     hit = torch.zeros(1, 10, dtype=torch.bool)

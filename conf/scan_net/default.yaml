@@ -7,6 +7,7 @@ net:
   radius_init: 0.2                  # m: the radii an untrained net predicts
 loss:
   objectness: 1.0        # weight of the per-return objectness cross-entropy
+  objectness_objects: 1.0  # weight of the positives' cross-entropy averaged per object, then over objects
   aux_radii: 1.0         # weight of the mean |r - r*| of the radii (m), beside eq. (1)
 grouping:                # votes to objects (src/ellipsemap/grouping.py), written into the model card; conf/runtime/grouping.yaml overrides it at run time
   threshold: 0.3         # objectness above which a return votes: low, so that a far or mostly hidden

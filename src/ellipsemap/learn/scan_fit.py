@@ -134,7 +134,14 @@ class ScanModule(L.LightningModule):
         hit = torch.isfinite(ranges) & (ranges > 0)
         loss = self.recipe["loss"]
         return scan_objective(
-            logit, ellipse, hit, owner.long(), objects, loss["objectness"], loss["aux_radii"]
+            logit,
+            ellipse,
+            hit,
+            owner.long(),
+            objects,
+            loss["objectness"],
+            loss["aux_radii"],
+            loss["objectness_objects"],
         )
 
     def training_step(self, batch, batch_idx):
