@@ -345,6 +345,7 @@ one_pass:
     single_ratio: 1.1
     touching_gap: 0.05
     touching_recall: 0.95
+    apart_gap: 0.3
     growth: 1.3
     share: 0.25
     scans_per_s: 200

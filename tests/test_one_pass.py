@@ -350,6 +350,30 @@ def test_scene_scores_bin_every_object_by_gap_and_hidden_fraction():
     assert s.by_gap[0]["objects"] == 2 and s.by_gap[0]["recall"] == 0.5
 
 
+def test_the_report_counts_misses_where_objects_are_apart_against_the_reference():
+    from ellipsemap.evaluation.one_pass_report import targets
+
+    def score(apart_recall, close_recall):  # 100 objects touching, 200 with nothing within 0.3 m
+        return {
+            "by_gap": [
+                {"lo": 0.0, "hi": 0.05, "objects": 100, "recall": close_recall},
+                {"lo": 0.3, "hi": math.inf, "objects": 200, "recall": apart_recall},
+            ]
+        }
+
+    want = {"single_ratio": 1.1, "touching_gap": 0.05, "touching_recall": 0.95, "apart_gap": 0.3}
+
+    def apart(one, ref):
+        results = {"one_pass": "scan", "reference": "vgg", "targets": want, "single": {}, "timing": {}}
+        results["multi"] = {"scan": one, **({"vgg": ref} if ref else {})}
+        return next(t for t in targets(results) if "nothing closer" in t[0])
+
+    _, measured, met = apart(score(0.99, 1.0), score(0.995, 0.5))  # 2 misses against 1
+    assert measured == "2 of 200 missed (vgg: 1)" and met is False
+    assert apart(score(0.995, 1.0), score(0.995, 0.5))[2] is True  # as many: no loss
+    assert apart(score(0.995, 1.0), None)[2] is None  # no reference: nothing to compare
+
+
 def test_export_matches_a_float64_torch_run(tmp_path):
     from ellipsemap.learn.scan_export import export_scan_onnx, scan_parity
 

@@ -11,6 +11,7 @@ targets:                 # what the report checks the one-pass detector against
   single_ratio: 1.1      # single-object eq. (1) at most this times the reference's
   touching_gap: 0.05     # m: objects with a neighbour closer than this ...
   touching_recall: 0.95  # ... found at least this often
+  apart_gap: 0.3         # m: objects with nothing closer: missed no more often than by the reference
   growth: 1.3            # detector time at 10 objects at most this times at 1
   share: 0.25            # and at most this share of the reference's at 10 objects
   scans_per_s: 200       # end to end at 10 objects, int8

@@ -44,6 +44,7 @@ def targets(results: dict) -> list[tuple[str, str, bool | None]]:
                 None if rec is None else rec >= want["touching_recall"],
             )
         )
+        out.append(_apart(m[one], m.get(ref), ref, want["apart_gap"]))
     t = results["timing"]
     for suffix, label in (("", "fp32"), (".int8", "int8")):
         a, b = t.get(one + suffix), t.get(ref + suffix)
@@ -79,6 +80,23 @@ def targets(results: dict) -> list[tuple[str, str, bool | None]]:
                 )
             )
     return out
+
+
+def _apart(one: dict, ref: dict | None, name: str, gap: float) -> tuple[str, str, bool | None]:
+    """Objects with nothing within ``gap`` m: the one-pass detector misses no more of them than the
+    reference (segmentation is no handicap there, so the one-pass detector must lose nothing)."""
+
+    def misses(score):
+        rows = [r for r in score["by_gap"] if r["lo"] >= gap and r["objects"]]
+        n = sum(r["objects"] for r in rows)
+        return n, round(sum((1.0 - r["recall"]) * r["objects"] for r in rows))
+
+    n, lost = misses(one)
+    target = f"no loss with nothing closer than {gap:g} m: misses at most {name}'s"
+    if not n or ref is None:
+        return target, f"{n} objects", None
+    _, ref_lost = misses(ref)
+    return target, f"{lost} of {n} missed ({name}: {ref_lost})", lost <= ref_lost
 
 
 def markdown(results: dict) -> str:
