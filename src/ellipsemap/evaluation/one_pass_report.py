@@ -32,11 +32,10 @@ def targets(results: dict) -> list[tuple[str, str, bool | None]]:
     m = results["multi"]
     if one in m:
         gap = want["touching_gap"]
-        close = [r for r in m[one]["by_gap"] if r["hi"] <= gap and r["objects"]]
-        n = sum(r["objects"] for r in close)
-        rec = sum(r["recall"] * r["objects"] for r in close) / n if n else None
-        ref_close = [r for r in m.get(ref, {}).get("by_gap", []) if r["hi"] <= gap and r["objects"]]
-        ref_rec = sum(r["recall"] * r["objects"] for r in ref_close) / n if n and ref_close else None
+        n, found = _pooled(m[one], hi=gap)
+        rec = found / n if n else None
+        ref_n, ref_found = _pooled(m[ref], hi=gap) if ref in m else (0, 0.0)
+        ref_rec = ref_found / n if n and ref_n else None
         out.append(
             (
                 f"recall >= {want['touching_recall']:g} with a neighbour closer than {gap:g} m",
@@ -82,20 +81,22 @@ def targets(results: dict) -> list[tuple[str, str, bool | None]]:
     return out
 
 
+def _pooled(score: dict, lo: float = 0.0, hi: float = math.inf) -> tuple[int, float]:
+    """``(objects, objects found)`` over the gap bins that lie within ``[lo, hi]``."""
+    rows = [r for r in score["by_gap"] if r["lo"] >= lo and r["hi"] <= hi and r["objects"]]
+    return sum(r["objects"] for r in rows), sum(r["recall"] * r["objects"] for r in rows)
+
+
 def _apart(one: dict, ref: dict | None, name: str, gap: float) -> tuple[str, str, bool | None]:
     """Objects with nothing within ``gap`` m: the one-pass detector misses no more of them than the
     reference (segmentation is no handicap there, so the one-pass detector must lose nothing)."""
-
-    def misses(score):
-        rows = [r for r in score["by_gap"] if r["lo"] >= gap and r["objects"]]
-        n = sum(r["objects"] for r in rows)
-        return n, round(sum((1.0 - r["recall"]) * r["objects"] for r in rows))
-
-    n, lost = misses(one)
+    n, found = _pooled(one, lo=gap)
     target = f"no loss with nothing closer than {gap:g} m: misses at most {name}'s"
     if not n or ref is None:
         return target, f"{n} objects", None
-    _, ref_lost = misses(ref)
+    lost = round(n - found)
+    ref_n, ref_found = _pooled(ref, lo=gap)
+    ref_lost = round(ref_n - ref_found)
     return target, f"{lost} of {n} missed ({name}: {ref_lost})", lost <= ref_lost
 
 
