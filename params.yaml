@@ -355,9 +355,9 @@ one_pass:
     - 5
     - 10
     - 20
-    scans: 200
+    scans: 600
+    block: 25
     warmup: 20
-    rounds: 3
     threads: 2
     models:
     - scan

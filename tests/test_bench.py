@@ -67,7 +67,9 @@ def test_check_fails_when_the_target_is_missed(model, capsys):
     assert "misses" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("argv", [["--model", "/no/such.onnx"], ["--scans", "0"], ["--threads", "-1"]])
+@pytest.mark.parametrize(
+    "argv", [["--model", "/no/such.onnx"], ["--scans", "0"], ["--threads", "-1"], ["--block", "0"]]
+)
 def test_bad_options_exit_2(argv, capsys):
     assert bench_main(argv) == 2
     assert "error" in capsys.readouterr().err
@@ -83,3 +85,20 @@ def test_scene_objects_keep_apart():
     )
     d = np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1)) + np.eye(len(xy)) * 99
     assert d.min() > 1.5
+
+
+def test_benches_take_turns_a_block_of_scans_at_a_time(model):
+    from ellipsemap.sim.throughput import SceneBench, bench_interleaved
+
+    benches = [SceneBench(model, n, n_scans=5, warmup=1, threads=1) for n in (1, 3)]
+    order = []
+    for b in benches:
+        run = b.run
+        b.run = lambda lo, hi, b=b, run=run: (order.append((b.n_objects, lo, hi)), run(lo, hi))
+    results = bench_interleaved(benches, block=2)
+    assert order == [(1, 0, 2), (3, 0, 2), (1, 2, 4), (3, 2, 4), (1, 4, 5), (3, 4, 5)]
+    for res, n in zip(results, (1, 3)):
+        assert res["objects"] == n and res["segments_per_scan_mean"] == pytest.approx(n, abs=0.5)
+        assert [r["scans"] for r in res["rows"]] == [5, 5, 5, 5]
+    with pytest.raises(ValueError, match="block"):
+        bench_interleaved(benches, block=0)

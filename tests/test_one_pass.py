@@ -393,9 +393,11 @@ def test_export_matches_a_float64_torch_run(tmp_path):
 
 def test_the_exported_graph_reads_no_shapes_and_its_int8_graph_keeps_no_float_relu(tmp_path):
     """The levels' lengths are constants of the beams, so no slice of the graph reads a tensor's
-    shape at run time; static int8 quantises the ReLUs that feed the float upsampling and skip concats, so
-    ONNX Runtime folds every one into its integer conv (a float ReLU would sit between a
-    dequantize and a quantize, costing both) and the int8 votes stay near the float ones."""
+    shape at run time; static int8 quantises the ReLUs that feed the skip concats, so ONNX Runtime
+    folds every one into its integer conv (a float ReLU would sit between a dequantize and a
+    quantize, costing both), and the nearest upsampling, which then runs on the integers with no
+    dequantize and quantize of its own (the same values: it only copies them); the int8 votes
+    stay near the float ones."""
     import onnx
     import onnxruntime as ort
 
@@ -421,6 +423,11 @@ def test_the_exported_graph_reads_no_shapes_and_its_int8_graph_keeps_no_float_re
     optimized = [n.op_type for n in onnx.load(str(tmp_path / "optimized.onnx")).graph.node]
     assert "Relu" not in optimized
     assert optimized.count("QLinearConv") == 2 * 3 + 2 + 1  # every conv, the head too (none kept float here)
+    # every upsampling takes its integers as they come, not a dequantized copy
+    model = onnx.load(str(tmp_path / "optimized.onnx"))
+    made_by = {o: n.op_type for n in model.graph.node for o in n.output}
+    resizes = [n for n in model.graph.node if n.op_type == "Resize"]
+    assert len(resizes) == 2 and all(made_by.get(n.input[0]) != "DequantizeLinear" for n in resizes)
     outs = {}
     for name in ("scan", "scan.int8"):
         sess = ort.InferenceSession(str(tmp_path / f"{name}.onnx"), providers=["CPUExecutionProvider"])

@@ -17,8 +17,8 @@ targets:                 # what the report checks the one-pass detector against
   scans_per_s: 200       # end to end at 10 objects, int8
 timing:                  # ellipsemap bench's scenes: objects in view of a hovering LIDAR
   objects: [1, 5, 10, 20]
-  scans: 200             # timed scans per scene and model
+  scans: 600             # timed scans per scene and model
+  block: 25              # scans per model and scene in turn: each takes its turn, a block at a time
   warmup: 20
-  rounds: 3              # every model in turn, each row keeps its best round (the machine is shared)
   threads: 2             # ONNX Runtime intra-op threads
   models: [scan, scan.int8, vgg, vgg.int8]

@@ -48,4 +48,4 @@ one_pass:              # every detector on a few scenes and scans
   detectors: [scan, vgg, sensor_aware]
   n_scenes: 40
   n_single: 40
-  timing: {objects: [1, 10], scans: 20, warmup: 5, rounds: 1, models: [scan, vgg]}
+  timing: {objects: [1, 10], scans: 20, block: 10, warmup: 5, models: [scan, vgg]}

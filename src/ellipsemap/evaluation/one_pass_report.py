@@ -162,7 +162,8 @@ def markdown(results: dict) -> str:
             "",
             "Detector: the net and, for the one-pass model, the grouping of its votes, ms of the "
             "median scan (mean in parentheses); end to end: `process` + `map`, scans/s over all. "
-            f"Each row is the best of {results.get('timing_rounds', 1)} rounds through every model.",
+            f"Models and scenes take turns, {results.get('timing_block', '?')} scans at a time, "
+            f"{results.get('timing_scans', '?')} scans each.",
             "",
             "| model | "
             + " | ".join(f"detector ms, {n} obj." for n in objects)

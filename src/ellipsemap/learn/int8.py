@@ -68,9 +68,12 @@ def quantize_int8(
             Reader(),
             quant_format=QuantFormat.QDQ,
             per_channel=True,
-            # Relu too: one that feeds a float op (a U-Net's upsampling, its skip concat) is
-            # otherwise left in float between a dequantize and a quantize; quantized, it folds into the conv
-            op_types_to_quantize=["Conv", "Gemm", "MatMul", "Relu"],
+            # Relu too: one that feeds a float op (a U-Net's skip concat) is otherwise left in float
+            # between a dequantize and a quantize; quantized, it folds into the conv. Resize (nearest
+            # upsampling) copies values, so it runs on the integers exactly, with no dequantize
+            # and quantize around it. The concat stays float: one scale for the skip and the
+            # upsampled map would coarsen the smaller of the two
+            op_types_to_quantize=["Conv", "Gemm", "MatMul", "Relu", "Resize"],
             activation_type=QuantType.QUInt8,
             weight_type=QuantType.QInt8,
             nodes_to_exclude=list(exclude),

@@ -9,7 +9,9 @@ Per scene (1 and 10 objects in view of a hovering LIDAR by default) the same sca
 - ``onnxruntime``: a plain ``InferenceSession.run`` on the same input (the baseline).
 
 Each row gives scans/s, the mean and p95 time per scan and its ratio to the baseline. The
-scans are simulated before any timing; every stage times the same scans in the same order.
+scans are simulated before any timing; every stage times the same scans in the same order, and
+the scenes take turns a block of scans at a time (:func:`bench_interleaved`), so a burst of
+other work on a shared machine slows each scene alike.
 A timing needs no trained net: without ``--model`` and without ``exports/vgg.onnx`` an
 untrained VGG is exported to a temporary folder (needs torch, the ``train`` extra).
 
@@ -133,19 +135,6 @@ def untrained_model(directory, name: str = "vgg") -> Path:
 # --- timing ------------------------------------------------------------------------------------
 
 
-def _times(fn, items, warmup: int) -> np.ndarray:
-    """Seconds per call of ``fn(item)`` over ``items`` (after ``warmup`` untimed calls on the first ones)."""
-    for item in items[:warmup]:
-        fn(item)
-    out = np.empty(len(items))
-    clock = time.perf_counter
-    for k, item in enumerate(items):
-        t0 = clock()
-        fn(item)
-        out[k] = clock() - t0
-    return out
-
-
 def _row(name: str, seconds: np.ndarray) -> dict:
     ms = 1e3 * seconds
     return {
@@ -159,91 +148,125 @@ def _row(name: str, seconds: np.ndarray) -> dict:
     }
 
 
-def bench_scene(
-    model: Path,
-    n_objects: int,
-    *,
-    n_scans: int,
-    warmup: int,
-    threads: int | None,
-    config_dir=None,
-    seed: int = 0,
-) -> dict:
-    """Time the four stages on the same ``n_scans`` simulated scans of ``n_objects`` objects."""
-    import onnxruntime as ort  # slow to import, like the runtime below (scipy): only a timing needs them
+class SceneBench:
+    """The four stages of one scene and model, timed a block of scans at a time (:meth:`run`), so
+    that several benches can take turns (:func:`bench_interleaved`): a burst of other work on a
+    shared machine then slows every model and scene alike, not the one timed at that moment.
+    Within a block each stage runs over its scans in turn after one untimed call: ONNX Runtime's
+    threads spin a while after a run, so the first call after another session's is slow, and a
+    stage timed scan by scan between other sessions' calls would be timed cold. Building it
+    simulates the scans, loads the model and runs the warm-up."""
 
-    from ellipsemap.runtime import SituationAwareness
+    STAGES = ("end to end", "front end", "detector", "onnxruntime")
 
-    rec = simulate(n_objects, n_scans + warmup, seed)
-    frames = [(float(s), r, p) for s, r, p in zip(rec.stamps, rec.ranges, rec.robot_pose)]
-    overrides = {"threads": int(threads)} if threads is not None else {}
-    # end to end: the warm-up scans are part of the stream (a map needs its first scans)
-    sa = SituationAwareness.from_model(model, config_dir=config_dir, **overrides)
+    def __init__(
+        self, model: Path, n_objects: int, *, n_scans: int, warmup: int, threads, config_dir=None, seed=0
+    ):
+        from ellipsemap.runtime import SituationAwareness  # slow to import (onnxruntime, scipy)
 
-    def step(frame):
-        sa.process(*frame)
-        sa.map(frame[0])
+        self.n_objects, self.n_scans = int(n_objects), int(n_scans)
+        rec = simulate(n_objects, n_scans + warmup, seed)
+        frames = [(float(s), r, p) for s, r, p in zip(rec.stamps, rec.ranges, rec.robot_pose)]
+        overrides = {"threads": int(threads)} if threads is not None else {}
+        # end to end: the warm-up scans are part of the stream (a map needs its first scans)
+        self.sa = sa = SituationAwareness.from_model(model, config_dir=config_dir, **overrides)
+        for frame in frames[:warmup]:
+            self._end_to_end(frame)
+        self.timed = timed = frames[warmup:]
 
-    for frame in frames[:warmup]:
-        step(frame)
-    e2e = _times(step, frames[warmup:], 0)
-    stats = sa.stats()
-    timed = frames[warmup:]
+        # the front end alone, and what it gives the detector: the segments it cuts, or the whole
+        # level scan for a one-pass detector
+        self.cut = not sa.whole_scan
+        fronts = [self._front(f) for f in timed]
+        self.n_segments = np.array([len(f.segments) for f in fronts])
+        if self.cut:
+            self.inputs = [np.asarray(f.segments, np.float32) for f in fronts]
+        else:
+            self.inputs = [np.asarray(f.level, np.float32)[None] for f in fronts]
+        # the baseline: a plain run of the runtime's own session (its threads and graph optimisation)
+        self.session = sa.detector.session
+        self.name_in = self.session.get_inputs()[0].name
+        self.threads = int(sa.config["detector"].get("threads") or 0) or None
+        for frame, x in zip(timed[:warmup], self.inputs[:warmup]):
+            self._front(frame)
+            self._detector(x)
+            self._onnxruntime(x)
+        self.in_view = (rec.n_hits[warmup:] >= 5).sum(axis=1)
+        self.seconds = np.full((len(self.STAGES), len(timed)), np.nan)
 
-    # the front end alone, and what it gives the detector: the segments it cuts, or the whole
-    # level scan for a one-pass detector
-    fe = sa.front_end  # stateless: scan + pose in, segments out
-    cut = not sa.whole_scan
-    fronts = [fe(np.asarray(r, np.float64), np.asarray(p, np.float64), segment=cut) for _, r, p in timed]
-    segments = [f.segments for f in fronts]
-    front = _times(
-        lambda f: fe(np.asarray(f[1], np.float64), np.asarray(f[2], np.float64), segment=cut), timed, warmup
-    )
-    if cut:
-        inputs = [np.asarray(s, np.float32) for s in segments]
-        detector = sa.detector
-        det = _times(lambda s: detector.detect(s) if len(s) else None, inputs, warmup)
-    else:
-        inputs = [np.asarray(f.level, np.float32)[None] for f in fronts]
-        detector = sa.detector
-        det = _times(lambda x: detector.detect_scan(x[0]), inputs, warmup)
+    def _end_to_end(self, frame):
+        self.sa.process(*frame)
+        self.sa.map(frame[0])
 
-    opts = ort.SessionOptions()
-    opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    opts.log_severity_level = int(sa.config["detector"]["log_severity"])  # as quiet as the runtime
-    n_threads = threads if threads is not None else int(sa.config.get("detector", {}).get("threads", 0) or 0)
-    if n_threads:
-        opts.intra_op_num_threads = n_threads
-        opts.inter_op_num_threads = 1
-    session = ort.InferenceSession(str(model), sess_options=opts, providers=["CPUExecutionProvider"])
-    name_in = session.get_inputs()[0].name
-    raw = _times(lambda s: session.run(None, {name_in: s}) if len(s) else None, inputs, warmup)
+    def _front(self, frame):
+        return self.sa.front_end(
+            np.asarray(frame[1], np.float64), np.asarray(frame[2], np.float64), segment=self.cut
+        )
 
-    n_seg = np.array([len(s) for s in segments])
-    in_view = (rec.n_hits[warmup:] >= 5).sum(axis=1)
-    rows = [
-        _row("end to end", e2e),
-        _row("front end", front),
-        _row("detector", det),
-        _row("onnxruntime", raw),
-    ]
-    base = rows[-1]["ms_mean"]
-    for r in rows:
-        r["x_baseline"] = r["ms_mean"] / base if base > 0 else math.nan
-    # what the runtime adds around the net: mapping (EKF, association, life cycle) and glue
-    rest = rows[0]["ms_mean"] - rows[1]["ms_mean"] - rows[2]["ms_mean"]
-    return {
-        "objects": n_objects,
-        "objects_in_view_mean": float(in_view.mean()),
-        "segments_per_scan_mean": float(n_seg.mean()),
-        "threads": n_threads or None,
-        "map_elements_end": int(stats.get("elements", 0)),
-        "rows": rows,
-        "ms_mapping_and_glue": float(rest),
-        "scans_per_s_without_net": float(1e3 / (rows[0]["ms_mean"] - rows[2]["ms_mean"]))
-        if rows[0]["ms_mean"] > rows[2]["ms_mean"]
-        else math.inf,
-    }
+    def _detector(self, x):
+        if not self.cut:
+            return self.sa.detector.detect_scan(x[0])
+        return self.sa.detector.detect(x) if len(x) else None
+
+    def _onnxruntime(self, x):
+        return self.session.run(None, {self.name_in: x}) if len(x) else None
+
+    def run(self, lo: int, hi: int) -> None:
+        """Time scans ``lo..hi-1``: each stage over them in turn, after an untimed call (the
+        stream goes on: end to end is warmed by the detector on the block's first input)."""
+        clock = time.perf_counter
+        frames, inputs = self.timed[lo:hi], self.inputs[lo:hi]
+        stages = (
+            (self._end_to_end, frames),
+            (self._front, frames),
+            (self._detector, inputs),
+            (self._onnxruntime, inputs),
+        )
+        for row, (fn, items) in enumerate(stages):
+            if fn is self._end_to_end:
+                self._detector(inputs[0])
+            else:
+                fn(items[0])
+            out = self.seconds[row]
+            for k, item in enumerate(items, start=lo):
+                t0 = clock()
+                fn(item)
+                out[k] = clock() - t0
+
+    def result(self) -> dict:
+        """The rows of the scans timed so far, and what the runtime adds around the net."""
+        done = ~np.isnan(self.seconds[0])
+        rows = [_row(name, self.seconds[i, done]) for i, name in enumerate(self.STAGES)]
+        base = rows[-1]["ms_mean"]
+        for r in rows:
+            r["x_baseline"] = r["ms_mean"] / base if base > 0 else math.nan
+        # what the runtime adds around the net: mapping (EKF, association, life cycle) and glue
+        rest = rows[0]["ms_mean"] - rows[1]["ms_mean"] - rows[2]["ms_mean"]
+        return {
+            "objects": self.n_objects,
+            "objects_in_view_mean": float(self.in_view.mean()),
+            "segments_per_scan_mean": float(self.n_segments.mean()),
+            "threads": self.threads,
+            "map_elements_end": int(self.sa.stats().get("elements", 0)),
+            "rows": rows,
+            "ms_mapping_and_glue": float(rest),
+            "scans_per_s_without_net": float(1e3 / (rows[0]["ms_mean"] - rows[2]["ms_mean"]))
+            if rows[0]["ms_mean"] > rows[2]["ms_mean"]
+            else math.inf,
+        }
+
+
+def bench_interleaved(benches: list, block: int, progress=None) -> list[dict]:
+    """Every bench through its scans, ``block`` scans each in turn; their results.
+    ``progress``: wraps the list of blocks (a progress bar)."""
+    if block < 1:
+        raise ValueError(f"block={block} must be >= 1 scan")
+    n = min(b.n_scans for b in benches)
+    blocks = [(lo, min(lo + block, n)) for lo in range(0, n, block)]
+    for lo, hi in progress(blocks) if progress else blocks:
+        for b in benches:
+            b.run(lo, hi)
+    return [b.result() for b in benches]
 
 
 # --- CLI ---------------------------------------------------------------------------------------
@@ -282,6 +305,9 @@ def build_parser(prog: str = "ellipsemap bench") -> argparse.ArgumentParser:
         help="ONNX Runtime intra-op threads (default: the runtime config's detector.threads)",
     )
     p.add_argument("--config-dir", help="runtime config directory (default conf/runtime)")
+    p.add_argument(
+        "--block", type=int, default=25, help="scans per scene in turn (default 25; the scenes take turns)"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--target",
@@ -335,6 +361,9 @@ def bench_main(argv=None) -> int:
     if args.scans <= 0 or args.warmup < 0:
         print("error: --scans must be > 0 and --warmup >= 0", file=sys.stderr)
         return 2
+    if args.block < 1:
+        print("error: --block must be >= 1", file=sys.stderr)
+        return 2
     if args.threads is not None and args.threads < 0:
         print("error: --threads must be >= 0 (0: ONNX Runtime's default)", file=sys.stderr)
         return 2
@@ -356,8 +385,8 @@ def bench_main(argv=None) -> int:
         card = (
             json.loads(model.with_suffix(".json").read_text()) if model.with_suffix(".json").exists() else {}
         )
-        scenes = [
-            bench_scene(
+        benches = [
+            SceneBench(
                 model,
                 n,
                 n_scans=args.scans,
@@ -368,6 +397,7 @@ def bench_main(argv=None) -> int:
             )
             for n in args.objects
         ]
+        scenes = bench_interleaved(benches, args.block)
     most = max(scenes, key=lambda s: s["objects"])
     rate = most["rows"][0]["scans_per_s"]
     results = {

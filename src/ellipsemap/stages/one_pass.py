@@ -74,7 +74,8 @@ def main(cfg):
         },
         "single": single,
         "timing": timing,
-        "timing_rounds": int(c.timing.rounds),
+        "timing_scans": int(c.timing.scans),
+        "timing_block": int(c.timing.block),
         "reference": str(c.reference),
         "one_pass": str(c.one_pass),
         "n_scenes": len(scenes),
@@ -98,34 +99,41 @@ def main(cfg):
 
 def _timing(t, models: dict) -> dict:
     """Per model, per object count: ms per scan of the detector (the median scan, and the mean),
-    of the bare ONNX Runtime call and end to end (the mean: the throughput). Rounds go through
-    every model in turn and each row keeps its best round: the machine is shared, and a burst of
-    other work then slows one round, not one model; the median resists a burst inside one."""
-    from ellipsemap.sim.throughput import bench_scene  # onnxruntime: only a timing needs it
+    of the bare ONNX Runtime call and end to end (the mean: the throughput). Every model and scene
+    takes its turn, a block of scans at a time: the machine is shared, and a burst of other work
+    then slows them all alike, so the ratios the targets compare hold; the median resists the
+    burst itself."""
+    from ellipsemap.sim.throughput import SceneBench, bench_interleaved  # onnxruntime: only a timing
 
-    rounds = int(t.rounds)
-    if rounds < 1:
-        raise ConfigError(f"one_pass.timing.rounds={rounds} must be >= 1")
-    best: dict = {}
-    jobs = [(name, int(n)) for _ in range(rounds) for name in models for n in t.objects]
-    for name, n in track(jobs, description=f"timing ({rounds} rounds)", console=Console(stderr=True)):
-        r = bench_scene(models[name], n, n_scans=int(t.scans), warmup=int(t.warmup), threads=int(t.threads))
-        row = {
-            "objects": n,
-            "end_to_end_ms": r["rows"][0]["ms_mean"],
-            "detector_ms": r["rows"][2]["ms_p50"],
-            "detector_ms_mean": r["rows"][2]["ms_mean"],
-            "onnxruntime_ms": r["rows"][3]["ms_p50"],
-        }
-        old = best.get((name, n))
-        best[(name, n)] = row if old is None else {k: min(v, old[k]) for k, v in row.items()}
-    return {
-        name: [
-            {**best[(name, int(n))], "end_to_end_scans_per_s": 1e3 / best[(name, int(n))]["end_to_end_ms"]}
-            for n in t.objects
-        ]
-        for name in models
-    }
+    if int(t.scans) < 1 or int(t.block) < 1:
+        raise ConfigError(f"one_pass.timing.scans={t.scans} and .block={t.block} must be >= 1")
+    keys = [(name, int(n)) for name in models for n in t.objects]
+    benches = [
+        SceneBench(models[name], n, n_scans=int(t.scans), warmup=int(t.warmup), threads=int(t.threads))
+        for name, n in keys
+    ]
+    console = Console(stderr=True)
+
+    def progress(scans):
+        return track(scans, description=f"timing: {len(benches)} benches in turn", console=console)
+
+    results = dict(zip(keys, bench_interleaved(benches, int(t.block), progress)))
+    out = {}
+    for name in models:
+        out[name] = []
+        for n in t.objects:
+            rows = results[(name, int(n))]["rows"]
+            out[name].append(
+                {
+                    "objects": int(n),
+                    "end_to_end_ms": rows[0]["ms_mean"],
+                    "detector_ms": rows[2]["ms_p50"],
+                    "detector_ms_mean": rows[2]["ms_mean"],
+                    "onnxruntime_ms": rows[3]["ms_p50"],
+                    "end_to_end_scans_per_s": rows[0]["scans_per_s"],
+                }
+            )
+    return out
 
 
 if __name__ == "__main__":
