@@ -100,5 +100,7 @@ def test_benches_take_turns_a_block_of_scans_at_a_time(model):
     for res, n in zip(results, (1, 3)):
         assert res["objects"] == n and res["segments_per_scan_mean"] == pytest.approx(n, abs=0.5)
         assert [r["scans"] for r in res["rows"]] == [5, 5, 5, 5]
+        # the warm-up and every timed scan once: none skipped as a repeat
+        assert res["scans_processed"] == 1 + 5 and res["scans_skipped"] == 0
     with pytest.raises(ValueError, match="block"):
         bench_interleaved(benches, block=0)

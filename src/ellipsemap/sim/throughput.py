@@ -223,7 +223,7 @@ class SceneBench:
             (self._onnxruntime, inputs),
         )
         for row, (fn, items) in enumerate(stages):
-            if fn is self._end_to_end:
+            if row == 0:  # a scan processed twice would be skipped as a repeat
                 self._detector(inputs[0])
             else:
                 fn(items[0])
@@ -248,6 +248,8 @@ class SceneBench:
             "segments_per_scan_mean": float(self.n_segments.mean()),
             "threads": self.threads,
             "map_elements_end": int(self.sa.stats().get("elements", 0)),
+            "scans_processed": int(self.sa.stats().get("scans_processed", 0)),
+            "scans_skipped": int(sum(v for k, v in self.sa.stats().items() if k.startswith("skipped_"))),
             "rows": rows,
             "ms_mapping_and_glue": float(rest),
             "scans_per_s_without_net": float(1e3 / (rows[0]["ms_mean"] - rows[2]["ms_mean"]))
