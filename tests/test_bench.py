@@ -104,3 +104,27 @@ def test_benches_take_turns_a_block_of_scans_at_a_time(model):
         assert res["scans_processed"] == 1 + 5 and res["scans_skipped"] == 0
     with pytest.raises(ValueError, match="block"):
         bench_interleaved(benches, block=0)
+
+
+def test_benches_in_turn_time_the_same_scans_and_a_bench_reports_only_what_it_timed(model):
+    from ellipsemap.sim.throughput import SceneBench, bench_interleaved
+
+    assert bench_interleaved([], block=5) == []
+    short, long = (SceneBench(model, 1, n_scans=n, warmup=1, threads=1) for n in (2, 3))
+    with pytest.raises(ValueError, match="same number of scans"):
+        bench_interleaved([short, long], block=5)
+    with pytest.raises(ValueError, match="no scan timed"):
+        short.result()
+
+
+def test_a_one_pass_model_is_timed_on_the_level_scan_against_its_own_session(tmp_path):
+    from helpers.onnx_models import circles_model
+
+    from ellipsemap.sim.throughput import SceneBench, bench_interleaved
+
+    bench = SceneBench(circles_model(tmp_path, radius=0.06), 3, n_scans=4, warmup=1, threads=1)
+    assert not bench.cut and bench.session is bench.sa.detector.session
+    assert all(x.shape == (1, bench.sa.detector.geometry.n_beams) for x in bench.inputs)  # whole scans
+    res = bench_interleaved([bench], block=3)[0]
+    assert [r["scans"] for r in res["rows"]] == [4, 4, 4, 4] and res["scans_skipped"] == 0
+    assert res["segments_per_scan_mean"] == 0  # no segmentation on this path

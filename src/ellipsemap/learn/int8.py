@@ -71,8 +71,8 @@ def quantize_int8(
             # Relu too: one that feeds a float op (a U-Net's skip concat) is otherwise left in float
             # between a dequantize and a quantize; quantized, it folds into the conv. Resize (nearest
             # upsampling) copies values, so it runs on the integers exactly, with no dequantize
-            # and quantize around it. The concat stays float: one scale for the skip and the
-            # upsampled map would coarsen the smaller of the two
+            # and quantize around it. Concat is not listed: calibrated as an op of its own it cost
+            # the one-pass net accuracy (ONNX Runtime still fuses it between quantized tensors)
             op_types_to_quantize=["Conv", "Gemm", "MatMul", "Relu", "Resize"],
             activation_type=QuantType.QUInt8,
             weight_type=QuantType.QInt8,

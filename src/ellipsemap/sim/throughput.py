@@ -216,6 +216,7 @@ class SceneBench:
         stream goes on: end to end is warmed by the detector on the block's first input)."""
         clock = time.perf_counter
         frames, inputs = self.timed[lo:hi], self.inputs[lo:hi]
+        warm = next((x for x in inputs if len(x)), inputs[0])  # a scan with no segment runs no net
         stages = (
             (self._end_to_end, frames),
             (self._front, frames),
@@ -224,9 +225,11 @@ class SceneBench:
         )
         for row, (fn, items) in enumerate(stages):
             if row == 0:  # a scan processed twice would be skipped as a repeat
-                self._detector(inputs[0])
-            else:
+                self._detector(warm)
+            elif row == 1:
                 fn(items[0])
+            else:
+                fn(warm)
             out = self.seconds[row]
             for k, item in enumerate(items, start=lo):
                 t0 = clock()
@@ -236,6 +239,8 @@ class SceneBench:
     def result(self) -> dict:
         """The rows of the scans timed so far, and what the runtime adds around the net."""
         done = ~np.isnan(self.seconds[0])
+        if not done.any():
+            raise ValueError("no scan timed yet: run() a block first")
         rows = [_row(name, self.seconds[i, done]) for i, name in enumerate(self.STAGES)]
         base = rows[-1]["ms_mean"]
         for r in rows:
@@ -263,7 +268,12 @@ def bench_interleaved(benches: list, block: int, progress=None) -> list[dict]:
     ``progress``: wraps the list of blocks (a progress bar)."""
     if block < 1:
         raise ValueError(f"block={block} must be >= 1 scan")
-    n = min(b.n_scans for b in benches)
+    if not benches:
+        return []
+    counts = {b.n_scans for b in benches}
+    if len(counts) > 1:
+        raise ValueError(f"benches of {sorted(counts)} scans: benches in turn time the same number of scans")
+    n = counts.pop()
     blocks = [(lo, min(lo + block, n)) for lo in range(0, n, block)]
     for lo, hi in progress(blocks) if progress else blocks:
         for b in benches:
@@ -408,6 +418,7 @@ def bench_main(argv=None) -> int:
         "threads": scenes[0]["threads"],
         "cpus": os.cpu_count(),
         "scans": args.scans,
+        "block": args.block,
         "warmup": args.warmup,
         "scenes": scenes,
         "target": {

@@ -105,8 +105,12 @@ def _timing(t, models: dict) -> dict:
     burst itself."""
     from ellipsemap.sim.throughput import SceneBench, bench_interleaved  # onnxruntime: only a timing
 
-    if int(t.scans) < 1 or int(t.block) < 1:
-        raise ConfigError(f"one_pass.timing.scans={t.scans} and .block={t.block} must be >= 1")
+    if int(t.scans) < 1 or int(t.block) < 1 or int(t.warmup) < 0:
+        raise ConfigError(
+            f"one_pass.timing: scans={t.scans} and block={t.block} must be >= 1, warmup={t.warmup} >= 0"
+        )
+    if not models or not t.objects:
+        return {}
     keys = [(name, int(n)) for name in models for n in t.objects]
     benches = [
         SceneBench(models[name], n, n_scans=int(t.scans), warmup=int(t.warmup), threads=int(t.threads))
