@@ -117,13 +117,13 @@ def test_benches_in_turn_time_the_same_scans_and_a_bench_reports_only_what_it_ti
         short.result()
 
 
-def test_a_one_pass_model_is_timed_on_the_level_scan_against_its_own_session(tmp_path):
+def test_a_one_pass_model_is_timed_on_the_level_scan_against_its_own_engine(tmp_path):
     from helpers.onnx_models import circles_model
 
     from ellipsemap.sim.throughput import SceneBench, bench_interleaved
 
     bench = SceneBench(circles_model(tmp_path, radius=0.06), 3, n_scans=4, warmup=1, threads=1)
-    assert not bench.cut and bench.session is bench.sa.detector.session
+    assert not bench.cut and bench.engine is bench.sa.detector.engine
     assert all(x.shape == (1, bench.sa.detector.geometry.n_beams) for x in bench.inputs)  # whole scans
     res = bench_interleaved([bench], block=3)[0]
     assert [r["scans"] for r in res["rows"]] == [4, 4, 4, 4] and res["scans_skipped"] == 0

@@ -101,13 +101,13 @@ def load_model(path, card, threads, providers, optimization, verify, log_severit
 
 
 class Detector:
-    def __init__(self, session, card: dict, path: Path, min_radius: float = 1e-3, max_batch: int = 256):
-        self.session, self.card, self.path = session, card, path
+    def __init__(self, engine, card: dict, path: Path, min_radius: float = 1e-3, max_batch: int = 256):
+        self.engine, self.card, self.path = engine, card, path
         self.min_radius = float(min_radius)
         self.max_batch = int(max_batch)
         self.geometry = LidarGeometry(**card["sensor"])
-        self.input_name = session.get_inputs()[0].name
-        self.output_name = session.get_outputs()[0].name
+        self.input_name = engine.get_inputs()[0].name
+        self.output_name = engine.get_outputs()[0].name
 
     @classmethod
     def from_onnx(
@@ -154,7 +154,7 @@ class Detector:
             )
         if len(x) == 0:
             return np.zeros((0, 5), np.float32)
-        run = lambda chunk: self.session.run([self.output_name], {self.input_name: chunk})[0]  # noqa: E731
+        run = lambda chunk: self.engine.run([self.output_name], {self.input_name: chunk})[0]  # noqa: E731
         if len(x) <= self.max_batch:
             return run(x)
         return np.concatenate([run(x[i : i + self.max_batch]) for i in range(0, len(x), self.max_batch)])

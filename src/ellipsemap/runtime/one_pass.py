@@ -27,14 +27,14 @@ def is_one_pass(card: dict) -> bool:
 class OnePassDetector:
     whole_scan = True
 
-    def __init__(self, session, card: dict, path: Path, grouping: GroupingConfig, min_radius: float = 1e-3):
-        self.session, self.card, self.path = session, card, path
+    def __init__(self, engine, card: dict, path: Path, grouping: GroupingConfig, min_radius: float = 1e-3):
+        self.engine, self.card, self.path = engine, card, path
         self.grouping = grouping
         self.min_radius = float(min_radius)
         self.geometry = LidarGeometry(**card["sensor"])
-        self.input_name = session.get_inputs()[0].name
-        self.output_names = [o.name for o in session.get_outputs()]
-        shape = list(session.get_inputs()[0].shape)
+        self.input_name = engine.get_inputs()[0].name
+        self.output_names = [o.name for o in engine.get_outputs()]
+        shape = list(engine.get_inputs()[0].shape)
         if (
             len(shape) != 2
             or (isinstance(shape[1], int) and shape[1] != self.geometry.n_beams)
@@ -61,11 +61,11 @@ class OnePassDetector:
     ) -> "OnePassDetector":
         """Load ``path`` with its card; ``grouping``: settings over the card's ``grouping``
         (the training's); the rest as :meth:`ellipsemap.runtime.detector.Detector.from_onnx`."""
-        session, card, path = load_model(path, card, threads, providers, optimization, verify, log_severity)
+        engine, card, path = load_model(path, card, threads, providers, optimization, verify, log_severity)
         if not is_one_pass(card):
             raise ValueError(f"{path} is a per-segment model (its card has no kind: {KIND}); use Detector")
         settings = {**card.get("grouping", {}), **(grouping or {})}
-        return cls(session, card, path, GroupingConfig.from_dict(settings), min_radius)
+        return cls(engine, card, path, GroupingConfig.from_dict(settings), min_radius)
 
     def votes(self, scans) -> tuple[np.ndarray, np.ndarray]:
         """``(objectness (N, n_beams), votes (N, n_beams, 5))`` of ``(N, n_beams)`` whole scans."""
@@ -77,7 +77,7 @@ class OnePassDetector:
                 f"scans of shape {x.shape} do not fit the model {self.path.name}: it takes "
                 f"(N, {self.geometry.n_beams}) scans of {self.geometry.describe()}"
             )
-        prob, votes = self.session.run(self.output_names, {self.input_name: x})
+        prob, votes = self.engine.run(self.output_names, {self.input_name: x})
         return prob, votes
 
     def detect_scan(self, level) -> Groups:

@@ -153,8 +153,8 @@ class SceneBench:
     that several benches can take turns (:func:`bench_interleaved`): a burst of other work on a
     shared machine then slows every model and scene alike, not the one timed at that moment.
     Within a block each stage runs over its scans in turn after one untimed call: ONNX Runtime's
-    threads spin a while after a run, so the first call after another session's is slow, and a
-    stage timed scan by scan between other sessions' calls would be timed cold. Building it
+    threads spin a while after a run, so the first call after another model's is slow, and a
+    stage timed scan by scan between other models' calls would be timed cold. Building it
     simulates the scans, loads the model and runs the warm-up."""
 
     STAGES = ("end to end", "front end", "detector", "onnxruntime")
@@ -183,9 +183,9 @@ class SceneBench:
             self.inputs = [np.asarray(f.segments, np.float32) for f in fronts]
         else:
             self.inputs = [np.asarray(f.level, np.float32)[None] for f in fronts]
-        # the baseline: a plain run of the runtime's own session (its threads and graph optimisation)
-        self.session = sa.detector.session
-        self.name_in = self.session.get_inputs()[0].name
+        # the baseline: a plain run of the runtime's own engine (its threads and graph optimisation)
+        self.engine = sa.detector.engine
+        self.name_in = self.engine.get_inputs()[0].name
         self.threads = int(sa.config["detector"].get("threads") or 0) or None
         for frame, x in zip(timed[:warmup], self.inputs[:warmup]):
             self._front(frame)
@@ -209,7 +209,7 @@ class SceneBench:
         return self.sa.detector.detect(x) if len(x) else None
 
     def _onnxruntime(self, x):
-        return self.session.run(None, {self.name_in: x}) if len(x) else None
+        return self.engine.run(None, {self.name_in: x}) if len(x) else None
 
     def run(self, lo: int, hi: int) -> None:
         """Time scans ``lo..hi-1``: each stage over them in turn, after an untimed call (the
