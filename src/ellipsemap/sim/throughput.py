@@ -213,7 +213,8 @@ class SceneBench:
 
     def run(self, lo: int, hi: int) -> None:
         """Time scans ``lo..hi-1``: each stage over them in turn, after an untimed call (the
-        stream goes on: end to end is warmed by the detector on the block's first input)."""
+        stream goes on: end to end is warmed by the detector, on the block's first input that
+        runs the net)."""
         clock = time.perf_counter
         frames, inputs = self.timed[lo:hi], self.inputs[lo:hi]
         warm = next((x for x in inputs if len(x)), inputs[0])  # a scan with no segment runs no net
@@ -247,14 +248,15 @@ class SceneBench:
             r["x_baseline"] = r["ms_mean"] / base if base > 0 else math.nan
         # what the runtime adds around the net: mapping (EKF, association, life cycle) and glue
         rest = rows[0]["ms_mean"] - rows[1]["ms_mean"] - rows[2]["ms_mean"]
+        stats = self.sa.stats()
         return {
             "objects": self.n_objects,
             "objects_in_view_mean": float(self.in_view.mean()),
             "segments_per_scan_mean": float(self.n_segments.mean()),
             "threads": self.threads,
-            "map_elements_end": int(self.sa.stats().get("elements", 0)),
-            "scans_processed": int(self.sa.stats().get("scans_processed", 0)),
-            "scans_skipped": int(sum(v for k, v in self.sa.stats().items() if k.startswith("skipped_"))),
+            "map_elements_end": int(stats.get("elements", 0)),
+            "scans_processed": int(stats.get("scans_processed", 0)),
+            "scans_skipped": int(sum(v for k, v in stats.items() if k.startswith("skipped_"))),
             "rows": rows,
             "ms_mapping_and_glue": float(rest),
             "scans_per_s_without_net": float(1e3 / (rows[0]["ms_mean"] - rows[2]["ms_mean"]))
