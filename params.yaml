@@ -167,7 +167,7 @@ scan_net:
     warmup: 0.1
     div_start: 25.0
     div_final: 10000.0
-  max_time: 15
+  max_time: 21
   max_samples: null
   max_epochs: -1
   epoch_scenes: 10000
@@ -338,6 +338,7 @@ one_pass:
   reference: vgg
   one_pass: scan
   n_scenes: 2000
+  apart_scenes: null
   n_single: 3000
   min_visible: 5
   gate_min: 0.1

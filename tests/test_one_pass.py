@@ -363,15 +363,25 @@ def test_the_report_counts_misses_where_objects_are_apart_against_the_reference(
 
     want = {"single_ratio": 1.1, "touching_gap": 0.05, "touching_recall": 0.95, "apart_gap": 0.3}
 
-    def apart(one, ref):
+    def apart(one, ref, whole_split=None):
         results = {"one_pass": "scan", "reference": "vgg", "targets": want, "single": {}, "timing": {}}
         results["multi"] = {"scan": one, **({"vgg": ref} if ref else {})}
+        results["n_scenes"] = 50
+        if whole_split is not None:
+            results["apart"] = whole_split
         return next(t for t in targets(results) if "nothing closer" in t[0])
 
     _, measured, met = apart(score(0.99, 1.0), score(0.995, 0.5))  # 2 misses against 1
-    assert measured == "2 of 200 missed (vgg: 1)" and met is False
+    assert measured == "2 of 200 missed in 50 scenes (vgg: 1)" and met is False
     assert apart(score(0.995, 1.0), score(0.995, 0.5))[2] is True  # as many: no loss
     assert apart(score(0.995, 1.0), None)[2] is None  # no reference: nothing to compare
+    # more scenes scored for this target alone decide it, not the tables' fewer
+    more = {
+        "n_scenes": 400,
+        "by_gap": {"scan": score(1.0, 1.0)["by_gap"], "vgg": score(0.995, 1.0)["by_gap"]},
+    }
+    _, measured, met = apart(score(0.99, 1.0), score(0.995, 0.5), more)
+    assert measured == "0 of 200 missed in 400 scenes (vgg: 1)" and met is True
 
 
 def test_export_matches_a_float64_torch_run(tmp_path):

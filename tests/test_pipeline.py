@@ -99,6 +99,9 @@ def test_the_whole_smoke_pipeline_runs_every_stage(repo_copy):
     one_pass = json.loads((repo_copy / "metrics/one_pass.json").read_text())
     assert {"scan", "vgg", "sensor_aware"} <= set(one_pass["multi"]) and one_pass["timing"]["scan"]
     assert one_pass["multi"]["vgg"]["overall"]["objects"] > 0
+    # the apart target on more scenes than the tables, by the one-pass and reference detectors alone
+    assert one_pass["n_scenes"] == 40 and one_pass["apart"]["n_scenes"] == 60
+    assert set(one_pass["apart"]["by_gap"]) == {"scan", "vgg"}
     legs = json.loads((repo_copy / "metrics/legs.json").read_text())
     assert {"vgg", "vgg.int8", "alexnet", "sensor_aware"} <= set(legs) and legs["vgg"]["all"]["labels"] > 0
     sitl = json.loads((repo_copy / "metrics/sitl.json").read_text())

@@ -31,7 +31,7 @@ train:                 # time-budgeted on 2 CPU cores; loading and the final eva
     alexnet: {samples: [29440, 149632], loss: [0.0984, 0.0683]}
     vgg: {samples: [74560, 343168], loss: [0.0880, 0.0587]}
 scan_net:              # the one-pass detector, time-budgeted like the per-segment nets
-  max_time: 15         # minutes of training
+  max_time: 21         # minutes of training, as the VGG-like net's
 export:
   qat:
     steps:             # fine-tune only where steps have beaten the calibrated net (docs/training.md)

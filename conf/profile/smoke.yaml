@@ -47,5 +47,6 @@ scan_net:              # a few batches of the one-pass net
 one_pass:              # every detector on a few scenes and scans
   detectors: [scan, vgg, sensor_aware]
   n_scenes: 40
+  apart_scenes: 60
   n_single: 40
   timing: {objects: [1, 10], scans: 20, block: 10, warmup: 5, models: [scan, vgg]}

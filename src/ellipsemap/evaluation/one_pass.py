@@ -51,13 +51,20 @@ def _binned(values, found, counts, edges, last_closed=False) -> list:
 
 
 def score_scenes(
-    name: str, detect, scenes, n: int | None = None, min_visible: int = 5, gate_min: float = 0.1
+    name: str,
+    detect,
+    scenes,
+    n: int | None = None,
+    min_visible: int = 5,
+    gate_min: float = 0.1,
+    progress=None,
 ) -> SceneScore:
     """``detect(ranges) -> (K, 5)`` over the first ``n`` scenes of a :class:`SceneSet`; an object
-    counts with ``min_visible`` returns, a detection finds it within ``gate_min`` at least."""
+    counts with ``min_visible`` returns, a detection finds it within ``gate_min`` at least.
+    ``progress(iterable)``, when given, wraps the scenes (a progress bar)."""
     n = len(scenes) if n is None else min(int(n), len(scenes))
     matches, seconds = [], np.empty(n)
-    for i in range(n):
+    for i in range(n) if progress is None else progress(range(n)):
         t0 = time.perf_counter()
         det = detect(scenes.ranges[i])
         seconds[i] = time.perf_counter() - t0

@@ -43,7 +43,10 @@ def targets(results: dict) -> list[tuple[str, str, bool | None]]:
                 None if rec is None else rec >= want["touching_recall"],
             )
         )
-        out.append(_apart(m[one], m.get(ref), ref, want["apart_gap"]))
+        apart = results.get("apart") or {"n_scenes": results["n_scenes"], "by_gap": {}}
+        by_gap = {name: {"by_gap": rows} for name, rows in apart["by_gap"].items()}
+        one_apart, ref_apart = by_gap.get(one, m[one]), by_gap.get(ref, m.get(ref))
+        out.append(_apart(one_apart, ref_apart, ref, want["apart_gap"], apart["n_scenes"]))
     t = results["timing"]
     for suffix, label in (("", "fp32"), (".int8", "int8")):
         a, b = t.get(one + suffix), t.get(ref + suffix)
@@ -87,9 +90,10 @@ def _pooled(score: dict, lo: float = 0.0, hi: float = math.inf) -> tuple[int, fl
     return sum(r["objects"] for r in rows), sum(r["recall"] * r["objects"] for r in rows)
 
 
-def _apart(one: dict, ref: dict | None, name: str, gap: float) -> tuple[str, str, bool | None]:
-    """Objects with nothing within ``gap`` m: the one-pass detector misses no more of them than the
-    reference (segmentation is no handicap there, so the one-pass detector must lose nothing)."""
+def _apart(one: dict, ref: dict | None, name: str, gap: float, n_scenes: int) -> tuple[str, str, bool | None]:
+    """Objects with nothing within ``gap`` m in ``n_scenes`` scenes: the one-pass detector misses no
+    more of them than the reference (segmentation is no handicap there, so the one-pass detector
+    must lose nothing)."""
     n, found = _pooled(one, lo=gap)
     target = f"no loss with nothing closer than {gap:g} m: misses at most {name}'s"
     if not n or ref is None:
@@ -97,7 +101,7 @@ def _apart(one: dict, ref: dict | None, name: str, gap: float) -> tuple[str, str
     lost = round(n - found)
     ref_n, ref_found = _pooled(ref, lo=gap)
     ref_lost = round(ref_n - ref_found)
-    return target, f"{lost} of {n} missed ({name}: {ref_lost})", lost <= ref_lost
+    return target, f"{lost} of {n:,} missed in {n_scenes:,} scenes ({name}: {ref_lost})", lost <= ref_lost
 
 
 def markdown(results: dict) -> str:

@@ -8,7 +8,6 @@ Writes ``metrics/one_pass.json``, ``reports/one_pass.md`` and ``reports/figures/
 
 from __future__ import annotations
 
-import logging
 from pathlib import Path
 
 import numpy as np
@@ -16,8 +15,6 @@ from rich.console import Console
 from rich.progress import track
 
 from ellipsemap.compose import ConfigError, stage
-
-log = logging.getLogger("ellipsemap.one_pass")
 
 
 @stage
@@ -47,10 +44,16 @@ def main(cfg):
     scenes = read_scenes(cfg.paths.scenes, "test", limit=int(c.n_scenes))
     multi = {}
     for name, sa in runtimes.items():
-        log.info("scoring %s on %d test scenes", name, len(scenes))
         multi[name] = score_scenes(
-            name, sa.detect, scenes, min_visible=int(c.min_visible), gate_min=float(c.gate_min)
+            name,
+            sa.detect,
+            scenes,
+            min_visible=int(c.min_visible),
+            gate_min=float(c.gate_min),
+            progress=_bar(f"{name}: {len(scenes)} test scenes"),
         )
+
+    apart = _apart_scores(cfg, c, runtimes, multi)
 
     split = SparseSplit.open(cfg.paths.data, "test", limit=int(c.n_single))
     scans, truth = split.gather(np.arange(len(split)), fill=np.nan)
@@ -73,6 +76,7 @@ def main(cfg):
             for k, v in multi.items()
         },
         "single": single,
+        "apart": apart,
         "timing": timing,
         "timing_scans": int(c.timing.scans),
         "timing_block": int(c.timing.block),
@@ -97,6 +101,41 @@ def main(cfg):
     Console(stderr=True).print(text, markup=False, highlight=False)
 
 
+def _bar(description: str):
+    """A progress bar over an iterable, on stderr beside the stage's log."""
+    console = Console(stderr=True)
+    return lambda items: track(items, description=description, console=console)
+
+
+def _apart_scores(cfg, c, runtimes: dict, multi: dict) -> dict:
+    """The one-pass and reference detectors' recall by gap on ``apart_scenes`` test scenes (the
+    whole split for null), for the apart target: ``{"n_scenes": N, "by_gap": {name: rows}}``. With no
+    more scenes than ``n_scenes`` it is the tables' own scoring."""
+    from ellipsemap.data.scenes import read_scenes
+    from ellipsemap.evaluation.one_pass import score_scenes
+
+    names = [n for n in (str(c.one_pass), str(c.reference)) if n in runtimes]
+    limit = None if c.apart_scenes is None else int(c.apart_scenes)
+    if limit is not None and limit < 1:
+        raise ConfigError(f"one_pass.apart_scenes={limit} must be >= 1 (or null: the whole test split)")
+    scenes = read_scenes(cfg.paths.scenes, "test", limit=limit)
+    n_tables = min(int(c.n_scenes), len(scenes))
+    if len(scenes) <= n_tables:
+        return {"n_scenes": n_tables, "by_gap": {n: multi[n].by_gap for n in names}}
+    by_gap = {}
+    for name in names:
+        score = score_scenes(
+            name,
+            runtimes[name].detect,
+            scenes,
+            min_visible=int(c.min_visible),
+            gate_min=float(c.gate_min),
+            progress=_bar(f"{name}: {len(scenes)} test scenes, apart target"),
+        )
+        by_gap[name] = score.by_gap
+    return {"n_scenes": len(scenes), "by_gap": by_gap}
+
+
 def _timing(t, models: dict) -> dict:
     """Per model, per object count: ms per scan of the detector (the median scan, and the mean),
     of the bare ONNX Runtime call and end to end (the mean: the throughput). Every model and scene
@@ -116,11 +155,7 @@ def _timing(t, models: dict) -> dict:
         SceneBench(models[name], n, n_scans=int(t.scans), warmup=int(t.warmup), threads=int(t.threads))
         for name, n in keys
     ]
-    console = Console(stderr=True)
-
-    def progress(scans):
-        return track(scans, description=f"timing: {len(benches)} benches in turn", console=console)
-
+    progress = _bar(f"timing: {len(benches)} benches in turn")
     results = dict(zip(keys, bench_interleaved(benches, int(t.block), progress)))
     out = {}
     for name in models:
