@@ -384,6 +384,27 @@ def test_the_report_counts_misses_where_objects_are_apart_against_the_reference(
     assert measured == "0 of 200 missed in 400 scenes (vgg: 1)" and met is True
 
 
+def test_the_apart_target_takes_the_tables_scoring_when_asked_for_no_more_scenes():
+    """``one_pass.apart_scenes`` at most the tables' scenes: their scoring, with their count (not
+    the fewer asked for); a reference not scored is left out; below 1 is a clear error."""
+    from types import SimpleNamespace
+
+    from omegaconf import OmegaConf
+
+    from ellipsemap.compose import ConfigError
+    from ellipsemap.stages.one_pass import _apart_scores
+
+    rows = [{"lo": 0.3, "hi": math.inf, "objects": 10, "recall": 0.9}]
+    multi = {"scan": SimpleNamespace(by_gap=rows), "vgg": SimpleNamespace(by_gap=rows[:0])}
+    cfg = OmegaConf.create({"paths": {"scenes": "/nonexistent"}})  # not read: nothing more to score
+    c = OmegaConf.create({"one_pass": "scan", "reference": "vgg", "apart_scenes": 500})
+    out = _apart_scores(cfg, c, {"scan": None, "vgg": None}, multi, 2000)
+    assert out == {"n_scenes": 2000, "by_gap": {"scan": rows, "vgg": []}}
+    assert _apart_scores(cfg, c, {"scan": None}, multi, 2000)["by_gap"] == {"scan": rows}
+    with pytest.raises(ConfigError, match="apart_scenes=0"):
+        _apart_scores(cfg, OmegaConf.merge(c, {"apart_scenes": 0}), {"scan": None}, multi, 2000)
+
+
 def test_export_matches_a_float64_torch_run(tmp_path):
     from ellipsemap.learn.scan_export import export_scan_onnx, scan_parity
 
@@ -399,6 +420,51 @@ def test_export_matches_a_float64_torch_run(tmp_path):
     scans[:, :200] = np.nan
     diff = scan_parity(net, tmp_path / "scan.onnx", scans)
     assert diff["objectness"] < 1e-4 and diff["votes"] < 1e-3
+
+
+def _first_conv(model):
+    return next(n for n in model.graph.node if n.op_type == "QLinearConv")
+
+
+def test_the_plane_form_of_the_net_computes_what_the_net_computes():
+    """as_plane (1 x k 2D convs over (B, C, 1, beams), the exported form) against the net, float64,
+    on scans with misses; its weights are copies, not the net's own."""
+    from ellipsemap.learn.scan_net import as_plane
+
+    torch.manual_seed(0)
+    net = ScanNet(G, channels=(8, 12, 16, 24)).double().eval()
+    with torch.no_grad():
+        for p in net.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+        for m in net.modules():
+            if isinstance(m, torch.nn.BatchNorm1d):  # statistics of their own, not the identity
+                m.running_mean.uniform_(-0.5, 0.5)
+                m.running_var.uniform_(0.5, 2.0)
+    plane = as_plane(net)
+    assert plane.plane and not net.plane
+    assert not any(isinstance(m, torch.nn.Conv1d) for m in plane.modules())
+    rng = np.random.default_rng(2)
+    scans = torch.tensor(rng.uniform(0.5, 9.5, (3, G.n_beams)))
+    scans[:, 300:420] = float("nan")
+    with torch.no_grad():
+        (la, ea), (lb, eb) = net(scans), plane(scans)
+    assert torch.allclose(la, lb, atol=1e-10) and torch.allclose(ea, eb, atol=1e-10)
+    with torch.no_grad():
+        next(plane.parameters()).add_(1.0)
+    assert torch.allclose(net(scans)[0], la)  # the net is untouched
+    # in training, batch statistics: the same outputs and the same running statistics after a step
+    net.train()
+    plane = as_plane(net)
+    assert plane.training
+    (la, ea), (lb, eb) = net(scans), plane(scans)
+    assert torch.allclose(la, lb, atol=1e-10) and torch.allclose(ea, eb, atol=1e-10)
+    bn1 = [m for m in net.modules() if isinstance(m, torch.nn.BatchNorm1d)]
+    bn2 = [m for m in plane.modules() if isinstance(m, torch.nn.BatchNorm2d)]
+    assert len(bn1) == len(bn2)
+    assert all(torch.allclose(a.running_mean, b.running_mean) for a, b in zip(bn1, bn2))
+    net.down[0][0].dilation = (2,)
+    with pytest.raises(ValueError, match="not a plain strided conv"):
+        as_plane(net)
 
 
 def test_the_exported_graph_reads_no_shapes_and_its_int8_graph_keeps_no_float_relu(tmp_path):
@@ -438,6 +504,15 @@ def test_the_exported_graph_reads_no_shapes_and_its_int8_graph_keeps_no_float_re
     made_by = {o: n.op_type for n in model.graph.node for o in n.output}
     resizes = [n for n in model.graph.node if n.op_type == "Resize"]
     assert len(resizes) == 2 and all(made_by.get(n.input[0]) != "DequantizeLinear" for n in resizes)
+    # exported as a plane, the integer U-Net keeps ONNX Runtime's channels-last layout throughout:
+    # no transpose before an upsampling, a concat or a conv (a rank-3 graph has one at each)
+    first = _first_conv(model)
+    for n in model.graph.node:
+        if n.op_type in ("Resize", "QLinearConv") and n is not first:
+            assert made_by.get(n.input[0]) != "Transpose", n.name
+        if n.op_type == "QLinearConcat":  # (Y scale, Y zero point, then each X, its scale, zero point)
+            assert all(made_by.get(x) != "Transpose" for x in n.input[2::3]), n.name
+    assert optimized.count("Transpose") <= 3
     outs = {}
     for name in ("scan", "scan.int8"):
         sess = ort.InferenceSession(str(tmp_path / f"{name}.onnx"), providers=["CPUExecutionProvider"])

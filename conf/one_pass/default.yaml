@@ -5,8 +5,9 @@ reference: vgg           # the per-segment detector the targets compare with
 one_pass: scan           # the one-pass detector of the targets
 n_scenes: 3000           # multi-object test scenes scored (the first n of the scenes' test split)
 apart_scenes: null       # the apart target's scenes, scored by the one-pass and reference detectors alone
-                         # (the first n; null: the whole test split): misses where nothing is near are
-                         # rare, and n_scenes hold too few of them to tell two detectors apart
+                         # (the first n, at least the tables' n_scenes; null: the whole test split):
+                         # misses where nothing is near are rare, and n_scenes hold too few of them
+                         # to tell two detectors apart
 n_single: 3000           # single-object test scans of the synthetic dataset (the first n)
 min_visible: 5           # returns that make an object one a detector is asked to find (the front end's min_hits)
 gate_min: 0.1            # m: a detection finds an object within its major radius, at least this

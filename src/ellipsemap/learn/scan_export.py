@@ -20,7 +20,7 @@ from ellipsemap import __version__
 from ellipsemap.compose import ConfigError
 from ellipsemap.data.store import atomic_write_json
 from ellipsemap.learn.export import write_onnx
-from ellipsemap.learn.scan_net import ScanNet, macs_of
+from ellipsemap.learn.scan_net import ScanNet, as_plane, macs_of
 
 log = logging.getLogger("ellipsemap.export")
 
@@ -43,7 +43,9 @@ def export_scan_onnx(
 ) -> dict:
     """Write ``path`` and its card ``path.with_suffix('.json')`` atomically; returns the card."""
     path = Path(path)
-    model = _Exported(net).eval().float()
+    # as a plane: ONNX Runtime's integer convs run channels-last, and keep that layout through a
+    # rank-4 upsampling and concat, where a rank-3 one needs a transpose on each side
+    model = _Exported(as_plane(net)).eval().float()
     dummy = torch.full((2, net.geometry.n_beams), 5.0)
     write_onnx(model, dummy, path, [INPUT], [OBJECTNESS, VOTES], opset)
     n = net.geometry.n_beams

@@ -17,6 +17,10 @@ each but the first at stride 2 (1081 -> 541 -> 271 -> 136 -> 68 -> 34 beams with
 a receptive field of hundreds of beams, a near object's width), then nearest upsampling with
 the skip at each level back to every beam. Cost is fixed per scan: it does not grow with the objects in view.
 
+For ONNX Runtime the net is exported as a plane (:func:`as_plane`): the same weights as 1 x k 2D
+convs over ``(batch, channels, 1, beams)``. Its integer convs run channels-last, and a rank-3
+upsampling cannot: the graph would change layout before and after each of them and each skip.
+
 Per-beam output ``(z0, z1, u, a, b)`` in the beam's polar frame, bearing ``phi`` and range
 ``r``: the centre is ``(r + z0) e_phi + z1 n_phi``, and ``(u, a, b)`` is the log-shape of
 :func:`ellipsemap.learn.models.shape_to_ellipse` with psi relative to ``phi``. A return's own
@@ -107,8 +111,13 @@ class ScanNet(nn.Module):
         x = torch.stack([hit.to(r.dtype), r / self.geometry.range_max, prev, nxt], dim=1)
         return x, hit, r
 
+    plane = False  # as_plane: the beams on the last of four axes, (B, C, 1, n_beams)
+
     def forward(self, ranges):
         x, _, r = self.features(ranges)
+        if self.plane:
+            x = x.unsqueeze(2)
+        up = (1.0, 2.0) if self.plane else 2.0
         skips = []
         for block in self.down:
             x = block(x)
@@ -116,9 +125,11 @@ class ScanNet(nn.Module):
         x = skips.pop()
         for merge, n in zip(self.up, reversed(self.lengths[:-1])):
             # the level's length is fixed by the beams: a constant, not a shape read in the graph
-            x = F.interpolate(x, scale_factor=2.0, mode="nearest")[:, :, :n]
+            x = F.interpolate(x, scale_factor=up, mode="nearest")[..., :n]
             x = merge(torch.cat([x, skips.pop()], dim=1))
         out = self.head(x)  # (B, 6, n_beams): logit, z0, z1, then the log shape (u, a, b)
+        if self.plane:
+            out = out.squeeze(2)
         if out.dtype not in (torch.float32, torch.float64):
             out = out.float()  # under bf16 autocast: the geometry in float32, as shape_to_ellipse
         out = out.to(r.dtype)
@@ -134,6 +145,48 @@ class ScanNet(nn.Module):
         ty = along * sin_phi + z1 * cos_phi
         ellipse = torch.cat([tx, ty, psi, torch.exp(log_r)], dim=1).transpose(1, 2)
         return out[:, 0], ellipse
+
+
+def as_plane(net: ScanNet) -> ScanNet:
+    """A copy of ``net`` over ``(B, C, 1, n_beams)``: each k-tap conv a 1 x k 2D conv and each batch
+    norm a 2D one, with the same weights and statistics, so it computes what ``net`` computes."""
+    import copy
+
+    plane = copy.deepcopy(net)
+
+    def swap(module):
+        for name, m in module.named_children():
+            like = {"device": m.weight.device, "dtype": m.weight.dtype} if hasattr(m, "weight") else {}
+            if isinstance(m, nn.Conv1d):
+                plain = m.dilation == (1,) and m.groups == 1 and m.padding_mode == "zeros"
+                if not plain or isinstance(m.padding, str):
+                    raise ValueError(f"as_plane: {name} ({m}) is not a plain strided conv; add its 2D form")
+                conv = nn.Conv2d(
+                    m.in_channels,
+                    m.out_channels,
+                    (1, m.kernel_size[0]),
+                    stride=(1, m.stride[0]),
+                    padding=(0, m.padding[0]),
+                    bias=m.bias is not None,
+                    **like,
+                )
+                with torch.no_grad():
+                    conv.weight.copy_(m.weight.unsqueeze(2))
+                    if m.bias is not None:
+                        conv.bias.copy_(m.bias)
+                setattr(module, name, conv)
+            elif isinstance(m, nn.BatchNorm1d):
+                if not (m.affine and m.track_running_stats):
+                    raise ValueError(f"as_plane: {name} ({m}) has no affine weights or running statistics")
+                bn = nn.BatchNorm2d(m.num_features, eps=m.eps, momentum=m.momentum, **like)
+                bn.load_state_dict(m.state_dict())  # into bn's own tensors: made with m's dtype and device
+                setattr(module, name, bn)
+            else:
+                swap(m)
+
+    swap(plane)
+    plane.plane = True
+    return plane.train(net.training)
 
 
 def macs_of(net: ScanNet) -> int:

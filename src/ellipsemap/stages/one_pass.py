@@ -53,7 +53,7 @@ def main(cfg):
             progress=_bar(f"{name}: {len(scenes)} test scenes"),
         )
 
-    apart = _apart_scores(cfg, c, runtimes, multi)
+    apart = _apart_scores(cfg, c, runtimes, multi, len(scenes))
 
     split = SparseSplit.open(cfg.paths.data, "test", limit=int(c.n_single))
     scans, truth = split.gather(np.arange(len(split)), fill=np.nan)
@@ -107,10 +107,10 @@ def _bar(description: str):
     return lambda items: track(items, description=description, console=console)
 
 
-def _apart_scores(cfg, c, runtimes: dict, multi: dict) -> dict:
+def _apart_scores(cfg, c, runtimes: dict, multi: dict, n_tables: int) -> dict:
     """The one-pass and reference detectors' recall by gap on ``apart_scenes`` test scenes (the
-    whole split for null), for the apart target: ``{"n_scenes": N, "by_gap": {name: rows}}``. With no
-    more scenes than ``n_scenes`` it is the tables' own scoring."""
+    whole split for null), for the apart target: ``{"n_scenes": N, "by_gap": {name: rows}}``. At
+    most the tables' ``n_tables`` scenes, it is the tables' own scoring, on those."""
     from ellipsemap.data.scenes import read_scenes
     from ellipsemap.evaluation.one_pass import score_scenes
 
@@ -118,10 +118,12 @@ def _apart_scores(cfg, c, runtimes: dict, multi: dict) -> dict:
     limit = None if c.apart_scenes is None else int(c.apart_scenes)
     if limit is not None and limit < 1:
         raise ConfigError(f"one_pass.apart_scenes={limit} must be >= 1 (or null: the whole test split)")
+    tables = {"n_scenes": n_tables, "by_gap": {n: multi[n].by_gap for n in names}}
+    if limit is not None and limit <= n_tables:
+        return tables
     scenes = read_scenes(cfg.paths.scenes, "test", limit=limit)
-    n_tables = min(int(c.n_scenes), len(scenes))
-    if len(scenes) <= n_tables:
-        return {"n_scenes": n_tables, "by_gap": {n: multi[n].by_gap for n in names}}
+    if len(scenes) <= n_tables:  # the split holds no more than the tables scored
+        return tables
     by_gap = {}
     for name in names:
         score = score_scenes(
