@@ -32,9 +32,9 @@ def targets(results: dict) -> list[tuple[str, str, bool | None]]:
     m = results["multi"]
     if one in m:
         gap = want["touching_gap"]
-        n, found = _pooled(m[one], hi=gap)
+        n, found = _pooled(m[one]["by_gap"], hi=gap)
         rec = found / n if n else None
-        ref_n, ref_found = _pooled(m[ref], hi=gap) if ref in m else (0, 0.0)
+        ref_n, ref_found = _pooled(m[ref]["by_gap"], hi=gap) if ref in m else (0, 0.0)
         ref_rec = ref_found / n if n and ref_n else None
         out.append(
             (
@@ -43,10 +43,11 @@ def targets(results: dict) -> list[tuple[str, str, bool | None]]:
                 None if rec is None else rec >= want["touching_recall"],
             )
         )
-        apart = results.get("apart") or {"n_scenes": results["n_scenes"], "by_gap": {}}
-        by_gap = {name: {"by_gap": rows} for name, rows in apart["by_gap"].items()}
-        one_apart, ref_apart = by_gap.get(one, m[one]), by_gap.get(ref, m.get(ref))
-        out.append(_apart(one_apart, ref_apart, ref, want["apart_gap"], apart["n_scenes"]))
+        # the apart target's own scoring where the stage made one, else the tables'
+        tables = {"n_scenes": results["n_scenes"], "by_gap": {k: v["by_gap"] for k, v in m.items()}}
+        apart = results.get("apart") or tables
+        rows = apart["by_gap"]
+        out.append(_apart(rows[one], rows.get(ref), ref, want["apart_gap"], apart["n_scenes"]))
     t = results["timing"]
     for suffix, label in (("", "fp32"), (".int8", "int8")):
         a, b = t.get(one + suffix), t.get(ref + suffix)
@@ -84,16 +85,16 @@ def targets(results: dict) -> list[tuple[str, str, bool | None]]:
     return out
 
 
-def _pooled(score: dict, lo: float = 0.0, hi: float = math.inf) -> tuple[int, float]:
-    """``(objects, objects found)`` over the gap bins that lie within ``[lo, hi]``."""
-    rows = [r for r in score["by_gap"] if r["lo"] >= lo and r["hi"] <= hi and r["objects"]]
+def _pooled(by_gap: list, lo: float = 0.0, hi: float = math.inf) -> tuple[int, float]:
+    """``(objects, objects found)`` over the gap bins (rows of ``by_gap``) within ``[lo, hi]``."""
+    rows = [r for r in by_gap if r["lo"] >= lo and r["hi"] <= hi and r["objects"]]
     return sum(r["objects"] for r in rows), sum(r["recall"] * r["objects"] for r in rows)
 
 
-def _apart(one: dict, ref: dict | None, name: str, gap: float, n_scenes: int) -> tuple[str, str, bool | None]:
-    """Objects with nothing within ``gap`` m in ``n_scenes`` scenes: the one-pass detector misses no
-    more of them than the reference (segmentation is no handicap there, so the one-pass detector
-    must lose nothing)."""
+def _apart(one: list, ref: list | None, name: str, gap: float, n_scenes: int) -> tuple[str, str, bool | None]:
+    """Objects with nothing within ``gap`` m in ``n_scenes`` scenes (``by_gap`` rows of each
+    detector): the one-pass detector misses no more of them than the reference (segmentation is
+    no handicap there, so the one-pass detector must lose nothing)."""
     n, found = _pooled(one, lo=gap)
     target = f"no loss with nothing closer than {gap:g} m: misses at most {name}'s"
     if not n or ref is None:

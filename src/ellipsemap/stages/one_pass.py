@@ -21,7 +21,7 @@ from ellipsemap.compose import ConfigError, stage
 def main(cfg):
     from ellipsemap.data.scenes import read_scenes
     from ellipsemap.data.store import SparseSplit, atomic_write_json
-    from ellipsemap.evaluation.one_pass import score_scenes, score_single
+    from ellipsemap.evaluation.one_pass import score_single
     from ellipsemap.evaluation.one_pass_report import figure, markdown
     from ellipsemap.host import describe
     from ellipsemap.sim.campaign import DetectorSpec
@@ -44,14 +44,7 @@ def main(cfg):
     scenes = read_scenes(cfg.paths.scenes, "test", limit=int(c.n_scenes))
     multi = {}
     for name, sa in runtimes.items():
-        multi[name] = score_scenes(
-            name,
-            sa.detect,
-            scenes,
-            min_visible=int(c.min_visible),
-            gate_min=float(c.gate_min),
-            progress=_bar(f"{name}: {len(scenes)} test scenes"),
-        )
+        multi[name] = _score(c, name, sa.detect, scenes)
 
     apart = _apart_scores(cfg, c, runtimes, multi, len(scenes))
 
@@ -107,12 +100,21 @@ def _bar(description: str):
     return lambda items: track(items, description=description, console=console)
 
 
+def _score(c, name: str, detect, scenes, what: str = ""):
+    """``name``'s :func:`score_scenes` on ``scenes`` with the stage's settings, behind a progress bar."""
+    from ellipsemap.evaluation.one_pass import score_scenes
+
+    bar = _bar(f"{name}: {len(scenes)} test scenes{what}")
+    return score_scenes(
+        name, detect, scenes, min_visible=int(c.min_visible), gate_min=float(c.gate_min), progress=bar
+    )
+
+
 def _apart_scores(cfg, c, runtimes: dict, multi: dict, n_tables: int) -> dict:
     """The one-pass and reference detectors' recall by gap on ``apart_scenes`` test scenes (the
     whole split for null), for the apart target: ``{"n_scenes": N, "by_gap": {name: rows}}``. At
     most the tables' ``n_tables`` scenes, it is the tables' own scoring, on those."""
     from ellipsemap.data.scenes import read_scenes
-    from ellipsemap.evaluation.one_pass import score_scenes
 
     names = [n for n in (str(c.one_pass), str(c.reference)) if n in runtimes]
     limit = None if c.apart_scenes is None else int(c.apart_scenes)
@@ -124,17 +126,7 @@ def _apart_scores(cfg, c, runtimes: dict, multi: dict, n_tables: int) -> dict:
     scenes = read_scenes(cfg.paths.scenes, "test", limit=limit)
     if len(scenes) <= n_tables:  # the split holds no more than the tables scored
         return tables
-    by_gap = {}
-    for name in names:
-        score = score_scenes(
-            name,
-            runtimes[name].detect,
-            scenes,
-            min_visible=int(c.min_visible),
-            gate_min=float(c.gate_min),
-            progress=_bar(f"{name}: {len(scenes)} test scenes, apart target"),
-        )
-        by_gap[name] = score.by_gap
+    by_gap = {name: _score(c, name, runtimes[name].detect, scenes, ", apart target").by_gap for name in names}
     return {"n_scenes": len(scenes), "by_gap": by_gap}
 
 
