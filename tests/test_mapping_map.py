@@ -463,3 +463,42 @@ def test_an_object_turning_back_keeps_its_id(sigma_v, hidden, max_gap=1.0):
         assert near[0].v[1] < -0.6  # the velocity turned with the object
     else:
         assert near[0].id != first[0] and m.stats["manoeuvres"] == 0
+
+
+def test_output_is_the_canonical_view_of_every_element_predicted():
+    """The stacked output (the runtime's map after every scan) against each element's state read
+    by hand: radii swapped and psi turned by pi/2 where the filter's ry axis is the longer."""
+    rng = np.random.default_rng(11)
+    cfg = MappingConfig()
+    t, psi, r = [[2.0, 1.0], [-1.0, 3.0], [4.0, -2.0]], [0.2, 1.4, -1.0], np.tile([0.4, 0.15], (3, 1))
+    x_true = make_state(t, np.zeros((3, 2)), psi, np.zeros(3), r)
+    m = SemanticMap(cfg)
+    for k in range(8):
+        m.step(k * DT, detect(x_true, ORIGIN, None, rng, cfg.detection_sigma), robot_pose=ORIGIN)
+    assert len(m) == 3
+    m._x[1, 7:9] = m._x[1, 7:9][::-1]  # a state the filter reaches by noise: its ry axis the longer
+    m._P[:, 7, 7] *= 3.0  # the radii's variances apart, so that their order shows
+    stamp = m.time + 0.3
+    out = m.output(stamp)
+    for i, e in enumerate(m.predicted(stamp)):
+        swap = e.x[8] > e.x[7]
+        assert swap == (i == 1)
+        heading = 2.0 * np.arctan2(e.x[5], e.x[4]) + (np.pi / 2 if swap else 0.0)
+        assert out["id"][i] == e.id and out["confirmed"][i] == e.confirmed
+        assert out["psi"][i] == pytest.approx(wrap_half(heading))
+        np.testing.assert_allclose(out["r"][i], np.sort(e.x[7:9])[::-1])
+        np.testing.assert_allclose(out["t"][i], e.x[:2])
+        np.testing.assert_allclose(out["v"][i], e.x[2:4])
+        cov_r = e.P[6:8, 6:8][::-1, ::-1] if swap else e.P[6:8, 6:8]
+        np.testing.assert_allclose(out["cov_r"][i], cov_r)
+        np.testing.assert_allclose(out["cov_t"][i], e.P[:2, :2])
+        np.testing.assert_allclose(out["cov_v"][i], e.P[2:4, 2:4])
+        assert out["var_psi"][i] == e.P[4, 4] and out["var_w"][i] == e.P[5, 5]
+        assert out["last_update"][i] == e.last_update
+    now, at_time = m.output(), m.output(m.time)  # at the map's time nothing is predicted
+    for e, t, v, cov_v in zip(m.predicted(m.time), at_time["t"], at_time["v"], at_time["cov_v"]):
+        np.testing.assert_array_equal(t, e.x[:2])
+        np.testing.assert_array_equal(v, e.x[2:4])
+        np.testing.assert_array_equal(cov_v, e.P[2:4, 2:4])
+    np.testing.assert_array_equal(now["t"], at_time["t"])
+    assert len(SemanticMap().output(1.0)["id"]) == 0

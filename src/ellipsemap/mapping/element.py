@@ -342,6 +342,25 @@ def initiate(z, R, robot_pose, calib, sigma_v, sigma_w, min_radius):
     return x, P
 
 
+# --- the output form -------------------------------------------------------------------------
+
+
+def output_params(x) -> np.ndarray:
+    """Canonical ``[tx, ty, psi, rx, ry]`` (..., 5) in the world of states ``x`` (..., 9)."""
+    x = np.asarray(x, dtype=np.float64)
+    heading = quat_to_angle(x[..., X_Q])[..., None]
+    return canonical(np.concatenate([x[..., X_T], heading, x[..., X_R]], axis=-1))
+
+
+def output_cov_r(x, P) -> np.ndarray:
+    """The radii's covariance (..., 2, 2) in the canonical output's order: flipped where the
+    filter's ry axis is the longer one (the output swaps the radii there)."""
+    c = np.array(np.asarray(P, dtype=np.float64)[..., E_R, E_R])
+    swapped = np.asarray(x)[..., 8] > np.asarray(x)[..., 7]
+    c[swapped] = c[swapped][..., ::-1, ::-1]
+    return c
+
+
 # --- one element ------------------------------------------------------------------------------
 
 
@@ -420,14 +439,10 @@ class Element:
     @property
     def params(self) -> np.ndarray:
         """Canonical ``[tx, ty, psi, rx, ry]`` in the world (rx >= ry, psi in [-pi/2, pi/2))."""
-        return canonical(np.concatenate([self.t, [self.heading], self.axes]))
+        return output_params(self.x)
 
     psi = property(lambda self: float(self.params[2]))
     r = property(lambda self: self.params[3:5])
-
-    @property
-    def _swapped(self) -> bool:
-        return bool(self.x[8] > self.x[7])
 
     # --- covariances, in the output's order ---
     cov_t = property(lambda self: self.P[E_T, E_T])
@@ -435,7 +450,4 @@ class Element:
     var_psi = property(lambda self: float(self.P[E_TH, E_TH]))
     var_w = property(lambda self: float(self.P[E_W, E_W]))
 
-    @property
-    def cov_r(self) -> np.ndarray:
-        c = self.P[E_R, E_R]
-        return c[::-1, ::-1].copy() if self._swapped else c.copy()
+    cov_r = property(lambda self: output_cov_r(self.x, self.P))

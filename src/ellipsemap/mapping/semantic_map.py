@@ -23,11 +23,17 @@ import numpy as np
 from ellipsemap.mapping.association import Association, GlobalNearestNeighbour
 from ellipsemap.mapping.config import MappingConfig
 from ellipsemap.mapping.element import (
+    E_T,
+    E_TH,
+    E_V,
+    E_W,
     NDX,
     NX,
     NZ,
     X_R,
     X_T,
+    X_V,
+    X_W,
     Element,
     detection_noise,
     fx,
@@ -35,6 +41,8 @@ from ellipsemap.mapping.element import (
     initiate,
     manoeuvre_noise,
     measurement_jacobian,
+    output_cov_r,
+    output_params,
     process_noise,
     transition_matrix,
     update,
@@ -465,6 +473,34 @@ class SemanticMap:
             return []
         x, P = self._predicted_arrays(float(stamp))
         return self._snapshots(x, P, float(stamp))
+
+    def output(self, stamp=None) -> dict[str, np.ndarray]:
+        """Every element's output as stacked arrays, at ``stamp`` (None: the map's time; else
+        predicted as :meth:`predicted` does), the filter unchanged: ``id``, ``t``, ``v``,
+        ``psi``, ``w``, ``r`` (canonical, as :attr:`Element.params`), ``confirmed``,
+        ``last_update`` and the covariances ``cov_t``, ``cov_v``, ``var_psi``, ``var_w``,
+        ``cov_r``. The whole map in one pass, for the runtime's output after every scan.
+        The arrays are the caller's: nothing in them is the filter's own."""
+        if stamp is None or self.time is None or not len(self) or float(stamp) == self.time:
+            x, P = self._x, self._P  # at the map's time: nothing to predict
+        else:
+            x, P = self._predicted_arrays(float(stamp))
+        params = output_params(x)
+        return {
+            "id": self._id.copy(),
+            "t": x[:, X_T].copy(),
+            "v": x[:, X_V].copy(),
+            "psi": params[:, 2],
+            "w": x[:, X_W].copy(),
+            "r": params[:, 3:5],
+            "confirmed": self._confirmed.copy(),
+            "last_update": self._last_update.copy(),
+            "cov_t": P[:, E_T, E_T].copy(),
+            "cov_v": P[:, E_V, E_V].copy(),
+            "var_psi": P[:, E_TH, E_TH].copy(),
+            "var_w": P[:, E_W, E_W].copy(),
+            "cov_r": output_cov_r(x, P),
+        }
 
     def element(self, id) -> Element:
         i = np.nonzero(self._id == id)[0]

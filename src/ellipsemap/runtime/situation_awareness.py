@@ -437,29 +437,26 @@ class SituationAwareness:
             )
 
     def _map(self, stamp, confirmed_only):
-        if stamp is None:
-            elements = self.semantic_map.elements
-        else:
-            elements = self.semantic_map.predicted(stamp)
-        out = [
+        o = self.semantic_map.output(stamp)
+        keep = np.flatnonzero(o["confirmed"]) if confirmed_only else range(len(o["id"]))
+        return [
             MapElement(
-                id=e.id,
-                t=e.t.copy(),
-                v=e.v.copy(),
-                psi=e.psi,
-                w=e.w,
-                r=e.r.copy(),
-                confirmed=e.confirmed,
-                cov_t=e.cov_t.copy(),
-                cov_v=e.cov_v.copy(),
-                var_psi=e.var_psi,
-                var_w=e.var_w,
-                cov_r=e.cov_r.copy(),
-                last_update=e.last_update,
+                id=int(o["id"][i]),
+                t=o["t"][i],
+                v=o["v"][i],
+                psi=float(o["psi"][i]),
+                w=float(o["w"][i]),
+                r=o["r"][i],
+                confirmed=bool(o["confirmed"][i]),
+                cov_t=o["cov_t"][i],
+                cov_v=o["cov_v"][i],
+                var_psi=float(o["var_psi"][i]),
+                var_w=float(o["var_w"][i]),
+                cov_r=o["cov_r"][i],
+                last_update=float(o["last_update"][i]),
             )
-            for e in elements
+            for i in keep
         ]
-        return [e for e in out if e.confirmed] if confirmed_only else out
 
     def stats(self) -> dict:
         """Counts of what was processed, skipped and why, refused, matched, created, deleted."""
