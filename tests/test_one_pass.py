@@ -349,6 +349,18 @@ def test_scene_scores_bin_every_object_by_gap_and_hidden_fraction():
     assert s.by_gap[-1]["objects"] == 1 and s.by_gap[-1]["recall"] == 1.0  # alone, [0.3, inf]
     assert s.by_gap[0]["objects"] == 2 and s.by_gap[0]["recall"] == 0.5
 
+    # scored in two parts (the apart target's scenes after the tables'), pooled: the same table
+    from ellipsemap.evaluation.one_pass import pooled_rows
+
+    Scenes.ranges = np.array([[0.0] * 4, [1.0] * 4])
+    detect = lambda r: found[int(r[0])]  # noqa: E731
+    whole = score_scenes("x", detect, Scenes())
+    first, rest = score_scenes("x", detect, Scenes(), n=1), score_scenes("x", detect, Scenes(), start=1)
+    assert first.overall["objects"] == 1 and rest.overall["objects"] == 2
+    assert pooled_rows(first.by_gap, rest.by_gap) == whole.by_gap == s.by_gap
+    with pytest.raises(ValueError, match="no scene to score"):
+        score_scenes("x", detect, Scenes(), start=2)
+
 
 def test_the_report_counts_misses_where_objects_are_apart_against_the_reference():
     from ellipsemap.evaluation.one_pass_report import targets

@@ -38,16 +38,21 @@ def _binned(values, found, counts, edges, last_closed=False) -> list:
     for k, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
         upper = values <= hi if last_closed and k == len(edges) - 2 else values < hi
         inside = counts & (values >= lo) & upper
-        n = int(inside.sum())
+        n, hit = int(inside.sum()), int(found[inside].sum())
         rows.append(
-            {
-                "lo": float(lo),
-                "hi": float(hi),
-                "objects": n,
-                "recall": float(found[inside].mean()) if n else None,
-            }
+            {"lo": float(lo), "hi": float(hi), "objects": n, "found": hit, "recall": hit / n if n else None}
         )
     return rows
+
+
+def pooled_rows(*tables: list) -> list:
+    """Binned rows (of :func:`score_scenes`, the same bins) of disjoint scene sets as one table:
+    objects and objects found summed, recall recomputed."""
+    out = []
+    for rows in zip(*tables):
+        n, hit = sum(r["objects"] for r in rows), sum(r["found"] for r in rows)
+        out.append({**rows[0], "objects": n, "found": hit, "recall": hit / n if n else None})
+    return out
 
 
 def score_scenes(
@@ -58,21 +63,26 @@ def score_scenes(
     min_visible: int = 5,
     gate_min: float = 0.1,
     progress=None,
+    start: int = 0,
 ) -> SceneScore:
-    """``detect(ranges) -> (K, 5)`` over the first ``n`` scenes of a :class:`SceneSet`; an object
-    counts with ``min_visible`` returns, a detection finds it within ``gate_min`` at least.
-    ``progress(iterable)``, when given, wraps the scenes (a progress bar)."""
+    """``detect(ranges) -> (K, 5)`` over scenes ``start..n-1`` of a :class:`SceneSet` (``n``
+    None: to the end); an object counts with ``min_visible`` returns, a detection finds it
+    within ``gate_min`` at least. ``progress(iterable)``, when given, wraps the scenes (a
+    progress bar)."""
     n = len(scenes) if n is None else min(int(n), len(scenes))
-    matches, seconds = [], np.empty(n)
-    for i in range(n) if progress is None else progress(range(n)):
+    span = range(min(int(start), n), n)
+    matches, seconds = [], np.empty(len(span))
+    for k, i in enumerate(span if progress is None else progress(span)):
         t0 = time.perf_counter()
         det = detect(scenes.ranges[i])
-        seconds[i] = time.perf_counter() - t0
+        seconds[k] = time.perf_counter() - t0
         matches.append(match_ellipses(det, scenes.objects[i], scenes.visible[i], min_visible, gate_min))
+    if not matches:
+        raise ValueError(f"no scene to score: scenes {span.start}..{n - 1} of {len(scenes)}")
     found = np.concatenate([m.found for m in matches])
     counts = np.concatenate([m.counts for m in matches])
-    gap = np.nan_to_num(scenes.gap[:n].reshape(-1), nan=np.inf, posinf=np.inf)
-    hidden = np.nan_to_num(scenes.hidden[:n].reshape(-1), nan=0.0)
+    gap = np.nan_to_num(scenes.gap[span.start : n].reshape(-1), nan=np.inf, posinf=np.inf)
+    hidden = np.nan_to_num(scenes.hidden[span.start : n].reshape(-1), nan=0.0)
     return SceneScore(
         name,
         summarise(matches),

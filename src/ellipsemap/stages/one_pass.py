@@ -100,21 +100,31 @@ def _bar(description: str):
     return lambda items: track(items, description=description, console=console)
 
 
-def _score(c, name: str, detect, scenes, what: str = ""):
-    """``name``'s :func:`score_scenes` on ``scenes`` with the stage's settings, behind a progress bar."""
+def _score(c, name: str, detect, scenes, what: str = "", start: int = 0):
+    """``name``'s :func:`score_scenes` on ``scenes`` (from ``start``) with the stage's settings,
+    behind a progress bar."""
     from ellipsemap.evaluation.one_pass import score_scenes
 
-    bar = _bar(f"{name}: {len(scenes)} test scenes{what}")
+    bar = _bar(f"{name}: {len(scenes) - start} test scenes{what}")
     return score_scenes(
-        name, detect, scenes, min_visible=int(c.min_visible), gate_min=float(c.gate_min), progress=bar
+        name,
+        detect,
+        scenes,
+        min_visible=int(c.min_visible),
+        gate_min=float(c.gate_min),
+        progress=bar,
+        start=start,
     )
 
 
 def _apart_scores(cfg, c, runtimes: dict, multi: dict, n_tables: int) -> dict:
     """The one-pass and reference detectors' recall by gap on ``apart_scenes`` test scenes (the
     whole split for null), for the apart target: ``{"n_scenes": N, "by_gap": {name: rows}}``. At
-    most the tables' ``n_tables`` scenes, it is the tables' own scoring, on those."""
+    most the tables' ``n_tables`` scenes, it is the tables' own scoring, on those; beyond them,
+    the scenes after the tables' are scored and pooled with the tables' rows (the first
+    ``n_tables`` scenes are the tables', scored once)."""
     from ellipsemap.data.scenes import read_scenes
+    from ellipsemap.evaluation.one_pass import pooled_rows
 
     names = [n for n in (str(c.one_pass), str(c.reference)) if n in runtimes]
     limit = None if c.apart_scenes is None else int(c.apart_scenes)
@@ -126,7 +136,13 @@ def _apart_scores(cfg, c, runtimes: dict, multi: dict, n_tables: int) -> dict:
     scenes = read_scenes(cfg.paths.scenes, "test", limit=limit)
     if len(scenes) <= n_tables:  # the split holds no more than the tables scored
         return tables
-    by_gap = {name: _score(c, name, runtimes[name].detect, scenes, ", apart target").by_gap for name in names}
+    by_gap = {
+        name: pooled_rows(
+            multi[name].by_gap,
+            _score(c, name, runtimes[name].detect, scenes, ", apart target", start=n_tables).by_gap,
+        )
+        for name in names
+    }
     return {"n_scenes": len(scenes), "by_gap": by_gap}
 
 
