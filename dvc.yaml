@@ -259,6 +259,7 @@ stages:
       - src/ellipsemap/runtime/resample.py
       - src/ellipsemap/runtime/situation_awareness.py
       - src/ellipsemap/sensor.py
+      - src/ellipsemap/settings.py
       - src/ellipsemap/stages/__init__.py
       - src/ellipsemap/stages/evaluate.py
       - data/synthetic
@@ -319,6 +320,7 @@ stages:
       - src/ellipsemap/runtime/ros/serialise.py
       - src/ellipsemap/runtime/situation_awareness.py
       - src/ellipsemap/sensor.py
+      - src/ellipsemap/settings.py
       - src/ellipsemap/stages/__init__.py
       - src/ellipsemap/stages/legs.py
       - data/real/labelled
@@ -378,6 +380,7 @@ stages:
       - src/ellipsemap/runtime/resample.py
       - src/ellipsemap/runtime/situation_awareness.py
       - src/ellipsemap/sensor.py
+      - src/ellipsemap/settings.py
       - src/ellipsemap/sim
       - src/ellipsemap/stages/__init__.py
       - src/ellipsemap/stages/one_pass.py
@@ -428,6 +431,7 @@ stages:
       - src/ellipsemap/runtime/resample.py
       - src/ellipsemap/runtime/situation_awareness.py
       - src/ellipsemap/sensor.py
+      - src/ellipsemap/settings.py
       - src/ellipsemap/sim/__init__.py
       - src/ellipsemap/sim/campaign.py
       - src/ellipsemap/sim/metrics.py

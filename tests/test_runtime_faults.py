@@ -399,3 +399,33 @@ def test_a_missing_runtime_config_is_an_error_naming_the_fix(tmp_path):
 
     with pytest.raises(FileNotFoundError, match="ELLIPSEMAP_CONF"):
         load_runtime_config(tmp_path / "absent")
+
+
+@pytest.mark.parametrize(
+    "override, named",
+    [
+        ({"sigma_a": "0.3"}, r"mapping\.sigma_a='0\.3' must be a number"),
+        ({"confirm_hits": 2.5}, r"mapping\.confirm_hits=2\.5 must be a whole number"),
+        ({"axis_swap": "yes"}, r"mapping\.axis_swap='yes' must be true or false"),
+        ({"assignment_cost": "nearest"}, r"assignment_cost='nearest' must be one of"),
+        ({"range_max": "10"}, r"perception\.range_max='10' must be a number"),
+        ({"min_hits": 4.5}, r"perception\.min_hits=4\.5 must be a whole number"),
+        ({"lambda_join_deg": "off"}, r"perception\.lambda_join_deg='off' must be a number or null"),
+        ({"pose_max_age": "0.2"}, r"input\.pose_max_age='0\.2' must be a number"),
+        ({"clock_confirm_scans": 3.7}, r"input\.clock_confirm_scans=3\.7 must be a whole number"),
+        ({"threads": "2"}, r"detector\.threads='2' must be a whole number"),
+        ({"max_batch": 0}, r"max_batch=0 >= 1"),
+        ({"log_severity": 7}, r"detector\.log_severity=7 must lie in 0\.\.4"),
+        ({"noise": "cards"}, r"detector\.noise='cards' must be card, card_polar, mapping"),
+    ],
+)
+def test_a_setting_of_the_wrong_kind_is_refused_at_load_with_its_name(tmp_path, override, named):
+    """A setting the runtime would choke on at every scan (a string where a number belongs, a
+    fraction where a count does) stops it at load, naming the setting; the right kinds load."""
+    path, _ = tiny_model(tmp_path)
+    with pytest.raises(ValueError, match=named):
+        SituationAwareness.from_model(path, **override)
+    sa = SituationAwareness.from_model(path, sigma_a=1, min_hits=4.0, lambda_join_deg=None, threads=1)
+    assert sa.map_config.sigma_a == 1.0 and isinstance(sa.map_config.sigma_a, float)
+    assert sa.front_end.cfg.min_hits == 4 and isinstance(sa.front_end.cfg.min_hits, int)
+    assert sa.process(0.0, scan(), (0.0, 0.0, 0.0)) and sa.stats()["scans_processed"] == 1

@@ -31,9 +31,9 @@ from scipy.optimize import linear_sum_assignment
 from scipy.stats import chi2
 
 from ellipsemap.geometry import wrap_angle
+from ellipsemap.mapping.config import ASSIGNMENT_COSTS as COSTS
 from ellipsemap.mapping.element import NZ, Z_PSI, residual_z
 
-COSTS = ("likelihood", "mahalanobis")
 _BIG = 1e12
 _SWAP = np.array([0, 1, 2, 4, 3])
 

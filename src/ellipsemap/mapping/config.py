@@ -14,6 +14,10 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
+from ellipsemap.settings import check_kinds
+
+ASSIGNMENT_COSTS = ("likelihood", "mahalanobis")
+
 
 @dataclass(frozen=True)
 class MappingConfig:
@@ -56,6 +60,7 @@ class MappingConfig:
     manoeuvre_max_gap: float = 1.0
 
     def __post_init__(self):
+        check_kinds(self, "mapping")
         rows = np.atleast_2d(np.asarray(self.detection_sigma, dtype=np.float64))
         ranges = tuple(float(r) for r in self.detection_sigma_range)
         object.__setattr__(self, "detection_sigma_range", ranges)
@@ -109,6 +114,8 @@ class MappingConfig:
             )
         if self.initiation_clearance < 0:
             raise ValueError("initiation_clearance must be >= 0 (times an element's radii; 0 = no test)")
+        if self.assignment_cost not in ASSIGNMENT_COSTS:
+            raise ValueError(f"assignment_cost={self.assignment_cost!r} must be one of {ASSIGNMENT_COSTS}")
         if not 0.0 < self.gate_probability < 1.0:
             raise ValueError("gate_probability must lie in (0, 1)")
         if not 1 <= self.confirm_hits <= self.confirm_window <= 64:

@@ -11,6 +11,7 @@ from ellipsemap.perception.projection import HorizontalProjection
 from ellipsemap.perception.range_limiter import ArenaFilter, RangeLimiter
 from ellipsemap.perception.segmentation import AdaptiveBreakpointSegmenter, Segmentation
 from ellipsemap.sensor import LidarGeometry
+from ellipsemap.settings import check_kinds
 
 
 @dataclass(frozen=True)
@@ -31,6 +32,9 @@ class FrontEndConfig:
     drop_fov_edge: bool = True
     max_segments: int = 32
     near_breaks: bool = True
+
+    def __post_init__(self):
+        check_kinds(self, "perception")
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "FrontEndConfig":

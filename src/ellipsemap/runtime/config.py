@@ -11,6 +11,7 @@ from typing import Any, Mapping
 import yaml
 
 from ellipsemap.compose import conf_dir
+from ellipsemap.settings import check_kinds
 
 SECTIONS = ("perception", "mapping", "detector", "input", "grouping")
 
@@ -63,6 +64,38 @@ def apply_overrides(config: dict, overrides: dict, known: dict) -> dict:
     return out
 
 
+DETECTOR_NOISE = ("card", "card_polar", "mapping")
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """The ONNX detector at run time (``conf/runtime/detector.yaml``): every key required, the
+    code holds no default for them (the YAML says what each one means)."""
+
+    threads: int
+    providers: tuple
+    optimization: str
+    min_radius: float
+    max_batch: int
+    log_severity: int
+    noise: str
+
+    def __post_init__(self):
+        check_kinds(self, "detector")
+        object.__setattr__(self, "providers", tuple(self.providers))
+        if self.threads < 0 or self.max_batch < 1 or not self.min_radius > 0:
+            raise ValueError(
+                f"detector.threads={self.threads} must be >= 0 (0 = ONNX Runtime's default), "
+                f"max_batch={self.max_batch} >= 1 and min_radius={self.min_radius} > 0"
+            )
+        if not 0 <= self.log_severity <= 4:
+            raise ValueError(
+                f"detector.log_severity={self.log_severity} must lie in 0..4 (0 verbose, 3 errors only)"
+            )
+        if self.noise not in DETECTOR_NOISE:
+            raise ValueError(f"detector.noise={self.noise!r} must be {', '.join(DETECTOR_NOISE)}")
+
+
 @dataclass(frozen=True)
 class InputConfig:
     """What the runtime accepts (``conf/runtime/input.yaml``; a test checks that the defaults agree)."""
@@ -80,12 +113,7 @@ class InputConfig:
     resampler_cache: int = 8
 
     def __post_init__(self):
-        for f in dataclasses.fields(self):
-            if f.type in ("float", "int"):
-                value = getattr(self, f.name)
-                if isinstance(value, bool) or not isinstance(value, (int, float)):
-                    raise ValueError(f"input.{f.name}={value!r} must be a number")
-                object.__setattr__(self, f.name, float(value) if f.type == "float" else int(value))
+        check_kinds(self, "input")
         if self.geometry_mismatch not in ("resample", "refuse"):
             raise ValueError(f"input.geometry_mismatch={self.geometry_mismatch!r} must be resample or refuse")
         for name in ("pose_max_age", "max_abs_stamp", "max_abs_position", "max_valid_range"):

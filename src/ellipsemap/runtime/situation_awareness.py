@@ -27,7 +27,13 @@ from ellipsemap.mapping.frames import Calibration
 from ellipsemap.mapping.lifecycle import OcclusionTest
 from ellipsemap.perception import FrontEnd, FrontEndConfig
 from ellipsemap.runtime.clock import DUPLICATE, GLITCH, RESET, STALE, ClockPolicy
-from ellipsemap.runtime.config import InputConfig, apply_overrides, default_runtime_dir, load_runtime_config
+from ellipsemap.runtime.config import (
+    DetectorConfig,
+    InputConfig,
+    apply_overrides,
+    default_runtime_dir,
+    load_runtime_config,
+)
 from ellipsemap.runtime.detector import Detector, card_path_for
 from ellipsemap.runtime.inputs import InputError, as_pose6, as_ranges, as_stamp, valid_beams
 from ellipsemap.runtime.one_pass import OnePassDetector, is_one_pass
@@ -37,7 +43,7 @@ from ellipsemap.sensor import LidarGeometry
 log = logging.getLogger("ellipsemap.runtime")
 
 # conf/runtime/detector.yaml's keys: every one is needed (no default in the code), each may be overridden
-DETECTOR_KEYS = {"threads", "providers", "optimization", "min_radius", "max_batch", "log_severity", "noise"}
+DETECTOR_KEYS = {f.name for f in dataclasses.fields(DetectorConfig)}
 INPUT_KEYS = {f.name for f in dataclasses.fields(InputConfig)}
 
 
@@ -207,22 +213,21 @@ class SituationAwareness:
                 f"{where / 'detector.yaml'} (conf/runtime/detector.yaml has them all; the code "
                 "holds no default for them)"
             )
+        d = DetectorConfig(**{k: d[k] for k in DETECTOR_KEYS})
         loading = dict(
-            threads=int(d["threads"]) or None,
-            providers=d["providers"],
-            optimization=d["optimization"],
-            min_radius=float(d["min_radius"]),
-            log_severity=int(d["log_severity"]),
+            threads=d.threads or None,
+            providers=list(d.providers),
+            optimization=d.optimization,
+            min_radius=d.min_radius,
+            log_severity=d.log_severity,
         )
         card_path = card_path_for(onnx_path)
         card = json.loads(card_path.read_text()) if card_path.exists() else None
         if card is not None and is_one_pass(card):  # one call per scan, no segmentation
             detector = OnePassDetector.from_onnx(onnx_path, card, grouping=config.get("grouping"), **loading)
         else:
-            detector = Detector.from_onnx(onnx_path, card, max_batch=int(d["max_batch"]), **loading)
-        noise = d["noise"]
-        if noise not in ("card", "card_polar", "mapping"):
-            raise ValueError(f"detector.noise={noise!r} must be card, card_polar or mapping")
+            detector = Detector.from_onnx(onnx_path, card, max_batch=d.max_batch, **loading)
+        noise = d.noise
         # R from the card unless the caller sets the noise model itself (sd, ranges or frame)
         own = any(k.split("__")[-1] in NOISE_KEYS for k in overrides)
         if noise in ("card", "card_polar") and not own:
