@@ -495,6 +495,19 @@ def test_output_is_the_canonical_view_of_every_element_predicted():
         np.testing.assert_allclose(out["cov_v"][i], e.P[2:4, 2:4])
         assert out["var_psi"][i] == e.P[4, 4] and out["var_w"][i] == e.P[5, 5]
         assert out["last_update"][i] == e.last_update
+    before = m.elements  # back in time: extrapolated, as predicted() does
+    for e, t, cov_t in zip(
+        m.predicted(m.time - 0.2), m.output(m.time - 0.2)["t"], m.output(m.time - 0.2)["cov_t"]
+    ):
+        np.testing.assert_allclose(t, e.x[:2])
+        np.testing.assert_allclose(cov_t, e.P[:2, :2])
+    x, P = m._x.copy(), m._P.copy()
+    for out_now in (m.output(), m.output(m.time), m.output(m.time + 0.1)):  # the caller's arrays
+        for key in ("t", "v", "r", "cov_t", "cov_v", "cov_r", "psi", "w"):
+            out_now[key][...] = np.nan
+    np.testing.assert_array_equal(m._x, x)
+    np.testing.assert_array_equal(m._P, P)
+    assert [e.id for e in before] == m.output()["id"].tolist()
     now, at_time = m.output(), m.output(m.time)  # at the map's time nothing is predicted
     for e, t, v, cov_v in zip(m.predicted(m.time), at_time["t"], at_time["v"], at_time["cov_v"]):
         np.testing.assert_array_equal(t, e.x[:2])

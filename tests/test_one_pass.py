@@ -349,17 +349,42 @@ def test_scene_scores_bin_every_object_by_gap_and_hidden_fraction():
     assert s.by_gap[-1]["objects"] == 1 and s.by_gap[-1]["recall"] == 1.0  # alone, [0.3, inf]
     assert s.by_gap[0]["objects"] == 2 and s.by_gap[0]["recall"] == 0.5
 
-    # scored in two parts (the apart target's scenes after the tables'), pooled: the same table
-    from ellipsemap.evaluation.one_pass import pooled_rows
 
-    Scenes.ranges = np.array([[0.0] * 4, [1.0] * 4])
-    detect = lambda r: found[int(r[0])]  # noqa: E731
+def test_scene_scores_in_two_parts_pool_to_the_scores_of_all():
+    """The apart target scores the scenes after the tables' and pools them with the tables' rows:
+    the same table as scoring every scene at once, the bins both parts fill included."""
+    from ellipsemap.evaluation.one_pass import pooled_rows, score_scenes
+
+    lone, pair = [[3, 0, 0, 0.3, 0.2], [np.nan] * 5], [[5, 0, 0, 0.3, 0.2], [5, 0.62, 0, 0.3, 0.2]]
+
+    class Scenes:  # alone and found; a touching pair, one found; alone and missed; alone and found
+        ranges = np.arange(4.0)[:, None] * np.ones((4, 4))
+        objects = np.array([lone, pair, lone, lone])
+        visible = np.array([[20, 0], [20, 20], [20, 0], [20, 0]])
+        gap = np.array([[np.inf, np.nan], [0.01, 0.01], [np.inf, np.nan], [np.inf, np.nan]])
+        hidden = np.array([[0.0, np.nan], [0.3, 1.0], [0.0, np.nan], [0.0, np.nan]])
+
+        def __len__(self):
+            return 4
+
+    found = {
+        0: [[3, 0, 0, 0.3, 0.2]],
+        1: [[5, 0.6, 0, 0.3, 0.2]],
+        2: np.zeros((0, 5)),
+        3: [[3, 0, 0, 0.3, 0.2]],
+    }
+    detect = lambda r: np.asarray(found[int(r[0])], float).reshape(-1, 5)  # noqa: E731
     whole = score_scenes("x", detect, Scenes())
-    first, rest = score_scenes("x", detect, Scenes(), n=1), score_scenes("x", detect, Scenes(), start=1)
-    assert first.overall["objects"] == 1 and rest.overall["objects"] == 2
-    assert pooled_rows(first.by_gap, rest.by_gap) == whole.by_gap == s.by_gap
+    assert whole.by_gap[-1]["objects"] == 3 and whole.by_gap[-1]["found"] == 2  # alone: 2 of 3
+    for cut in (1, 2, 3):
+        first, rest = (
+            score_scenes("x", detect, Scenes(), n=cut),
+            score_scenes("x", detect, Scenes(), start=cut),
+        )
+        assert first.by_gap[-1]["objects"] and rest.by_gap[-1]["objects"]  # both parts fill the bin
+        assert pooled_rows(first.by_gap, rest.by_gap) == whole.by_gap
     with pytest.raises(ValueError, match="no scene to score"):
-        score_scenes("x", detect, Scenes(), start=2)
+        score_scenes("x", detect, Scenes(), start=4)
 
 
 def test_the_report_counts_misses_where_objects_are_apart_against_the_reference():

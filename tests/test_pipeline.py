@@ -102,8 +102,6 @@ def test_the_whole_smoke_pipeline_runs_every_stage(repo_copy):
     # the apart target on more scenes than the tables, by the one-pass and reference detectors alone
     assert one_pass["n_scenes"] == 40 and one_pass["apart"]["n_scenes"] == 60
     assert set(one_pass["apart"]["by_gap"]) == {"scan", "vgg"}
-    for tables, apart in zip(one_pass["multi"]["scan"]["by_gap"], one_pass["apart"]["by_gap"]["scan"]):
-        assert apart["objects"] >= tables["objects"] and apart["found"] >= tables["found"]  # pooled with them
     legs = json.loads((repo_copy / "metrics/legs.json").read_text())
     assert {"vgg", "vgg.int8", "alexnet", "sensor_aware"} <= set(legs) and legs["vgg"]["all"]["labels"] > 0
     sitl = json.loads((repo_copy / "metrics/sitl.json").read_text())

@@ -405,6 +405,10 @@ def test_a_missing_runtime_config_is_an_error_naming_the_fix(tmp_path):
     "override, named",
     [
         ({"sigma_a": "0.3"}, r"mapping\.sigma_a='0\.3' must be a number"),
+        ({"sigma_a": "1e-3"}, r"'1e-3' is text; give the number itself"),
+        ({"sigma_a": True}, r"mapping\.sigma_a=True must be a number"),
+        ({"min_hits": True}, r"perception\.min_hits=True must be a whole number"),
+        ({"providers": "CPUExecutionProvider"}, r"detector\.providers='CPUExecutionProvider' must be a list"),
         ({"confirm_hits": 2.5}, r"mapping\.confirm_hits=2\.5 must be a whole number"),
         ({"axis_swap": "yes"}, r"mapping\.axis_swap='yes' must be true or false"),
         ({"assignment_cost": "nearest"}, r"assignment_cost='nearest' must be one of"),
@@ -429,3 +433,18 @@ def test_a_setting_of_the_wrong_kind_is_refused_at_load_with_its_name(tmp_path, 
     assert sa.map_config.sigma_a == 1.0 and isinstance(sa.map_config.sigma_a, float)
     assert sa.front_end.cfg.min_hits == 4 and isinstance(sa.front_end.cfg.min_hits, int)
     assert sa.process(0.0, scan(), (0.0, 0.0, 0.0)) and sa.stats()["scans_processed"] == 1
+    assert SituationAwareness.from_model(path, providers=None).detector is not None  # none: the CPU
+
+
+def test_the_map_output_keeps_the_tentative_elements_unless_asked_for_the_confirmed():
+    """``map()`` lists every element with its status; ``confirmed_only`` drops the one just seen
+    once (tentative), at the map's time and predicted ahead alike."""
+    sa, t = mapped()
+    B = [-2.0, 2.5, 0.0, 0.4, 0.25]
+    assert sa.process(t, scan((A, B)), (0.0, 0.0, 0.0))
+    for stamp in (None, t, t + 0.5):
+        everything, confirmed = sa.map(stamp), sa.map(stamp, confirmed_only=True)
+        assert len(everything) == 2 and [e.status for e in everything].count("tentative") == 1
+        assert (
+            len(confirmed) == 1 and confirmed[0].confirmed and confirmed[0].t == pytest.approx(A[:2], abs=0.1)
+        )

@@ -15,9 +15,11 @@ import numbers
 import numpy as np
 
 
-def _kind(annotation: str) -> tuple[str | None, bool]:
-    """``(scalar kind or None, None allowed)`` of a field's annotation (a string: postponed)."""
-    parts = [p.strip() for p in str(annotation).split("|")]
+def _kind(annotation) -> tuple[str | None, bool]:
+    """``(scalar kind or None, None allowed)`` of a field's annotation (a string when postponed,
+    else the type itself)."""
+    text = annotation if isinstance(annotation, str) else getattr(annotation, "__name__", str(annotation))
+    parts = [p.strip() for p in text.split("|")]
     optional = "None" in parts
     parts = [p for p in parts if p != "None"]
     kind = parts[0] if len(parts) == 1 and parts[0] in ("float", "int", "bool", "str") else None
@@ -33,7 +35,12 @@ def _checked(kind: str, value):
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         return None
     if kind == "float":
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:  # an int past any float
+            return None
+    if isinstance(value, numbers.Integral):
+        return int(value)
     return int(value) if math.isfinite(value) and float(value).is_integer() else None
 
 
@@ -53,6 +60,18 @@ def check_kinds(settings, section: str) -> None:
             what = {"float": "a number", "int": "a whole number", "bool": "true or false", "str": "a string"}
             raise ValueError(
                 f"{section}.{f.name}={value!r} must be {what[kind]}{' or null' if optional else ''} "
-                f"(conf/runtime/{section}.yaml, or the override of that name)"
+                f"(conf/runtime/{section}.yaml, or the override of that name){_hint(kind, value)}"
             )
         object.__setattr__(settings, f.name, checked)
+
+
+def _hint(kind: str, value) -> str:
+    """What to write instead, for a number that arrived as text (YAML reads ``1e-3`` as a string:
+    it wants ``1.0e-3``)."""
+    if kind not in ("float", "int") or not isinstance(value, str):
+        return ""
+    try:
+        float(value)
+    except ValueError:
+        return ""
+    return f": {value!r} is text; give the number itself (in YAML with a dot, 1.0e-3, not 1e-3)"

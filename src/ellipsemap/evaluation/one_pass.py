@@ -78,7 +78,7 @@ def score_scenes(
         seconds[k] = time.perf_counter() - t0
         matches.append(match_ellipses(det, scenes.objects[i], scenes.visible[i], min_visible, gate_min))
     if not matches:
-        raise ValueError(f"no scene to score: scenes {span.start}..{n - 1} of {len(scenes)}")
+        raise ValueError(f"no scene to score: start={start} at or past the last of {n} scenes")
     found = np.concatenate([m.found for m in matches])
     counts = np.concatenate([m.counts for m in matches])
     gap = np.nan_to_num(scenes.gap[span.start : n].reshape(-1), nan=np.inf, posinf=np.inf)

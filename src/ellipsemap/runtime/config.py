@@ -67,13 +67,21 @@ def apply_overrides(config: dict, overrides: dict, known: dict) -> dict:
 DETECTOR_NOISE = ("card", "card_polar", "mapping")
 
 
+def _items(value) -> list:
+    """The items of a list-like setting (a list, a tuple, an OmegaConf ListConfig), else [None]."""
+    try:
+        return list(value)
+    except TypeError:
+        return [None]
+
+
 @dataclass(frozen=True)
 class DetectorConfig:
     """The ONNX detector at run time (``conf/runtime/detector.yaml``): every key required, the
     code holds no default for them (the YAML says what each one means)."""
 
     threads: int
-    providers: tuple
+    providers: tuple | None
     optimization: str
     min_radius: float
     max_batch: int
@@ -82,7 +90,13 @@ class DetectorConfig:
 
     def __post_init__(self):
         check_kinds(self, "detector")
-        object.__setattr__(self, "providers", tuple(self.providers))
+        providers = () if self.providers is None else self.providers  # none: the CPU
+        if isinstance(providers, str) or not all(isinstance(p, str) for p in _items(providers)):
+            raise ValueError(
+                f"detector.providers={self.providers!r} must be a list of ONNX Runtime provider names, "
+                "e.g. [CPUExecutionProvider]"
+            )
+        object.__setattr__(self, "providers", tuple(providers))
         if self.threads < 0 or self.max_batch < 1 or not self.min_radius > 0:
             raise ValueError(
                 f"detector.threads={self.threads} must be >= 0 (0 = ONNX Runtime's default), "
