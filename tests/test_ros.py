@@ -352,3 +352,26 @@ def test_a_shutdown_landing_while_the_executor_waits_is_a_clean_stop(
         with pytest.raises(RCLError):
             node_module.node_main([])
     assert "3 scans received" in capsys.readouterr().err  # the summary, either way
+
+
+def _fields(msg):
+    """A fake message's fields as nested plain values, to compare two messages."""
+    if hasattr(msg, "__dict__"):
+        return {k: _fields(v) for k, v in vars(msg).items()}
+    return msg.tolist() if isinstance(msg, np.ndarray) else msg
+
+
+def test_reused_markers_carry_nothing_of_the_map_before(fake_rclpy):
+    """The node refills the Marker objects of the last map for the next: each published marker
+    equals one made fresh from its spec, after a map of more elements and of other kinds."""
+    node = ros.SituationAwarenessNode(parameter_overrides={"classical": "direct", "pose_type": "none"})
+    Marker = fake_rclpy["visualization_msgs.msg"].Marker
+    element = {"t": [2.0, 1.0], "r": [0.4, 0.2], "psi": 0.3}
+    before = [{**element, "id": i, "confirmed": i % 2 == 0} for i in range(3)]
+    after = [{**element, "id": 7, "t": [-1.0, 4.0], "psi": -1.2, "confirmed": False}]
+    node._markers(ros.marker_specs(before, 1.0, "map", height=0.5))
+    specs = ros.marker_specs(after, 2.0, "odom", height=1.5)
+    reused = node._markers(specs)
+    assert len(reused) == len(specs) == 3 and reused[1] is node._marker_pool[1]  # reused, not made
+    for m, spec in zip(reused, specs):
+        assert _fields(m) == _fields(ros.node._fill(Marker(), spec))

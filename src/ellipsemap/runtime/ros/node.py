@@ -113,6 +113,7 @@ class SituationAwarenessNode:
         from visualization_msgs.msg import Marker, MarkerArray
 
         self._Marker, self._MarkerArray, self._String = Marker, MarkerArray, String
+        self._marker_pool: list = []  # the markers of the last map, refilled for the next
         self.node = Node(node_name, parameter_overrides=_as_parameters(parameter_overrides))
         self.counts: Counter = Counter()  # messages received, used, refused; maps published
         log = self.node.get_logger()
@@ -278,16 +279,23 @@ class SituationAwarenessNode:
         self.publish(frame)
         return True
 
+    def _markers(self, specs: list[dict]) -> list:
+        """One Marker per spec, reused from map to map: making a Marker costs more than filling
+        one, and ``publish`` serialises the message before it returns. A place in the list keeps
+        its kind (the DELETEALL first, then a cylinder and a label per element), and each kind sets
+        the same fields every time, so nothing of an earlier map is left in a reused one."""
+        pool = self._marker_pool
+        while len(pool) < len(specs):
+            pool.append(self._Marker())
+        return [_fill(m, spec) for m, spec in zip(pool, specs)]
+
     def publish(self, frame: ScanFrame) -> None:
         elements = self.sa.map(frame.stamp)
         world = (
             self.world_frame or (frame.frame_id if self.pose_type == "none" else self._pose_frame) or "map"
         )
         arr = self._MarkerArray()
-        arr.markers = [
-            _fill(self._Marker(), s)
-            for s in marker_specs(elements, frame.stamp, world, height=self.marker_height)
-        ]
+        arr.markers = self._markers(marker_specs(elements, frame.stamp, world, height=self.marker_height))
         self.markers_pub.publish(arr)
         text = self._String()
         text.data = map_to_json(elements, frame.stamp)
