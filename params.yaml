@@ -157,7 +157,7 @@ scan_net:
     min_reach: 0.04
     min_votes: 3
     max_objects: 32
-    occlusion_beams: 2
+    occlusion_beams: 1
   batch_size: 32
   eval_batch_size: 256
   lr: 0.002

@@ -161,9 +161,16 @@ def test_an_object_beside_a_nearer_return_is_flagged_occluded():
     votes[:, 3:] = [0.2, 0.1]
     votes[10:20, :2] = [5.1, 0.0]
     votes[30:38, :2] = [5.1, 2.0]
-    groups = group_votes(prob, votes, ranges, GroupingConfig())
-    order = np.argsort(groups.ellipses[:, 1])
-    assert groups.occluded[order].tolist() == [True, False]
+
+    def flags(cfg, ranges=ranges):
+        groups = group_votes(prob, votes, ranges, cfg)
+        return groups.occluded[np.argsort(groups.ellipses[:, 1])].tolist()
+
+    assert flags(GroupingConfig(occlusion_beams=2)) == [True, False]  # 2 beams past its last one
+    assert flags(GroupingConfig(occlusion_beams=1)) == [False, False]  # out of a 1-beam reach
+    right_beside = ranges.copy()
+    right_beside[20], right_beside[21] = 3.0, np.nan
+    assert flags(GroupingConfig(), right_beside) == [True, False]  # the default reach: 1 beam
 
 
 def _grouping_by_hand(prob, votes, ranges, cfg):

@@ -6,4 +6,4 @@
 #   min_reach: 0.04       # m: and at least this far
 #   min_votes: 3          # an object needs this many votes
 #   max_objects: 32       # objects per scan at most
-#   occlusion_beams: 2    # a nearer return within this many beams of an object's edge: it may be cut off
+#   occlusion_beams: 1    # a nearer return within this many beams of an object's edge: it may be cut off

@@ -17,7 +17,7 @@ grouping:                # votes to objects (src/ellipsemap/grouping.py), writte
   min_reach: 0.04        # m: and at least this far
   min_votes: 3           # an object needs this many votes
   max_objects: 32        # objects per scan at most
-  occlusion_beams: 2     # a nearer return within this many beams of an object's edge: it may be cut off
+  occlusion_beams: 1     # a nearer return within this many beams of an object's edge: it may be cut off
 batch_size: 32           # scenes per step (per rank)
 eval_batch_size: 256
 lr: 2.0e-3               # Adam's peak lr

@@ -32,7 +32,7 @@ class GroupingConfig:
     min_reach: float = 0.04
     min_votes: int = 3
     max_objects: int = 32
-    occlusion_beams: int = 2
+    occlusion_beams: int = 1
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "GroupingConfig":
