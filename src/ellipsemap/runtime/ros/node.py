@@ -280,10 +280,10 @@ class SituationAwarenessNode:
         return True
 
     def _markers(self, specs: list[dict]) -> list:
-        """One Marker per spec, reused from map to map: making a Marker costs more than filling
-        one, and ``publish`` serialises the message before it returns. A place in the list keeps
-        its kind (the DELETEALL first, then a cylinder and a label per element), and each kind sets
-        the same fields every time, so nothing of an earlier map is left in a reused one."""
+        """One Marker per spec, reused from map to map instead of made anew (``publish``
+        serialises the message before it returns). A place in the list keeps its kind (the
+        DELETEALL first, then a cylinder and a label per element), and each kind sets the same
+        fields every time, so nothing of an earlier map is left in a reused one."""
         pool = self._marker_pool
         while len(pool) < len(specs):
             pool.append(self._Marker())
