@@ -13,6 +13,10 @@ from ellipsemap.mapping.element import (
     NDX,
     NZ,
     X_Q,
+    X_T,
+    X_V,
+    coast_decay,
+    coasted_time,
     error,
     fx,
     hx,
@@ -115,6 +119,56 @@ def test_process_noise_is_consistent_over_split_intervals():
     Q12 = F2 @ process_noise(0.05, **s) @ F2.T + process_noise(0.03, **s)
     np.testing.assert_allclose(Q12, process_noise(0.08, **s), atol=1e-15)
     assert np.all(np.linalg.eigvalsh(process_noise(0.05, **s)) > 0)
+
+
+def test_coast_decay_is_the_ornstein_uhlenbeck_mean():
+    """An unseen element's predicted mean against the Singer model's linear ODE, dt' = v,
+    v' = -v / tau, integrated by the matrix exponential over the coasted part of the step
+    (constant velocity before it); the rest of the state as eqs. 8-12 say; the same mean in one
+    step or two; tau = inf is constant velocity."""
+    from scipy.linalg import expm
+
+    rng = np.random.default_rng(11)
+    tau, dt, coasted = 0.8, 0.5, 0.3
+    A = np.zeros((4, 4))
+    A[:2, 2:] = np.eye(2)
+    A[2:, 2:] = -np.eye(2) / tau
+    cv = np.eye(4)
+    cv[:2, 2:] = (dt - coasted) * np.eye(2)
+    for _ in range(3):
+        x = state(rng)
+        x1 = coast_decay(fx(x, dt)[None], [coasted], tau)[0]
+        tv = expm(A * coasted) @ cv @ np.concatenate([x[X_T], x[X_V]])
+        np.testing.assert_allclose(np.concatenate([x1[X_T], x1[X_V]]), tv, atol=1e-12)
+        np.testing.assert_array_equal(x1[4:], fx(x, dt)[4:])
+        # two steps of 0.25 s, the onset inside the first, give the one step's mean
+        onset = dt - coasted
+        half = coast_decay(fx(x, dt / 2)[None], coasted_time(0.0, dt / 2, [0.0], onset), tau)[0]
+        two = coast_decay(fx(half, dt / 2)[None], coasted_time(dt / 2, dt, [0.0], onset), tau)[0]
+        np.testing.assert_allclose(two, x1, atol=1e-12)
+        np.testing.assert_array_equal(coast_decay(fx(x, dt)[None], [coasted], np.inf)[0], fx(x, dt))
+    assert coasted_time(1.0, 1.5, [0.9, 0.3, 1.4], 0.3).tolist() == pytest.approx([0.3, 0.5, 0.0])
+
+
+def test_element_predict_decays_the_mean_velocity_of_an_unseen_element_only():
+    """Unseen for longer than coast_decay_after, the mean comes to rest; the covariance is still
+    the constant-velocity model's (the walker may have kept on), seen or not."""
+    cfg = MappingConfig(coast_decay_time=1.0, coast_decay_after=0.3)
+    x, P = make_state([2.0, 1.0], [0.6, 0.0], 0.0, 0.0, [0.3, 0.2]), np.eye(NDX) * 0.01
+    seen = Element(id=0, x=x, P=P, stamp=0.0, created=0.0, last_update=0.0)
+    ahead = seen.copy().predict(0.2, cfg)  # within coast_decay_after: constant velocity
+    np.testing.assert_allclose(ahead.x, fx(x, 0.2))
+    far = seen.copy().predict(2.3, cfg)
+    np.testing.assert_allclose(far.v, [0.6 * np.exp(-2.0), 0.0])
+    np.testing.assert_allclose(far.t, [2.0 + 0.6 * (0.3 + 1.0 - np.exp(-2.0)), 1.0])
+    np.testing.assert_array_equal(far.P, predict(x, P, 2.3, cfg.sigma_a, cfg.sigma_alpha, cfg.sigma_r)[1])
+    steps = seen.copy()
+    for _ in range(46):
+        steps.predict(0.05, cfg)
+    np.testing.assert_allclose(steps.x, far.x, atol=1e-12)
+    # a partial view at 0 (last_seen) with the last whole one at -1: no decay yet
+    partly = Element(id=0, x=x, P=P, stamp=0.0, created=-1.0, last_update=-1.0, last_seen=0.0)
+    np.testing.assert_allclose(partly.copy().predict(0.2, cfg).x, fx(x, 0.2))
 
 
 def test_update_is_the_kalman_update_and_joseph_keeps_p_symmetric():

@@ -515,3 +515,53 @@ def test_output_is_the_canonical_view_of_every_element_predicted():
         np.testing.assert_array_equal(cov_v, e.P[2:4, 2:4])
     np.testing.assert_array_equal(now["t"], at_time["t"])
     assert len(SemanticMap().output(1.0)["id"]) == 0
+
+
+@pytest.mark.parametrize("tau", [1.0, np.inf])
+def test_a_walker_turning_back_unseen_is_kept_near_by_the_coast_decay(tau):
+    """A walker at 0.6 m/s goes behind an obstacle (predictably occluded, no detection), turns
+    back unseen after 2 s and comes out where it went in 4 s later: sitl's half-hidden walker.
+    With the velocity decaying once it is unseen, the element stops near where it went in: it
+    stays within 1 m of the walker all through and takes it again with its id. Coasting at
+    constant velocity (tau = inf) it runs on to more than 2 m past the walker."""
+    rng = np.random.default_rng(14)
+    sd = np.array([0.01, 0.01, 0.02, 0.01, 0.01])
+    R = np.diag(sd**2)
+    m = SemanticMap(MappingConfig(coast_decay_time=tau))
+    pos, v = np.array([6.0, -1.0]), np.array([0.0, 0.6])
+    hidden = lambda zhat: np.ones(len(zhat), bool)  # noqa: E731
+    worst, k = 0.0, 0
+    for k in range(200):  # 2 s seen, 4 s hidden (turning at 2 s), 4 s seen
+        if k == 80:
+            v = -v
+        pos = pos + v * DT
+        unseen = 40 <= k < 120
+        z = detect(make_state(pos, v, 0.0, 0.0, [0.25, 0.15]), ORIGIN, None, rng, sd)
+        m.step((k + 1) * DT, z[:0] if unseen else z, R=R, robot_pose=ORIGIN, occluded_fn=hidden)
+        if k == 39:
+            first = m.ids.tolist()
+        if unseen:
+            worst = max(worst, min((np.linalg.norm(e.t - pos) for e in m.elements), default=np.inf))
+    near = [e for e in m.elements if e.confirmed and np.linalg.norm(e.t - pos) < 0.1]
+    assert len(first) == 1 and len(near) == 1
+    if np.isfinite(tau):
+        assert worst < 1.0 and near[0].id == first[0]
+    else:
+        assert worst > 2.0
+
+
+def test_partial_views_count_as_seen_for_the_coast_decay():
+    """A walker seen only cut off for 2 s (partial views update its centre loosely) is not unseen:
+    its velocity is kept, not decayed as an unseen element's is (to exp(-1.7) of it)."""
+    rng = np.random.default_rng(15)
+    cfg = MappingConfig()
+    pos, v = np.array([5.0, -1.0]), np.array([0.0, 0.6])
+    m = SemanticMap(cfg)
+    for k in range(80):  # 2 s whole, then 2 s of partial views only
+        pos = pos + v * DT
+        z = detect(make_state(pos, v, 0.0, 0.0, [0.25, 0.15]), ORIGIN, None, rng, cfg.detection_sigma)
+        m.step((k + 1) * DT, z, robot_pose=ORIGIN, partial=[k >= 40])
+        if k == 39:
+            before = m.elements[0].v[1]
+    assert m.stats["partial_views"] == 40 and len(m) == 1
+    assert before > 0.4 and m.elements[0].v[1] > 0.8 * before

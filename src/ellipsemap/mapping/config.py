@@ -25,6 +25,9 @@ class MappingConfig:
     sigma_a: float = 0.5
     sigma_alpha: float = 1.0
     sigma_r: float = 0.005
+    # the mean velocity of an unseen element decays (Singer's model; the covariance stays eqs. 8-12's)
+    coast_decay_time: float = 1.0
+    coast_decay_after: float = 0.3
     # default detection noise R (eqs. 13-15)
     detection_sigma: tuple = field(default=(0.03, 0.03, 0.05, 0.02, 0.02))  # 5 sd, or a row per range
     detection_sigma_contour: float = 0.02
@@ -111,6 +114,11 @@ class MappingConfig:
         if self.manoeuvre_max_gap < 0:
             raise ValueError(
                 "manoeuvre_max_gap must be >= 0 (s since an element's last update; 0 = no re-gate)"
+            )
+        if not self.coast_decay_time > 0 or not self.coast_decay_after >= 0:
+            raise ValueError(
+                "coast_decay_time must be > 0 (s; .inf = an unseen element keeps its velocity) and "
+                "coast_decay_after >= 0 (s unseen before its velocity starts to decay)"
             )
         if self.initiation_clearance < 0:
             raise ValueError("initiation_clearance must be >= 0 (times an element's radii; 0 = no test)")

@@ -130,6 +130,29 @@ def process_noise(dt, sigma_a, sigma_alpha, sigma_r) -> np.ndarray:
     return Q
 
 
+def coasted_time(start, stamp, last_seen, after) -> np.ndarray:
+    """Seconds of ``[start, stamp]`` after each element, last seen at ``last_seen`` (n,), has gone
+    unseen for ``after`` s: the part of a prediction over which its velocity decays."""
+    onset = np.maximum(np.asarray(last_seen, dtype=np.float64) + after, start)
+    return np.maximum(stamp - onset, 0.0)
+
+
+def coast_decay(x, coasted, tau) -> np.ndarray:
+    """The mean ``x`` (n, 9) of a constant-velocity prediction turned into one whose velocity
+    decayed over its last ``coasted`` (n,) seconds with time constant ``tau`` (s): Singer's
+    Ornstein-Uhlenbeck velocity, ``v+ = k v`` and the centre moved ``tau (1 - k) v`` instead of
+    ``coasted v``, ``k = exp(-coasted / tau)``; the same in one step or several. The mean only:
+    the covariance stays the constant-velocity model's, which allows for an object that kept on,
+    so an unseen element's gate and its deletion (``max_position_trace``) are as without it."""
+    c = np.asarray(coasted, dtype=np.float64).reshape(-1)
+    k = np.exp(-c / float(tau))
+    shift = float(tau) * (1.0 - k) - c if np.isfinite(tau) else np.zeros_like(c)
+    x = np.array(x, dtype=np.float64)
+    x[:, X_T] += shift[:, None] * x[:, X_V]
+    x[:, X_V] *= k[:, None]
+    return x
+
+
 def manoeuvre_noise(horizon, sigma_v) -> np.ndarray:
     """Covariance (8, 8) of a sudden change of velocity ``dv ~ N(0, sigma_v^2 I)`` made ``horizon``
     seconds ago, which the white-acceleration model (``sigma_a``) does not expect: the position
@@ -380,6 +403,7 @@ class Element:
     created: float
     last_update: float  # last measurement update
     last_explained: float = None  # last update or predictable occlusion (drives the timeout)
+    last_seen: float = None  # last update or partial view (a coast's velocity decays after it)
     hits: int = 1
     misses: int = 0  # consecutive misses (occluded scans are not misses)
     confirmed: bool = False
@@ -390,6 +414,8 @@ class Element:
         self.P = np.asarray(self.P, dtype=np.float64)
         if self.last_explained is None:
             self.last_explained = self.last_update
+        if self.last_seen is None:
+            self.last_seen = self.last_update
 
     # --- the filter steps ---
     @classmethod
@@ -402,9 +428,13 @@ class Element:
         return cls(id=id, x=x, P=P, stamp=stamp, created=stamp, last_update=stamp)
 
     def predict(self, dt, config=None) -> "Element":
-        """In place: ``x = f(x, dt)``, ``P = F P F^T + Q`` (eqs. 8-12)."""
+        """In place: ``x = f(x, dt)``, ``P = F P F^T + Q`` (eqs. 8-12), the mean velocity decaying
+        once unseen for ``coast_decay_after`` (:func:`coast_decay`), as the map predicts."""
         cfg = config or MappingConfig()
         self.x, self.P = predict(self.x, self.P, dt, cfg.sigma_a, cfg.sigma_alpha, cfg.sigma_r)
+        coasted = coasted_time(self.stamp, self.stamp + dt, [self.last_seen], cfg.coast_decay_after)
+        if dt > 0 and coasted[0] > 0 and np.isfinite(cfg.coast_decay_time):
+            self.x = coast_decay(self.x[None], coasted, cfg.coast_decay_time)[0]
         self.stamp += dt
         return self
 
@@ -420,7 +450,7 @@ class Element:
         H = measurement_jacobian(robot_pose, calib)
         zhat = hx(self.x, robot_pose, calib)
         self.x, self.P, y, S = update(self.x, self.P, z, R, H, zhat, cfg.min_radius)
-        self.last_update = self.last_explained = self.stamp
+        self.last_update = self.last_seen = self.last_explained = self.stamp
         return y, S
 
     def copy(self) -> "Element":

@@ -1,7 +1,8 @@
 """The semantic map: one error-state EKF per ellipse, kept in stacked arrays.
 
 ``SemanticMap.step`` is the tracker loop of Fig. 3's last component, verb by verb:
-predict every element to the scan's time (eqs. 8-12), associate the predictions with the
+predict every element to the scan's time (eqs. 8-12; the velocity of an element unseen for a
+while decays, Singer's model), associate the predictions with the
 detections (gate, pi flip, global assignment; then a second gate, allowing for a manoeuvre, for
 the recently seen elements left over), update the matched elements (eqs. 13-15),
 coast the rest (a miss unless predictably occluded), confirm, delete, and initiate new elements
@@ -35,6 +36,8 @@ from ellipsemap.mapping.element import (
     X_V,
     X_W,
     Element,
+    coast_decay,
+    coasted_time,
     detection_noise,
     fx,
     hx,
@@ -93,6 +96,7 @@ class SemanticMap:
         self._id = np.zeros(0, dtype=np.int64)
         self._created = np.zeros(0)
         self._last_update = np.zeros(0)
+        self._last_seen = np.zeros(0)  # last whole or partial view (a partial one updates the centre only)
         self._last_explained = np.zeros(0)
         self._hits = np.zeros(0, dtype=np.int64)
         self._misses = np.zeros(0, dtype=np.int64)
@@ -107,6 +111,7 @@ class SemanticMap:
         "_id",
         "_created",
         "_last_update",
+        "_last_seen",
         "_last_explained",
         "_hits",
         "_misses",
@@ -216,7 +221,8 @@ class SemanticMap:
         return z, R, partial
 
     def _predict(self, stamp):
-        """Every element to ``stamp``: ``x = f(x, dt)``, ``P = F P F^T + Q`` (eqs. 8-12)."""
+        """Every element to ``stamp``: ``x = f(x, dt)``, ``P = F P F^T + Q`` (eqs. 8-12), with the
+        mean velocity of an element unseen longer than ``coast_decay_after`` decaying (``coast_decay``)."""
         if self.time is not None and stamp > self.time and len(self):
             self._x, self._P = self._predicted_arrays(stamp)
         self.time = stamp
@@ -225,10 +231,14 @@ class SemanticMap:
         dt = stamp - self.time
         cfg = self.config
         F = transition_matrix(dt)
-        P = F @ self._P @ F.T
+        x, P = fx(self._x, dt), F @ self._P @ F.T
         if dt > 0:
             P = P + process_noise(dt, cfg.sigma_a, cfg.sigma_alpha, cfg.sigma_r)
-        return fx(self._x, dt), P
+            coasted = coasted_time(self.time, stamp, self._last_seen, cfg.coast_decay_after)
+            c = np.flatnonzero(coasted > 0)
+            if c.size and np.isfinite(cfg.coast_decay_time):
+                x[c] = coast_decay(x[c], coasted[c], cfg.coast_decay_time)
+        return x, P
 
     def _manoeuvres(self, stamp, assoc: Association, z, R, partial, H, zhat) -> Association:
         """A second chance for the confirmed elements left unmatched that were updated within
@@ -284,7 +294,7 @@ class SemanticMap:
         self._misses[e] = 0
         self._seen_whole[e] |= ~partial[assoc.detections]
         self._history[e] = ((self._history[e] << np.uint64(1)) | np.uint64(1)) & self.confirmer.window
-        self._last_update[e] = self._last_explained[e] = stamp
+        self._last_update[e] = self._last_seen[e] = self._last_explained[e] = stamp
         result.updated = self._id[e].tolist()
         result.detections = assoc.detections.tolist()
         result.flipped = assoc.flipped.tolist()
@@ -316,7 +326,7 @@ class SemanticMap:
         if sigma > 0:
             R = np.broadcast_to(np.eye(2) * sigma**2, (e.size, 2, 2))
             self._x[e], self._P[e] = update_position(self._x[e], self._P[e], assoc.z[part], R, H, zhat[e])
-        self._last_explained[e] = stamp
+        self._last_seen[e] = self._last_explained[e] = stamp
         result.occluded += self._id[e].tolist()
         self.stats["partial_views"] += int(part.sum())
         return dataclasses.replace(assoc, **_keep(assoc, ~part))
@@ -445,6 +455,7 @@ class SemanticMap:
             _id=ids,
             _created=np.full(k, stamp),
             _last_update=np.full(k, stamp),
+            _last_seen=np.full(k, stamp),
             _last_explained=np.full(k, stamp),
             _hits=np.ones(k, dtype=np.int64),
             _misses=np.zeros(k, dtype=np.int64),
@@ -519,6 +530,7 @@ class SemanticMap:
                 created=float(self._created[i]),
                 last_update=float(self._last_update[i]),
                 last_explained=float(self._last_explained[i]),
+                last_seen=float(self._last_seen[i]),
                 hits=int(self._hits[i]),
                 misses=int(self._misses[i]),
                 confirmed=bool(self._confirmed[i]),
