@@ -523,7 +523,8 @@ def test_a_walker_turning_back_unseen_is_kept_near_by_the_coast_decay(tau):
     back unseen after 2 s and comes out where it went in 4 s later: sitl's half-hidden walker.
     With the velocity decaying once it is unseen, the element stops near where it went in: it
     stays within 1 m of the walker all through and takes it again with its id. Coasting at
-    constant velocity (tau = inf) it runs on to more than 2 m past the walker."""
+    constant velocity (tau = inf) it runs on to more than 2 m past the walker (alive all through:
+    its wide gate then takes the walker too, here)."""
     rng = np.random.default_rng(14)
     sd = np.array([0.01, 0.01, 0.02, 0.01, 0.01])
     R = np.diag(sd**2)
@@ -541,7 +542,8 @@ def test_a_walker_turning_back_unseen_is_kept_near_by_the_coast_decay(tau):
         if k == 39:
             first = m.ids.tolist()
         if unseen:
-            worst = max(worst, min((np.linalg.norm(e.t - pos) for e in m.elements), default=np.inf))
+            assert len(m) == 1  # kept while hidden, with either coast
+            worst = max(worst, np.linalg.norm(m.elements[0].t - pos))
     near = [e for e in m.elements if e.confirmed and np.linalg.norm(e.t - pos) < 0.1]
     assert len(first) == 1 and len(near) == 1
     if np.isfinite(tau):

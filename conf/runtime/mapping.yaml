@@ -8,11 +8,11 @@
 sigma_a: 0.5          # white acceleration on v, sqrt of its spectral density: m/s^2 per sqrt(Hz)
 sigma_alpha: 1.0      # white angular acceleration on w: rad/s^2 per sqrt(Hz)
 sigma_r: 0.005        # random walk of the radii: m per sqrt(s)
-coast_decay_time: 1.0 # s: once unseen (no whole or partial view) for coast_decay_after, an element's
-coast_decay_after: 0.3  # mean velocity decays as exp(-t / coast_decay_time) (Singer's model): a person
-                      # hidden behind an obstacle may stop or turn, and a constant-velocity coast then
-                      # leaves them; the covariance stays constant velocity's, for one who kept on, so
-                      # gates and max_position_trace are unchanged (.inf = constant velocity, eqs. 8-12)
+coast_decay_after: 0.3  # s without a whole or partial view, after which an element's mean velocity
+                        # decays (Singer's model): a person hidden behind an obstacle may stop or turn
+coast_decay_time: 1.0   # s: the decay's time constant, v exp(-t / this) (.inf = constant velocity, eqs.
+                        # 8-9); the covariance stays constant velocity's (for one who kept on), so the
+                        # gates' size and max_position_trace are as without the decay
 
 # --- detections (eqs. 13-15): default R when the caller gives none ---------------------
 detection_sigma: [0.03, 0.03, 0.05, 0.02, 0.02]  # sd of [tx, ty, psi, rx, ry] (m, m, rad, m, m)

@@ -115,10 +115,15 @@ class MappingConfig:
             raise ValueError(
                 "manoeuvre_max_gap must be >= 0 (s since an element's last update; 0 = no re-gate)"
             )
-        if not self.coast_decay_time > 0 or not self.coast_decay_after >= 0:
+        if not self.coast_decay_time > 0:
             raise ValueError(
-                "coast_decay_time must be > 0 (s; .inf = an unseen element keeps its velocity) and "
-                "coast_decay_after >= 0 (s unseen before its velocity starts to decay)"
+                f"coast_decay_time={self.coast_decay_time!r} must be > 0 (s; .inf = an unseen element "
+                "keeps its velocity, eqs. 8-9)"
+            )
+        if not self.coast_decay_after >= 0:
+            raise ValueError(
+                f"coast_decay_after={self.coast_decay_after!r} must be >= 0 (s unseen before the velocity "
+                "starts to decay; .inf = never)"
             )
         if self.initiation_clearance < 0:
             raise ValueError("initiation_clearance must be >= 0 (times an element's radii; 0 = no test)")

@@ -143,7 +143,7 @@ def coast_decay(x, coasted, tau) -> np.ndarray:
     Ornstein-Uhlenbeck velocity, ``v+ = k v`` and the centre moved ``tau (1 - k) v`` instead of
     ``coasted v``, ``k = exp(-coasted / tau)``; the same in one step or several. The mean only:
     the covariance stays the constant-velocity model's, which allows for an object that kept on,
-    so an unseen element's gate and its deletion (``max_position_trace``) are as without it."""
+    so an unseen element's gate size and its ``max_position_trace`` deletion are as without it."""
     c = np.asarray(coasted, dtype=np.float64).reshape(-1)
     k = np.exp(-c / float(tau))
     shift = float(tau) * (1.0 - k) - c if np.isfinite(tau) else np.zeros_like(c)

@@ -96,7 +96,7 @@ class SemanticMap:
         self._id = np.zeros(0, dtype=np.int64)
         self._created = np.zeros(0)
         self._last_update = np.zeros(0)
-        self._last_seen = np.zeros(0)  # last whole or partial view (a partial one updates the centre only)
+        self._last_seen = np.zeros(0)  # last whole or partial view: the coast's decay starts after it
         self._last_explained = np.zeros(0)
         self._hits = np.zeros(0, dtype=np.int64)
         self._misses = np.zeros(0, dtype=np.int64)
@@ -477,8 +477,8 @@ class SemanticMap:
     def predicted(self, stamp) -> list[Element]:
         """Snapshots of every element predicted to ``stamp``; the filter is not changed.
 
-        Before the map's time the state is extrapolated back and ``P = F P F^T`` (no noise is
-        taken away).
+        Before the map's time the state is extrapolated back at constant velocity and
+        ``P = F P F^T`` (no noise is taken away, no decay undone).
         """
         if self.time is None or not len(self):
             return []
