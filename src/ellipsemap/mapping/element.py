@@ -433,8 +433,7 @@ class Element:
         cfg = config or MappingConfig()
         self.x, self.P = predict(self.x, self.P, dt, cfg.sigma_a, cfg.sigma_alpha, cfg.sigma_r)
         coasted = coasted_time(self.stamp, self.stamp + dt, [self.last_seen], cfg.coast_decay_after)
-        if dt > 0 and coasted[0] > 0 and np.isfinite(cfg.coast_decay_time):
-            self.x = coast_decay(self.x[None], coasted, cfg.coast_decay_time)[0]
+        self.x = coast_decay(self.x[None], coasted, cfg.coast_decay_time)[0]
         self.stamp += dt
         return self
 

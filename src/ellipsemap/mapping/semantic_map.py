@@ -236,7 +236,7 @@ class SemanticMap:
             P = P + process_noise(dt, cfg.sigma_a, cfg.sigma_alpha, cfg.sigma_r)
             coasted = coasted_time(self.time, stamp, self._last_seen, cfg.coast_decay_after)
             c = np.flatnonzero(coasted > 0)
-            if c.size and np.isfinite(cfg.coast_decay_time):
+            if c.size:
                 x[c] = coast_decay(x[c], coasted[c], cfg.coast_decay_time)
         return x, P
 
