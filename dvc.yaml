@@ -127,6 +127,7 @@ stages:
       - src/ellipsemap/learn/scan_net.py
       - src/ellipsemap/learn/schedule.py
       - src/ellipsemap/sensor.py
+      - src/ellipsemap/settings.py
       - src/ellipsemap/stages/__init__.py
       - src/ellipsemap/stages/train_scan.py
       - data/scenes
@@ -209,6 +210,7 @@ stages:
       - src/ellipsemap/learn/scan_net.py
       - src/ellipsemap/learn/schedule.py
       - src/ellipsemap/sensor.py
+      - src/ellipsemap/settings.py
       - src/ellipsemap/stages/__init__.py
       - src/ellipsemap/stages/export.py
       - models/alexnet

@@ -355,7 +355,7 @@ def test_a_partial_view_out_of_reach_does_not_drag_the_element(reach):
     out of reach (4 x 0.25 = 1 m) it leaves the element where it is; without the reach test the
     centre-only update pulls the element towards it, scan after scan."""
     rng = np.random.default_rng(5)
-    cfg = MappingConfig(partial_reach=reach)
+    cfg = MappingConfig(partial_reach=reach, reach_margin=np.inf)  # the partial views' own test alone
     x_true = make_state([6.0, 0.0], [0, 0], 1.4, 0.0, [0.25, 0.15])
     m = _confirmed_map(x_true, cfg, rng)
     m._P[0, :2, :2] = np.eye(2) * 1.0  # a long-coasting element: a wide gate

@@ -254,15 +254,17 @@ class Rig:
         self.handshake(g, timeout)
 
     def handshake(self, g: LidarGeometry, timeout: float) -> None:
-        """Warm-up scans of nothing, one at a time and stamped long before ``START``, until one
-        comes back as a map and as markers: matched here need not mean matched on the node's side,
-        and a scene's scan sent before that would be lost. A view of nothing makes no element."""
+        """Warm-up scans of nothing, one at a time and stamped before ``START`` (ever closer, each
+        within the scan clock's step of ``START``: the scene then goes on the warm-ups' time line),
+        until one comes back as a map and as markers: matched here need not mean matched on the
+        node's side, and a scene's scan sent before that would be lost. A view of nothing makes no
+        element."""
         empty = np.full(g.n_beams, np.nan)
         end = time.monotonic() + timeout
         while not (self.maps and self.markers):
             assert self.proc.poll() is None, f"the node exited ({self.proc.returncode}):\n{self.output()}"
             assert time.monotonic() < end, f"timed out waiting for a warm-up map:\n{self.output()}"
-            stamp = START - 50.0 + self.warmups / RATE
+            stamp = START - 0.4 / (1 + self.warmups)
             self.pose_pub.publish(self.pose_msg(stamp, (0.0,) * 6))
             self.scan_pub.publish(laser_scan(stamp, empty, g))
             self.warmups += 1

@@ -13,7 +13,7 @@ import threading
 import numpy as np
 import pytest
 import yaml
-from helpers.onnx_models import tiny_model
+from helpers.onnx_models import circles_model, tiny_model
 
 from ellipsemap.runtime import SituationAwareness
 from ellipsemap.runtime.detector import Detector, GeometryMismatch
@@ -60,9 +60,11 @@ def test_a_glitched_stamp_is_refused_not_adopted(glitch):
 def test_a_looped_bag_resets_the_map_and_goes_on():
     sa, t = mapped()
     old_ids = {e.id for e in sa.map()}
-    processed = sum(sa.process(k / RATE, scan(), (0, 0, 0)) for k in range(40))  # time back to 0
-    assert processed == 40
-    assert sa.stats()["clock_resets"] == 1
+    before = sa.stats()["scans_processed"]
+    results = [sa.process(k / RATE, scan(), (0, 0, 0)) for k in range(40)]  # time back to 0
+    assert results[:4] == [False] * 4 and all(results[4:])  # held until the line is confirmed ...
+    assert sa.stats()["scans_processed"] - before == 40  # ... then processed: none lost
+    assert sa.stats()["clock_resets"] == 1 and "skipped_clock_glitch" not in sa.stats()
     ids = {e.id for e in sa.map() if e.confirmed}
     assert ids and not ids & old_ids  # mapped again, ids never reused
 
@@ -82,9 +84,11 @@ def test_an_out_of_order_scan_is_stale_not_a_reset():
 def test_a_real_forward_jump_is_adopted_after_confirm_scans():
     sa, t = mapped(clock_confirm_scans=5)
     jump = t + 3600.0
+    before = sa.stats()["scans_processed"]
     results = [sa.process(jump + k / RATE, scan(), (0, 0, 0)) for k in range(10)]
-    assert results[:4] == [False] * 4 and all(results[4:])  # four refused, then the new time line
-    assert sa.stats()["skipped_clock_glitch"] == 4 and sa.stats()["clock_resets"] == 1
+    assert results[:4] == [False] * 4 and all(results[4:])  # four held, then the new time line
+    assert sa.stats()["scans_processed"] - before == 10  # the held four processed on confirmation
+    assert "skipped_clock_glitch" not in sa.stats() and sa.stats()["clock_resets"] == 1
 
 
 # --- 2. deletion before association -------------------------------------------------------------
@@ -94,9 +98,11 @@ def test_after_a_long_gap_an_old_id_is_not_handed_to_another_object():
     sa, t = mapped(n=40)
     old = {e.id for e in sa.map() if e.confirmed}
     other = [3.2, 7.0, 1.0, 0.45, 0.1]  # another shape, 6.5 m away
-    assert sa.process(t + 20.0, scan([other]), (0, 0, 0))
+    # a 20 s gap: its first scans are held until the clock confirms the gap, then processed
+    results = [sa.process(t + 20.0 + k / RATE, scan([other]), (0, 0, 0)) for k in range(5)]
+    assert results[-1] and "clock_resets" not in sa.stats()  # within clock_max_forward_jump
     assert not {e.id for e in sa.map()} & old
-    assert sa.stats()["map_expired"] >= 1
+    assert sa.stats()["map_expired"] >= 1 and sa.stats()["clock_gaps"] == 1
 
 
 # --- 3, 4. the model card -----------------------------------------------------------------------
@@ -130,6 +136,51 @@ def test_a_card_of_another_geometry_is_refused(tmp_path):
     assert str(path) in str(info.value)
 
 
+def world_scan(objects, yaw, rng):
+    """A scan of world ellipses ``objects`` from the origin, the robot turned to ``yaw``."""
+    c, s_ = math.cos(yaw), math.sin(yaw)
+    z = [[c * o[0] + s_ * o[1], -s_ * o[0] + c * o[1], o[2] - yaw, o[3], o[4]] for o in objects]
+    return G.cast(np.asarray(z, float).reshape(-1, 5)) + rng.normal(0, 0.01, G.n_beams)
+
+
+def out_of_view_then(unseen, other, yaw=math.pi, **overrides):
+    """A mapped, then ``unseen`` s out of view (the robot turned away), then ``other`` (world)
+    seen for 5 scans with the robot turned to ``yaw``: the ids on ``other``, A's confirmed ids
+    before, the runtime."""
+    sa = SituationAwareness.with_classical("direct", **overrides)
+    rng = np.random.default_rng(0)
+    t = 0.0
+    for _ in range(40):
+        sa.process(t, world_scan([A], 0.0, rng), (0, 0, 0.0))
+        t += 1 / RATE
+    before = {e.id for e in sa.map() if e.confirmed}
+    for _ in range(int(unseen * RATE)):
+        sa.process(t, np.full(G.n_beams, np.nan), (0, 0, math.pi))  # A behind the sensor
+        t += 1 / RATE
+    for _ in range(5):
+        sa.process(t, world_scan([other], yaw, rng), (0, 0, yaw))
+        t += 1 / RATE
+    on_other = {e.id for e in sa.map() if np.hypot(*(e.t - np.asarray(other[:2]))) < 0.5}
+    return on_other, before, sa
+
+
+@pytest.mark.parametrize(
+    "unseen, away, overrides", [(3.0, 7.0, {}), (3.5, 8.0, {}), (3.5, 6.0, {"reach_speed": 1.0})]
+)
+def test_an_element_long_out_of_view_gives_its_id_to_no_far_object(unseen, away, overrides):
+    """Its gate grows while it is unseen (the old runtime handed A's id to another object of its
+    size 7 m away after 3 s): it takes only what its object could have reached."""
+    other = [A[0] - away, A[1], A[2], A[3], A[4]]
+    on_other, before, sa = out_of_view_then(unseen, other, **overrides)
+    assert on_other and not on_other & before
+    assert sa.stats()["map_beyond_reach"] >= 1
+
+
+def test_an_element_out_of_view_keeps_its_id_when_seen_again_where_it_was():
+    on_a, before, sa = out_of_view_then(3.5, A, yaw=0.0)  # the robot turns back to A
+    assert on_a == before and before
+
+
 # --- 5. a dead sensor ---------------------------------------------------------------------------
 
 
@@ -141,6 +192,43 @@ def test_a_dead_sensor_leaves_the_map_as_it_was(dead):
         assert not sa.process(t + k / RATE, np.full(G.n_beams, dead), (0, 0, 0))
     assert [(e.id, e.confirmed) for e in sa.map()] == before
     assert skips(sa) == {"skipped_no_valid_beams": 40}
+
+
+@pytest.mark.parametrize("near", [0.02, 5e-324])
+@pytest.mark.parametrize("path", ["per_segment", "one_pass"])
+def test_a_covered_sensor_leaves_the_map_as_it_was(near, path, tmp_path):
+    """Every beam nearer than perception.range_min: a covered or dirty window, not a view of
+    nothing (the old runtime read it as all misses and deleted every element in 1 s)."""
+    if path == "one_pass":
+        sa = SituationAwareness.from_model(circles_model(tmp_path, radius=0.3))
+        rng = np.random.default_rng(0)
+        circle = [3.0, 0.5, 0.0, 0.3, 0.3]
+        for k in range(40):
+            sa.process(k / RATE, scan([circle], rng), (0.0, 0.0, 0.0))
+        t = 40 / RATE
+    else:
+        sa, t = mapped()
+    before = [(e.id, e.confirmed) for e in sa.map()]
+    assert any(c for _, c in before)
+    for k in range(60):  # 3 s
+        assert not sa.process(t + k / RATE, np.full(G.n_beams, near), (0, 0, 0))
+    assert [(e.id, e.confirmed) for e in sa.map()] == before
+    assert skips(sa) == {"skipped_sensor_covered": 60}
+
+
+def test_a_partly_covered_sensor_hides_what_lies_behind_the_cover():
+    """Half the window covered: the object behind the covered beams is hidden, not missed."""
+    sa, t = mapped(n=40)
+    ids = {e.id for e in sa.map() if e.confirmed}
+    covered = scan()
+    beams = np.arange(G.n_beams)
+    bearing = np.arctan2(A[1], A[0])
+    behind = np.abs(G.angle_min + beams * G.angle_increment - bearing) < 0.3
+    covered[behind] = 0.03  # a smudge over the object's bearings
+    for k in range(40):  # 2 s, past max_age
+        assert sa.process(t + k / RATE, covered, (0, 0, 0))
+    assert {e.id for e in sa.map() if e.confirmed} == ids
+    assert sa.stats()["map_occluded"] >= 40
 
 
 def test_a_scan_of_misses_is_a_view_of_nothing():

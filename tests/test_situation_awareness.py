@@ -138,7 +138,7 @@ def test_each_kind_of_bad_input_is_counted_by_reason():
     assert not sa.process(2.2, good, None)  # no pose, none buffered
     bad = good.copy()
     bad[:10], bad[10:20], bad[20:30] = np.inf, -1.0, 0.0
-    assert sa.process(2.3, bad, (0, 0, 0))  # bad beams are misses, the scan is used
+    assert sa.process(1.3, bad, (0, 0, 0))  # bad beams are misses, the scan is used
     s = sa.stats()
     for reason in ("duplicate_stamp", "stale_stamp", "bad_stamp", "bad_scan", "bad_pose"):
         assert s[f"skipped_{reason}"] >= 1, reason

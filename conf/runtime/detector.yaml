@@ -1,5 +1,5 @@
 # The ONNX detector at run time.
-threads: 2              # intra-op threads (0 = ONNX Runtime's default)
+threads: 2              # intra-op threads (0 = ONNX Runtime's default; at most 256)
 providers: [CPUExecutionProvider]   # in order of preference, e.g. [CUDAExecutionProvider, CPUExecutionProvider]
 optimization: all       # graph optimisation: disable | basic | extended | all
 min_radius: 0.001       # m: a detected radius is never below this (the ReLU head can give 0)

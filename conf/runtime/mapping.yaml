@@ -2,7 +2,9 @@
 # mapping code uses. Loaded into `ellipsemap.mapping.MappingConfig` (whose defaults equal this
 # file; tests/test_mapping_map.py checks that they agree). Units: m, s, rad.
 # In Hydra: a defaults entry `- runtime/mapping@runtime.mapping` puts these keys under
-# `runtime.mapping`; `MappingConfig.from_dict(cfg.runtime.mapping)` reads them.
+# `runtime.mapping`; `MappingConfig.from_dict(cfg.runtime.mapping)` reads them. Each number's range is
+# declared with its field there: a value outside it stops the load (the sds at most 1e3, whose squares
+# the filter multiplies by dt^3).
 
 # --- process model (eqs. 8-12): continuous white noise, Q = integral over dt -------------
 sigma_a: 0.5          # white acceleration on v, sqrt of its spectral density: m/s^2 per sqrt(Hz)
@@ -28,6 +30,11 @@ detection_sigma_range: [] # ranges (m): detection_sigma is then one row per rang
 gate_probability: 0.999   # chi-square gate on d^2 = y^T S^-1 y, 5 degrees of freedom
 axis_swap: true           # also try [psi + pi/2, ry, rx] (same ellipse, other axis first)
 assignment_cost: likelihood  # likelihood: d^2 + ln det S; mahalanobis: d^2 alone
+reach_speed: 1.5          # m/s: an element takes only detections centred within where its object could have
+                          # strayed from its prediction since it was last seen, at this speed (a walking pace;
+                          # raise it for objects that change course faster) ...
+reach_margin: 1.0         # ... plus this (m) and its major radius: the gate of an element long unseen grows
+                          # with its covariance and would hand its id to another object far away
 
 # --- initiation (eqs. 16-20) ----------------------------------------------------------
 init_sigma_v: 1.0     # sd of the initial velocity (m/s) around v = 0
@@ -36,10 +43,10 @@ min_radius: 0.01      # radii are kept at or above this (m) after initiation and
 
 # --- life cycle -------------------------------------------------------------------------
 confirm_hits: 3           # tentative -> confirmed after this many hits ...
-confirm_window: 5         # ... within this many scans (occluded scans do not count)
+confirm_window: 5         # ... within this many scans (occluded scans do not count; confirm_hits <= this <= 64)
 max_age: 1.0              # delete when neither updated nor predictably occluded for this long (s)
 max_position_trace: 16.0  # delete when trace of the position covariance exceeds this (m^2): ~4-5 s of coasting a static object
-max_tentative_misses: 3   # delete a tentative element after this many consecutive misses
+max_tentative_misses: 3   # delete a tentative element after this many consecutive misses (>= 1)
 occlusion_margin: 0.1     # a return nearer than the element's near side by this much blocks it (m)
 occlusion_fraction: 0.5   # occluded when at least this fraction of its beams is blocked
 duplicate_fraction: 0.5   # two elements closer than this times the larger major radius are one: the one with fewer hits goes

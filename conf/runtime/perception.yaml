@@ -1,6 +1,7 @@
-# The scan front end (docs/paper.md Fig. 3, components 1-3). The paper gives none of these numbers.
+# The scan front end (docs/paper.md Fig. 3, components 1-3). The paper gives none of these numbers. Each
+# number's range is declared in perception/front_end.py (FrontEndConfig): a value outside it stops the load.
 range_min: 0.1        # m: the range limiter's window (the paper limits the UTM-30LX's 30 m to 10 m)
-range_max: 10.0
+range_max: 10.0       # m: > range_min
 arena_x: null         # [min, max] m in the world: drop returns outside a flight-arena box
 arena_y: null         # (walls, floor, ceiling); null = unbounded
 arena_z: null

@@ -14,12 +14,14 @@ numpy only (the runtime); the cost grows with the votes, not the beams.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
 
 import numpy as np
 
 from ellipsemap.geometry import wrap_half
+from ellipsemap.settings import check_settings, setting
+
+SOURCE = "conf/runtime/grouping.yaml over the model card's grouping, or scan_net.grouping in training"
 
 
 @dataclass(frozen=True)
@@ -27,12 +29,16 @@ class GroupingConfig:
     """Every number of the grouping: ``scan_net.grouping``, written into the model card;
     ``conf/runtime/grouping.yaml`` overrides it at run time."""
 
-    threshold: float = 0.3
-    radius: float = 1.3
-    min_reach: float = 0.04
-    min_votes: int = 3
-    max_objects: int = 32
-    occlusion_beams: int = 1
+    threshold: float = setting("(0, 1)", 0.3, note="objectness")
+    radius: float = setting("(0, 100]", 1.3, note="times the seed's minor radius")
+    min_reach: float = setting("[0, 1e3]", 0.04, note="m")
+    min_votes: int = setting("[1, 1e5]", 3, note="votes")
+    max_objects: int = setting("[1, 1e5]", 32, note="objects per scan")
+    # a few beams: far more and every object lies that near a nearer return or the field of view's edge
+    occlusion_beams: int = setting("[0, 100]", 1, note="beams")
+
+    def __post_init__(self):
+        check_settings(self, "grouping", source=SOURCE)
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "GroupingConfig":
@@ -41,28 +47,7 @@ class GroupingConfig:
         unknown = set(d) - set(names)
         if unknown:
             raise ValueError(f"unknown grouping setting(s) {sorted(unknown)}; known: {sorted(names)}")
-        kinds = {f.name: (int if f.type in ("int", int) else float) for f in fields(cls)}
-        values = {}
-        for k, v in d.items():
-            number = kinds[k](v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
-            if number is None or number != v or not math.isfinite(number):
-                raise ValueError(f"grouping.{k}={v!r} must be a finite {kinds[k].__name__}")
-            values[k] = number
-        cfg = cls(**values)
-        if not 0.0 < cfg.threshold < 1.0:
-            raise ValueError(f"grouping.threshold={cfg.threshold} must be in (0, 1)")
-        if (
-            cfg.radius <= 0
-            or cfg.min_reach < 0
-            or cfg.min_votes < 1
-            or cfg.max_objects < 1
-            or cfg.occlusion_beams < 0
-        ):
-            raise ValueError(
-                "grouping needs radius > 0, min_reach >= 0, min_votes >= 1, max_objects >= 1 and "
-                f"occlusion_beams >= 0 (got {cfg})"
-            )
-        return cfg
+        return cls(**d)
 
 
 @dataclass

@@ -166,6 +166,7 @@ class Association:
     unmatched_detections: np.ndarray  # (k,)
     unmatched_elements: np.ndarray  # (e,)
     out_of_reach: int = 0  # partial-view pairs inside the gate dropped as out of reach
+    beyond_reach: int = 0  # pairs inside the gate farther than the object could have gone unseen
 
     @property
     def flipped(self) -> np.ndarray:
@@ -177,7 +178,7 @@ class Association:
         return list(zip(self.elements.tolist(), self.detections.tolist()))
 
 
-def associate(zhat, HPHt, z, R, gate_probability, axis_swap, cost, partial=None, reach=None):
+def associate(zhat, HPHt, z, R, gate_probability, axis_swap, cost, partial=None, reach=None, within=None):
     """Gate, score (with the pi flip) and assign; returns an :class:`Association`.
 
     ``zhat`` (n, 5) and ``HPHt`` (n, 5, 5) of the predicted elements, ``z`` (K, 5) and ``R``
@@ -187,7 +188,11 @@ def associate(zhat, HPHt, z, R, gate_probability, axis_swap, cost, partial=None,
     (n,) m: a partial detection (a view cut off by a nearer object) is feasible for element i
     only when its centre lies within ``reach[i]`` of the prediction, before the assignment (a
     coasting element's wide gate must not take another object's cut-off view); the pairs so
-    dropped are counted in ``Association.out_of_reach``.
+    dropped are counted in ``Association.out_of_reach``. ``within`` ``(centres (n, 2), radii
+    (n,))``, in the detections' frame: any detection is feasible for element i only when its
+    centre lies within ``radii[i]`` of ``centres[i]`` (where it was last seen, and how far it
+    could have gone since), else counted in ``Association.beyond_reach``: the gate, grown while
+    the element went unseen, must not hand its id to an object it could not be.
     """
     if cost not in COSTS:
         raise ValueError(f"cost must be one of {COSTS}, got {cost!r}")
@@ -209,6 +214,12 @@ def associate(zhat, HPHt, z, R, gate_probability, axis_swap, cost, partial=None,
         )
         out_of_reach = int(far.sum())
         ii, jj, d2, hyp = ii[~far], jj[~far], d2[~far], hyp[~far]
+    beyond_reach = 0
+    if within is not None and ii.size:
+        centres, radii = (np.asarray(a, dtype=np.float64) for a in within)
+        beyond = np.hypot(*(z[jj, :2] - centres[ii]).T) > radii[ii]
+        beyond_reach = int(beyond.sum())
+        ii, jj, d2, hyp = ii[~beyond], jj[~beyond], d2[~beyond], hyp[~beyond]
     lone = lone_pairs(ii, jj, n, K)
     busy = np.nonzero(~lone)[0]
     c = d2[busy]
@@ -231,6 +242,7 @@ def associate(zhat, HPHt, z, R, gate_probability, axis_swap, cost, partial=None,
         unmatched_detections=np.nonzero(free_z)[0],
         unmatched_elements=np.nonzero(free_x)[0],
         out_of_reach=out_of_reach,
+        beyond_reach=beyond_reach,
     )
 
 
@@ -242,5 +254,7 @@ class GlobalNearestNeighbour:
     axis_swap: bool = False
     cost: str = "likelihood"
 
-    def associate(self, zhat, HPHt, z, R, partial=None, reach=None) -> Association:
-        return associate(zhat, HPHt, z, R, self.gate_probability, self.axis_swap, self.cost, partial, reach)
+    def associate(self, zhat, HPHt, z, R, partial=None, reach=None, within=None) -> Association:
+        return associate(
+            zhat, HPHt, z, R, self.gate_probability, self.axis_swap, self.cost, partial, reach, within
+        )

@@ -182,9 +182,13 @@ class SemanticMap:
         H = measurement_jacobian(pose, cal)  # eqs. 13-15
         zhat = hx(self._x, pose, cal)
         reach = self.config.partial_reach * zhat[:, 3:5].max(axis=1) if len(zhat) else np.zeros(0)
-        assoc = self.associator.associate(zhat, H @ self._P @ H.T, z, R, partial=partial, reach=reach)
+        within = self._within(stamp, zhat)
+        assoc = self.associator.associate(
+            zhat, H @ self._P @ H.T, z, R, partial=partial, reach=reach, within=within
+        )
         self.stats["partial_views_out_of_reach"] += assoc.out_of_reach
-        assoc = self._manoeuvres(stamp, assoc, z, R, partial, H, zhat)
+        self.stats["beyond_reach"] += assoc.beyond_reach
+        assoc = self._manoeuvres(stamp, assoc, z, R, partial, H, zhat, within)
         assoc = self._explain_partial(stamp, assoc, partial, H, zhat, result, hidden_fn)
         self._update(stamp, assoc, H, zhat, result, partial)
         self._coast(stamp, assoc.unmatched_elements, zhat, occluded_fn, result)
@@ -240,7 +244,16 @@ class SemanticMap:
                 x[c] = coast_decay(x[c], coasted[c], cfg.coast_decay_time)
         return x, P
 
-    def _manoeuvres(self, stamp, assoc: Association, z, R, partial, H, zhat) -> Association:
+    def _within(self, stamp, zhat):
+        """``(centres (n, 2), radii (n,))`` in the sensor frame: each element's prediction, and
+        how far its object could have strayed from it since it was last seen (``reach_speed``
+        times the time unseen), plus ``reach_margin`` and its major radius (a detection's centre
+        scatters with the object's size)."""
+        cfg = self.config
+        radii = cfg.reach_margin + zhat[:, 3:5].max(axis=1) + cfg.reach_speed * (stamp - self._last_seen)
+        return zhat[:, :2], radii
+
+    def _manoeuvres(self, stamp, assoc: Association, z, R, partial, H, zhat, within=None) -> Association:
         """A second chance for the confirmed elements left unmatched that were updated within
         ``manoeuvre_max_gap``: gated again, with a sudden change of velocity (sd
         ``manoeuvre_sigma_v``, made at the last update or ``manoeuvre_horizon`` ago, whichever is
@@ -262,7 +275,8 @@ class SemanticMap:
             return assoc
         since = np.maximum(stamp - self._last_update[e], cfg.manoeuvre_horizon)
         P = self._P[e] + np.stack([manoeuvre_noise(h, cfg.manoeuvre_sigma_v) for h in since])
-        m = self.associator.associate(zhat[e], H @ P @ H.T, z[d], R[d])
+        reach = None if within is None else (within[0][e], within[1][e])
+        m = self.associator.associate(zhat[e], H @ P @ H.T, z[d], R[d], within=reach)
         if m.elements.size == 0:
             return assoc
         self._P[e[m.elements]] = P[m.elements]

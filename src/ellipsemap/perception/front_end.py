@@ -11,30 +11,34 @@ from ellipsemap.perception.projection import HorizontalProjection
 from ellipsemap.perception.range_limiter import ArenaFilter, RangeLimiter
 from ellipsemap.perception.segmentation import AdaptiveBreakpointSegmenter, Segmentation
 from ellipsemap.sensor import LidarGeometry
-from ellipsemap.settings import check_kinds
+from ellipsemap.settings import check_settings, setting
+
+# counts of beams: above any 2D LIDAR's beams per scan; a larger one only overflows numpy's ints
+BEAMS = "[0, 1e5]"
+ARENA = dict(size=2, increasing=True, note="[min, max] m in the world; null = unbounded")
 
 
 @dataclass(frozen=True)
 class FrontEndConfig:
-    """Every number of the front end (``conf/runtime/perception.yaml``)."""
+    """Every number of the front end (``conf/runtime/perception.yaml``), each with its range."""
 
-    range_min: float = 0.1
-    range_max: float = 10.0
-    arena_x: tuple | None = None
-    arena_y: tuple | None = None
-    arena_z: tuple | None = None
-    lambda_deg: float = 20.0
-    lambda_join_deg: float | None = 8.0
-    sigma_r: float = 0.01
-    max_gap: int = 2
-    min_hits: int = 5
-    max_extent: float = 1.2
+    range_min: float = setting("[0, inf)", 0.1, note="m")
+    range_max: float = setting("(0, inf)", 10.0, order="> range_min", note="m: the window must hold a range")
+    arena_x: tuple | None = setting("(-inf, inf)", None, **ARENA)
+    arena_y: tuple | None = setting("(-inf, inf)", None, **ARENA)
+    arena_z: tuple | None = setting("(-inf, inf)", None, **ARENA)
+    lambda_deg: float = setting("(0, 90)", 20.0, note="deg: an incidence angle")
+    lambda_join_deg: float | None = setting("(0, 90)", 8.0, order="<= lambda_deg", note="deg; null = never")
+    sigma_r: float = setting("[0, inf)", 0.01, note="m")
+    max_gap: int = setting(BEAMS, 2, note="beams")
+    min_hits: int = setting("[1, 1e5]", 5, note="returns")
+    max_extent: float = setting("(0, inf)", 1.2, note="m")
     drop_fov_edge: bool = True
-    max_segments: int = 32
+    max_segments: int = setting("[1, 1e5]", 32, note="clusters per scan; 0 would blind the map")
     near_breaks: bool = True
 
     def __post_init__(self):
-        check_kinds(self, "perception")
+        check_settings(self, "perception")
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "FrontEndConfig":
@@ -55,6 +59,13 @@ class FrontEndResult:
     segmentation: Segmentation
     dropped: dict = field(default_factory=dict)  # returns removed by each step
     sensor_in_h: tuple = (0.0, 0.0, 0.0)  # planar pose of the level scan in the robot's level frame
+    near: np.ndarray | None = None  # (n_beams,) beams of the level scan that read nearer than range_min
+
+    def blocking(self) -> np.ndarray:
+        """The level scan for the occlusion test: a beam that read nearer than the window (a
+        covered or dirty sensor, a hand) hides what lies behind it, where the window's NaN would
+        say it saw nothing there."""
+        return self.level if self.near is None else np.where(self.near, 0.0, self.level)
 
     @property
     def segments(self) -> np.ndarray:
@@ -92,8 +103,11 @@ class FrontEnd:
         raw = np.asarray(ranges, dtype=np.float64)
         limited = self.limiter(raw)
         with np.errstate(invalid="ignore"):
-            # nearer than the window (error codes, -inf, a near obstacle): seen, so not a miss
-            barriers = raw < self.cfg.range_min if self.cfg.near_breaks else None
+            # nearer than the window (error codes, -inf, a near obstacle): seen, so not a miss;
+            # without near_breaks a zero or negative reading is the driver's "no return"
+            near = raw < self.cfg.range_min
+            if not self.cfg.near_breaks:
+                near &= raw > 0
         dropped = {"range": int(np.isfinite(raw).sum() - np.isfinite(limited).sum())}
         if self.projection.is_level(roll, pitch) and not self.arena.active:
             level = limited
@@ -106,14 +120,15 @@ class FrontEnd:
                 points_h[outside] = np.nan
             level, _ = self.projection.rebin(points_h, origin_h)
             level = self.limiter(level)  # the level scan is a measurement too: inside the window
-            if barriers is not None and barriers.any():
-                # the barriers go where their beams land in the level scan (a turned or flipped
+            if near.any():
+                # the near beams go where they land in the level scan (a turned or flipped
                 # mount reorders the beams), projected at the window's near edge
-                near = np.where(barriers, self.cfg.range_min, np.nan)
-                moved, _ = self.projection.rebin(*self.projection.points(near, roll, pitch))
-                barriers = np.isfinite(moved)
+                edge = np.where(near, self.cfg.range_min, np.nan)
+                moved, _ = self.projection.rebin(*self.projection.points(edge, roll, pitch))
+                near = np.isfinite(moved)
         if segment:
-            segmentation = self.segmenter(level, barriers)
+            segmentation = self.segmenter(level, near if self.cfg.near_breaks else None)
         else:
             segmentation = Segmentation([], np.zeros((0, self.geometry.n_beams)))
-        return FrontEndResult(level, segmentation, dropped, self.projection.sensor_in_h(roll, pitch))
+        sensor_in_h = self.projection.sensor_in_h(roll, pitch)
+        return FrontEndResult(level, segmentation, dropped, sensor_in_h, near)

@@ -1,64 +1,152 @@
 """The scan clock: which stamps the map may take, and when time itself has jumped.
 
-A robot's clock is not always monotonic: a header glitch (nanoseconds taken for seconds) puts
-one scan far in the future, a looped bag or a restarted simulator sends time back. Adopting a
-glitch would leave every later scan "stale" and stop the runtime for good; ignoring a real jump
-back would do the same. So:
+A robot's clock is not always monotonic: a header glitch (nanoseconds taken for seconds, a zeroed
+stamp) puts one scan far from the others, a looped bag or a restarted simulator sends time back,
+a paused recording leaves a gap. Adopting a lone glitch would expire every element at it or
+restart the map; refusing a real jump would stop the runtime for good. So the clock is a small
+state machine over *time lines* (docs/design.md, "The scan clock"):
 
-- a stamp more than ``max_forward_jump`` ahead of the last one is refused as a glitch, unless
-  ``confirm_scans`` consecutive scans agree on the new time line (each ahead of the one before
-  by at most ``max_forward_jump``): then time has jumped, and the map restarts on it;
-- a stamp behind the last one by at most ``max_backward_jump`` is an out-of-order scan (stale);
-- further back, time has jumped back: ``backward="reset"`` restarts the map there,
-  ``backward="refuse"`` refuses the scan as stale.
+- **no line** (at the start, after a restart): the first scan starts the current line.
+- **on the line** ``last``: a stamp in ``(last, last + step]`` is accepted, with ``step`` the
+  larger of ``max_step`` and ``step_periods`` times the line's scan period (the median of its
+  last steps: a log decimated to one scan a second is a line too); one in ``[last - back,
+  last)`` is out of order (stale), with ``back`` the larger of ``max_backward_jump`` and
+  ``step``; ``last`` itself is a duplicate. Any other stamp is *off the line*: it is held, not
+  used, on a pending line.
+- **pending**: the held scans (at most ``confirm_scans``), a candidate line. A further off-line
+  scan within ``[first - back, newest + max_forward_jump]`` of it joins it, out of order or not
+  (a duplicate of a held stamp is a duplicate); one outside replaces it (the held scans were
+  glitches). A scan accepted on the current line discards it (glitches: ``clock_glitch``).
+  When ``confirm_scans`` scans agree, the line is real: the map restarts when the line begins
+  more than ``max_forward_jump`` ahead or, with ``backward="reset"``, lies behind ``last -
+  back`` (else it goes on across the gap), and the held scans are processed in stamp order: a
+  confirmed jump loses no scan.
+
+With ``backward="refuse"`` no line behind the current one is ever confirmed: such scans are
+stale. Nothing can latch: k scans on one line, whatever came before, either extend the current
+line or confirm a pending one (a property test checks it over random stamp sequences).
 """
 
 from __future__ import annotations
 
+import bisect
+from collections import deque
 from dataclasses import dataclass, field
 
-# the verdicts of ClockPolicy.judge
-ACCEPT, DUPLICATE, STALE, GLITCH, RESET = "accept", "duplicate", "stale", "glitch", "reset"
+import numpy as np
+
+# the verdicts of ScanClock.judge
+ACCEPT, DUPLICATE, STALE, HELD, CONFIRMED = "accept", "duplicate", "stale", "held", "confirmed"
 BACKWARD = ("reset", "refuse")
+PERIOD_STEPS = 16  # the steps a line's scan period is the median of
 
 
 @dataclass
-class ClockPolicy:
+class Confirmation:
+    """A pending line confirmed: its held scans in stamp order, and whether the map restarts."""
+
+    held: list  # [(stamp, payload)], increasing stamps, the confirming scan among them
+    restart: bool
+
+
+@dataclass
+class ScanClock:
     max_forward_jump: float
     max_backward_jump: float
+    max_step: float
     backward: str = "reset"
     confirm_scans: int = 5
-    _pending: list = field(default_factory=list, repr=False)
+    step_periods: float = 4.0
+    last: float | None = None
+    _held: list = field(default_factory=list, repr=False)  # [(stamp, payload)], increasing
+    _steps: deque = field(default_factory=lambda: deque(maxlen=PERIOD_STEPS), repr=False)
+    discarded: int = 0  # held scans dropped as glitches since the last call to take_discarded
 
     def __post_init__(self):
         if self.backward not in BACKWARD:
             raise ValueError(f"input.clock_backward={self.backward!r} must be one of {', '.join(BACKWARD)}")
-        if not (self.max_forward_jump > 0 and self.max_backward_jump >= 0):
+        if not (0 < self.max_step <= self.max_forward_jump and self.max_backward_jump >= 0):
             raise ValueError(
-                "input.clock_max_forward_jump must be > 0 and input.clock_max_backward_jump >= 0 (s)"
+                f"input.clock_max_step={self.max_step!r} must be > 0 and at most "
+                f"input.clock_max_forward_jump={self.max_forward_jump!r}, and "
+                f"input.clock_max_backward_jump={self.max_backward_jump!r} >= 0 (s)"
             )
         if int(self.confirm_scans) < 1:
             raise ValueError("input.clock_confirm_scans must be >= 1")
+        if not self.step_periods >= 1:
+            raise ValueError(f"input.clock_step_periods={self.step_periods!r} must be >= 1 (scan periods)")
 
-    def judge(self, stamp: float, last: float | None) -> str:
-        """The verdict on a scan at ``stamp`` when the last accepted one was at ``last``."""
+    @property
+    def period(self) -> float | None:
+        """The current line's scan period: the median of its last steps (None before two scans)."""
+        return float(np.median(self._steps)) if self._steps else None
+
+    @property
+    def step(self) -> float:
+        """The largest step ahead taken at once."""
+        period = self.period
+        return self.max_step if period is None else max(self.max_step, self.step_periods * period)
+
+    @property
+    def back(self) -> float:
+        """How far behind the last scan a scan is out of order rather than off the line."""
+        return max(self.max_backward_jump, self.step)
+
+    @property
+    def pending(self) -> int:
+        """Scans held on a pending line."""
+        return len(self._held)
+
+    def judge(self, stamp: float, payload=None) -> tuple[str, Confirmation | None]:
+        """The verdict on a usable scan at ``stamp``; ``payload`` is what the caller needs to
+        process it later, kept while the scan is held. ``CONFIRMED`` comes with the
+        :class:`Confirmation`; the scan is then among its held scans, not to be processed alone."""
+        last = self.last
         if last is None:
-            return ACCEPT
-        if stamp == last:
-            return DUPLICATE
-        if stamp < last:
-            self._pending.clear()
-            if last - stamp <= self.max_backward_jump or self.backward == "refuse":
-                return STALE
-            return RESET
-        if stamp - last <= self.max_forward_jump:
-            self._pending.clear()
-            return ACCEPT
-        # far ahead: a glitch, unless the scans since agree on this new time line
-        if self._pending and not (0 < stamp - self._pending[-1] <= self.max_forward_jump):
-            self._pending.clear()
-        self._pending.append(stamp)
-        if len(self._pending) >= self.confirm_scans:
-            self._pending.clear()
-            return RESET
-        return GLITCH
+            self.last = stamp
+            return ACCEPT, None
+        if stamp == last or any(stamp == s for s, _ in self._held):
+            return DUPLICATE, None
+        step, back = self.step, self.back
+        if last - back <= stamp < last:
+            return STALE, None
+        if last < stamp <= last + step:
+            self._discard()
+            self._advance(stamp)
+            return ACCEPT, None
+        if stamp < last - back and self.backward == "refuse":
+            return STALE, None
+        if self._held and not (self._held[0][0] - back <= stamp <= self._held[-1][0] + self.max_forward_jump):
+            self._discard()
+        bisect.insort(self._held, (stamp, payload), key=lambda h: h[0])
+        if len(self._held) < self.confirm_scans:
+            return HELD, None
+        held, self._held = self._held, []
+        first, newest = held[0][0], held[-1][0]
+        restart = first - last > self.max_forward_jump or newest < last - back
+        if restart:
+            self._steps.clear()
+            self.last = None
+        for t, _ in held:
+            self._advance(t)
+        return CONFIRMED, Confirmation(held, restart)
+
+    def _advance(self, stamp: float) -> None:
+        if self.last is not None:
+            self._steps.append(stamp - self.last)
+        self.last = stamp
+
+    def restart(self) -> None:
+        """No line: the next scan starts one (the map was restarted)."""
+        self.last = None
+        self._steps.clear()
+        self._discard()
+
+    def take_discarded(self) -> int:
+        """Held scans dropped as glitches since the last call."""
+        n, self.discarded = self.discarded, 0
+        return n
+
+    def _discard(self) -> None:
+        self.discarded += len(self._held)
+        self._held = []

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
 import yaml
 
 from ellipsemap.compose import conf_dir
-from ellipsemap.settings import check_kinds
+from ellipsemap.settings import check_settings, setting
 
 SECTIONS = ("perception", "mapping", "detector", "input", "grouping")
 
@@ -65,6 +65,11 @@ def apply_overrides(config: dict, overrides: dict, known: dict) -> dict:
 
 
 DETECTOR_NOISE = ("card", "card_polar", "mapping")
+# the sensor's mount in the robot frame: generously within any robot (m), angles within a turn (deg)
+CALIBRATION = {
+    **dict.fromkeys(("x", "y", "z"), "[-1e3, 1e3]"),
+    **dict.fromkeys(("roll_deg", "pitch_deg", "yaw_deg"), "[-360, 360]"),
+}
 
 
 def _items(value) -> list:
@@ -80,16 +85,18 @@ class DetectorConfig:
     """The ONNX detector at run time (``conf/runtime/detector.yaml``): every key required, the
     code holds no default for them (the YAML says what each one means)."""
 
-    threads: int
+    # a host runs no more than a few hundred threads at once: ONNX Runtime would try to start
+    # any number asked for (a million: the load does not return)
+    threads: int = setting("[0, 256]", note="intra-op threads; 0 = ONNX Runtime's default")
     providers: tuple | None
     optimization: str
-    min_radius: float
-    max_batch: int
-    log_severity: int
+    min_radius: float = setting("(0, 10]", note="m; the largest object is 1 m across")
+    max_batch: int = setting("[1, 1e5]", note="segments per ONNX Runtime call")
+    log_severity: int = setting("[0, 4]", note="0 verbose, 3 errors only")
     noise: str
 
     def __post_init__(self):
-        check_kinds(self, "detector")
+        check_settings(self, "detector")
         providers = () if self.providers is None else self.providers  # none: the CPU
         if isinstance(providers, str) or not all(isinstance(p, str) for p in _items(providers)):
             raise ValueError(
@@ -97,15 +104,6 @@ class DetectorConfig:
                 "e.g. [CPUExecutionProvider]"
             )
         object.__setattr__(self, "providers", tuple(providers))
-        if self.threads < 0 or self.max_batch < 1 or not self.min_radius > 0:
-            raise ValueError(
-                f"detector.threads={self.threads} must be >= 0 (0 = ONNX Runtime's default), "
-                f"max_batch={self.max_batch} >= 1 and min_radius={self.min_radius} > 0"
-            )
-        if not 0 <= self.log_severity <= 4:
-            raise ValueError(
-                f"detector.log_severity={self.log_severity} must lie in 0..4 (0 verbose, 3 errors only)"
-            )
         if self.noise not in DETECTOR_NOISE:
             raise ValueError(f"detector.noise={self.noise!r} must be {', '.join(DETECTOR_NOISE)}")
 
@@ -115,26 +113,25 @@ class InputConfig:
     """What the runtime accepts (``conf/runtime/input.yaml``; a test checks that the defaults agree)."""
 
     geometry_mismatch: str = "resample"
-    calibration: Mapping[str, float] = field(default_factory=dict)
-    pose_max_age: float = 0.2
-    max_abs_stamp: float = 1.0e10
-    max_abs_position: float = 1.0e6
-    max_valid_range: float = 1000.0
-    clock_max_forward_jump: float = 60.0
-    clock_max_backward_jump: float = 1.0
+    calibration: Mapping[str, float] = setting(keys=CALIBRATION, default_factory=dict, note="m, deg")
+    pose_max_age: float = setting("(0, inf)", 0.2, note="s")
+    # stamps within this keep every dt of the filter <= 2e12 s (its sd^2 dt^3 finite, mapping.SD_MAX)
+    max_abs_stamp: float = setting("(0, 1e12]", 1.0e10, note="s; the filter's dt^3")
+    # a float resolves 1e9 m to 1e-7 m: far beyond, the map's positions lose the detections' cm
+    max_abs_position: float = setting("(0, 1e9]", 1.0e6, note="m; a float's resolution")
+    max_valid_range: float = setting("(0, inf)", 1000.0, note="m")
+    clock_max_forward_jump: float = setting("(0, inf)", 60.0, note="s")
+    clock_max_step: float = setting("(0, inf)", 0.5, order="<= clock_max_forward_jump", note="s")
+    clock_step_periods: float = setting("[1, inf)", 4.0, note="scan periods")
+    clock_max_backward_jump: float = setting("[0, inf)", 1.0, note="s")
     clock_backward: str = "reset"
-    clock_confirm_scans: int = 5
-    resampler_cache: int = 8
+    clock_confirm_scans: int = setting("[1, 1000]", 5, note="scans, held in memory until they agree")
+    resampler_cache: int = setting("[1, 1000]", 8, note="geometries kept, each a resampling of its beams")
 
     def __post_init__(self):
-        check_kinds(self, "input")
+        check_settings(self, "input")
         if self.geometry_mismatch not in ("resample", "refuse"):
             raise ValueError(f"input.geometry_mismatch={self.geometry_mismatch!r} must be resample or refuse")
-        for name in ("pose_max_age", "max_abs_stamp", "max_abs_position", "max_valid_range"):
-            if not float(getattr(self, name)) > 0:
-                raise ValueError(f"input.{name}={getattr(self, name)!r} must be > 0")
-        if int(self.resampler_cache) < 1:
-            raise ValueError(f"input.resampler_cache={self.resampler_cache!r} must be >= 1 (geometries kept)")
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any] | None = None) -> "InputConfig":

@@ -25,8 +25,51 @@ def card_path_for(onnx_path) -> Path:
     return Path(onnx_path).with_suffix(".json")
 
 
+def json_kind(value) -> str:
+    """What a JSON value is, in the card's terms, for an error that says what it found."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, (int, float)):
+        return "a number"
+    return {str: "a string", list: "a list", dict: "a mapping"}.get(type(value), type(value).__name__)
+
+
+def check_card(card, card_path: Path) -> None:
+    """The card is a mapping whose ``sensor`` is a geometry, else a ``ValueError`` naming the card
+    file and the key: the loaders read both before anything else."""
+    if not isinstance(card, dict):
+        raise ValueError(
+            f"{card_path}: a model card must be a JSON object of the model's keys (kind, sensor, "
+            f"sha256, ...), got {json_kind(card)}: export the model again"
+        )
+    sensor = card.get("sensor")
+    if not isinstance(sensor, dict):
+        raise ValueError(
+            f"{card_path}: sensor must be a mapping of the sensor geometry, got {json_kind(sensor)}: "
+            "export the model again"
+        )
+    try:
+        LidarGeometry(**sensor)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{card_path}: sensor is not a sensor geometry: {err}") from None
+
+
+def read_card(card_path) -> dict:
+    """The model card at ``card_path``, checked as :func:`check_card` does; a file that is not JSON
+    is a ``ValueError`` naming it, not a bare decode error."""
+    card_path = Path(card_path)
+    try:
+        card = json.loads(card_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{card_path}: not JSON ({err}): export the model again") from None
+    check_card(card, card_path)
+    return card
+
+
 def verify_card(path: Path, card: dict) -> None:
-    """The card must name the model's bytes (sha256) and its sensor; else a ``ValueError``."""
+    """The card must name the model's bytes (sha256); else a ``ValueError``."""
     expected = card.get("sha256")
     if not isinstance(expected, str) or len(expected) != 64:
         raise ValueError(
@@ -39,12 +82,6 @@ def verify_card(path: Path, card: dict) -> None:
             f"{path} does not match the sha256 in its card ({expected[:12]}...): "
             "the model and its card come from different exports"
         )
-    if not isinstance(card.get("sensor"), dict):
-        raise ValueError(f"the model card of {path} has no `sensor` geometry: export the model again")
-    try:
-        LidarGeometry(**card["sensor"])
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"the model card of {path} has an unusable `sensor` geometry: {err}") from None
 
 
 def check_graph(session, card: dict, path: Path) -> None:
@@ -70,11 +107,13 @@ def load_model(path, card, threads, providers, optimization, verify, log_severit
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no ONNX model at {path}: run `dvc repro export` first")
+    cp = card_path_for(path)
     if card is None:
-        cp = card_path_for(path)
         if not cp.exists():
             raise FileNotFoundError(f"the model card {cp} is missing beside {path}")
-        card = json.loads(cp.read_text())
+        card = read_card(cp)
+    else:  # a card given stands for the one beside the model (from_model reads it from there)
+        check_card(card, cp)
     if verify:
         verify_card(path, card)
     opts = ort.SessionOptions()

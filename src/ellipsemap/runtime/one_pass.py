@@ -14,14 +14,45 @@ from pathlib import Path
 import numpy as np
 
 from ellipsemap.grouping import GroupingConfig, Groups, group_votes
-from ellipsemap.runtime.detector import GeometryMismatch, load_model
+from ellipsemap.runtime.detector import GeometryMismatch, card_path_for, json_kind, load_model
 from ellipsemap.sensor import LidarGeometry
 
 KIND = "scan"
+# the export's output names (ellipsemap.learn.scan_export, which needs torch: not imported here)
+OBJECTNESS, VOTES = "objectness", "votes"
 
 
 def is_one_pass(card: dict) -> bool:
     return card.get("kind") == KIND
+
+
+def _shape(dims) -> str:
+    return "(" + ", ".join("?" if d is None else str(d) for d in dims) + ")"
+
+
+def _fits(dims, want) -> bool:
+    """``dims`` (ints, or names / None where symbolic) can be ``want`` (ints, None: any)."""
+    return len(dims) == len(want) and all(
+        w is None or not isinstance(d, int) or d == w for d, w in zip(dims, want)
+    )
+
+
+def card_grouping(card: dict, path: Path) -> dict:
+    """The card's ``grouping`` (the training's), checked on its own so that an error names the card
+    and not the run-time settings over it; ``null`` or no key: the defaults."""
+    settings = card.get("grouping")
+    if settings is None:
+        return {}
+    if not isinstance(settings, dict):
+        raise ValueError(
+            f"{card_path_for(path)}: grouping must be a mapping of grouping settings, got "
+            f"{json_kind(settings)}: export the model again"
+        )
+    try:
+        GroupingConfig.from_dict(settings)
+    except ValueError as err:
+        raise ValueError(f"{card_path_for(path)}: {err}") from None
+    return settings
 
 
 class OnePassDetector:
@@ -33,16 +64,20 @@ class OnePassDetector:
         self.min_radius = float(min_radius)
         self.geometry = LidarGeometry(**card["sensor"])
         self.input_name = engine.get_inputs()[0].name
-        self.output_names = [o.name for o in engine.get_outputs()]
+        # by name, not position: a graph may declare its outputs in either order
+        self.output_names = [OBJECTNESS, VOTES]
+        n = self.geometry.n_beams
         shape = list(engine.get_inputs()[0].shape)
-        if (
-            len(shape) != 2
-            or (isinstance(shape[1], int) and shape[1] != self.geometry.n_beams)
-            or len(self.output_names) != 2
+        outputs = {o.name: list(o.shape) for o in engine.get_outputs()}
+        want = {OBJECTNESS: (None, n), VOTES: (None, n, 5)}
+        if not _fits(shape, (None, n)) or not all(
+            k in outputs and _fits(outputs[k], w) for k, w in want.items()
         ):
+            found = ", ".join(f"`{k}` {_shape(s)}" for k, s in outputs.items())
             raise GeometryMismatch(
-                f"{path} takes {shape} and gives {len(self.output_names)} outputs; a one-pass model "
-                f"takes (N, {self.geometry.n_beams}) scans and gives objectness and votes: the card "
+                f"{path} takes {_shape(shape)} and gives {found}; a one-pass model takes (N, {n}) scans "
+                f"and gives `{OBJECTNESS}` (N, {n}) and `{VOTES}` (N, {n}, 5) (per beam the probability "
+                f"and the ellipse of its vote): export it again, or its card ({card_path_for(path).name}) "
                 "is not this model's"
             )
 
@@ -64,7 +99,7 @@ class OnePassDetector:
         engine, card, path = load_model(path, card, threads, providers, optimization, verify, log_severity)
         if not is_one_pass(card):
             raise ValueError(f"{path} is a per-segment model (its card has no kind: {KIND}); use Detector")
-        settings = {**card.get("grouping", {}), **(grouping or {})}
+        settings = {**card_grouping(card, path), **(grouping or {})}
         return cls(engine, card, path, GroupingConfig.from_dict(settings), min_radius)
 
     def votes(self, scans) -> tuple[np.ndarray, np.ndarray]:
@@ -78,6 +113,12 @@ class OnePassDetector:
                 f"(N, {self.geometry.n_beams}) scans of {self.geometry.describe()}"
             )
         prob, votes = self.engine.run(self.output_names, {self.input_name: x})
+        n = self.geometry.n_beams
+        if prob.shape != (len(x), n) or votes.shape != (len(x), n, 5):  # dims symbolic at load
+            raise GeometryMismatch(
+                f"{self.path.name} gave objectness of shape {prob.shape} and votes of shape "
+                f"{votes.shape} for {len(x)} scans; a one-pass model gives (N, {n}) and (N, {n}, 5)"
+            )
         return prob, votes
 
     def detect_scan(self, level) -> Groups:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
-import json
 import logging
 import math
 import threading
@@ -26,7 +25,7 @@ from ellipsemap.mapping import MappingConfig, SemanticMap
 from ellipsemap.mapping.frames import Calibration
 from ellipsemap.mapping.lifecycle import OcclusionTest
 from ellipsemap.perception import FrontEnd, FrontEndConfig
-from ellipsemap.runtime.clock import DUPLICATE, GLITCH, RESET, STALE, ClockPolicy
+from ellipsemap.runtime.clock import CONFIRMED, DUPLICATE, HELD, STALE, ScanClock
 from ellipsemap.runtime.config import (
     DetectorConfig,
     InputConfig,
@@ -34,7 +33,7 @@ from ellipsemap.runtime.config import (
     default_runtime_dir,
     load_runtime_config,
 )
-from ellipsemap.runtime.detector import Detector, card_path_for
+from ellipsemap.runtime.detector import Detector, card_path_for, read_card
 from ellipsemap.runtime.inputs import InputError, as_pose6, as_ranges, as_stamp, valid_beams
 from ellipsemap.runtime.one_pass import OnePassDetector, is_one_pass
 from ellipsemap.runtime.resample import Resampler
@@ -171,18 +170,19 @@ class SituationAwareness:
         )
         self.map_config = MappingConfig.from_dict(config.get("mapping"))
         self.semantic_map = SemanticMap(self.map_config)
-        self.clock = ClockPolicy(
+        self.clock = ScanClock(
             inp.clock_max_forward_jump,
             inp.clock_max_backward_jump,
+            inp.clock_max_step,
             inp.clock_backward,
             inp.clock_confirm_scans,
+            inp.clock_step_periods,
         )
         self.poses = PoseBuffer(inp.pose_max_age, max_backward_jump=inp.clock_max_backward_jump)
         self._resamplers: OrderedDict = OrderedDict()  # LidarGeometry -> Resampler, least recent first
         self._stats: Counter = Counter()
         self._logged: Counter = Counter()
         self._lock = threading.RLock()
-        self.last_stamp: float | None = None
 
     # --- construction --------------------------------------------------------------------------
     @staticmethod
@@ -222,7 +222,7 @@ class SituationAwareness:
             log_severity=d.log_severity,
         )
         card_path = card_path_for(onnx_path)
-        card = json.loads(card_path.read_text()) if card_path.exists() else None
+        card = read_card(card_path) if card_path.exists() else None
         if card is not None and is_one_pass(card):  # one call per scan, no segmentation
             detector = OnePassDetector.from_onnx(onnx_path, card, grouping=config.get("grouping"), **loading)
         else:
@@ -260,8 +260,8 @@ class SituationAwareness:
         return cls(Classical(), geometry, cls._config(config_dir, overrides))
 
     # --- input ---------------------------------------------------------------------------------
-    def _skip(self, reason: str, detail: str = "") -> bool:
-        self._stats[f"skipped_{reason}"] += 1
+    def _skip(self, reason: str, detail: str = "", count: int = 1) -> bool:
+        self._stats[f"skipped_{reason}"] += count
         self._logged[reason] += 1
         n = self._logged[reason]
         if n <= 3 or n % 1000 == 0:
@@ -321,6 +321,16 @@ class SituationAwareness:
                 "the sensor is failing; the map is left as it was",
             )
         with np.errstate(invalid="ignore"):
+            sees = np.isnan(r) | (r >= self.front_end.cfg.range_min)  # a miss, or a return in the window
+            if not self.front_end.cfg.near_breaks:
+                sees |= r <= 0  # such a driver's "no return"
+        if not sees.any():
+            raise InputError(
+                "sensor_covered",
+                f"every beam reads nearer than perception.range_min={self.front_end.cfg.range_min:g} m: "
+                "the sensor is covered or dirty; the map is left as it was",
+            )
+        with np.errstate(invalid="ignore"):
             self._stats["beams_nan"] += int(np.isnan(r).sum())
             self._stats["beams_inf"] += int((r == np.inf).sum())  # -inf: with the non-positive
             self._stats["beams_nonpositive"] += int((r <= 0).sum())
@@ -343,19 +353,9 @@ class SituationAwareness:
                 return self._skip("internal_error", f"{type(err).__name__}: {err}")
 
     def _process(self, stamp, ranges, robot_pose, geometry) -> bool:
+        # the scan is judged whole before the clock sees it: a scan that is then skipped must
+        # not count towards confirming a new time line
         stamp = as_stamp(stamp, self.input.max_abs_stamp)
-        verdict = self.clock.judge(stamp, self.last_stamp)
-        if verdict == DUPLICATE:
-            return self._skip("duplicate_stamp", str(stamp))
-        if verdict == STALE:
-            return self._skip("stale_stamp", f"{stamp} < last {self.last_stamp}")
-        if verdict == GLITCH:
-            return self._skip(
-                "clock_glitch",
-                f"{stamp} is more than input.clock_max_forward_jump="
-                f"{self.input.clock_max_forward_jump:g} s after the last scan "
-                f"({self.last_stamp})",
-            )
         pose = (
             as_pose6(robot_pose, self.input.max_abs_position)
             if robot_pose is not None
@@ -366,14 +366,56 @@ class SituationAwareness:
                 "bad_pose", f"no pose given and none buffered within {self.input.pose_max_age:g} s of {stamp}"
             )
         r = self._scan(ranges, geometry)
-        if verdict == RESET:
-            self._reset_clock(stamp)
+        last = self.clock.last
+        verdict, confirmation = self.clock.judge(stamp, (r, pose))
+        self._count_glitches()
+        if verdict == DUPLICATE:
+            return self._skip("duplicate_stamp", str(stamp))
+        if verdict == STALE:
+            return self._skip("stale_stamp", f"{stamp} < last {last}")
+        if verdict == HELD:
+            self._logged["clock_held"] += 1
+            if self._logged["clock_held"] <= 3:
+                log.warning(
+                    "scan at %s s held: it is off the scan clock's time line (last %s s); its "
+                    "scans are processed once input.clock_confirm_scans=%d agree (a real jump), "
+                    "else dropped as a clock_glitch",
+                    stamp,
+                    last,
+                    self.input.clock_confirm_scans,
+                )
+            return False
+        if verdict == CONFIRMED:
+            if confirmation.restart:
+                self._restart_map(last, confirmation.held[0][0])
+            else:
+                self._stats["clock_gaps"] += 1
+            ok = [self._replay(t, *payload) for t, payload in confirmation.held]
+            return ok[[t for t, _ in confirmation.held].index(stamp)]
+        self._step(stamp, r, pose)
+        return True
+
+    def _replay(self, stamp, r, pose) -> bool:
+        """A held scan of a confirmed time line, processed now in stamp order (it was usable when
+        it came); False when it failed (counted as in process())."""
+        try:
+            self._step(stamp, r, pose)
+        except Exception as err:  # as in process(): count, log, go on with the rest
+            log.exception("held scan at %r not processed", stamp)
+            return self._skip("internal_error", f"{type(err).__name__}: {err}")
+        return True
+
+    def _step(self, stamp, r, pose) -> None:
+        """One usable scan through the front end, the detector and the map."""
         front = self.front_end(r, pose, segment=not self.whole_scan)
         for k, v in front.segmentation.refused.items():
             self._stats[f"segments_refused_{k}"] += v
         detections, ok, occluded = self._detect_front(front)
         occlusion = OcclusionTest.from_geometry(
-            front.level, self.geometry, self.map_config.occlusion_margin, self.map_config.occlusion_fraction
+            front.blocking(),
+            self.geometry,
+            self.map_config.occlusion_margin,
+            self.map_config.occlusion_fraction,
         )
         partial = occluded[ok]
         self.semantic_map.step(
@@ -385,18 +427,25 @@ class SituationAwareness:
             partial=partial,
             hidden_fn=occlusion.hidden_fraction,
         )
-        self.last_stamp = stamp
         self._stats["scans_processed"] += 1
-        return True
 
-    def _reset_clock(self, stamp: float) -> None:
-        """Time jumped (back, or forward and confirmed): the map restarts at ``stamp``; ids go on."""
-        log.warning(
-            "the scan clock jumped from %s to %s s: the map restarts (input.clock_*)", self.last_stamp, stamp
-        )
+    def _count_glitches(self) -> None:
+        """Held scans the clock dropped (a scan came on the current line, or off both lines)."""
+        n = self.clock.take_discarded()
+        if n:
+            self._skip("clock_glitch", f"{n} held scan(s) dropped: their stamps were off the time line", n)
+
+    @property
+    def last_stamp(self) -> float | None:
+        """The newest stamp of the scan clock's current time line (None before the first scan)."""
+        return self.clock.last
+
+    def _restart_map(self, last, stamp) -> None:
+        """Time jumped (back, or far forward) and the new line is confirmed: the map restarts
+        at ``stamp``; ids go on."""
+        log.warning("the scan clock jumped from %s to %s s: the map restarts (input.clock_*)", last, stamp)
         self._stats["clock_resets"] += 1
         self.semantic_map.reset()
-        self.last_stamp = None
 
     @property
     def whole_scan(self) -> bool:
@@ -472,4 +521,6 @@ class SituationAwareness:
         out = dict(self._stats)
         out.update({f"map_{k}": v for k, v in self.semantic_map.stats.items()})
         out["elements"] = len(self.semantic_map)
+        if self.clock.pending:
+            out["clock_held"] = self.clock.pending  # usable scans waiting on a new time line
         return out

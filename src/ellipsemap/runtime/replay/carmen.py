@@ -33,6 +33,7 @@ from ellipsemap.sensor import LidarGeometry
 NO_RETURN = 80.0  # m: CARMEN's maximum_range for a SICK LMS; ~81.9 in the logs = no return
 LASER_LINES = ("FLASER", "ROBOTLASER1")
 OTHER_LASERS = ("RLASER", "ROBOTLASER2", "RAWLASER1", "RAWLASER2", "LASER")
+MAX_COUNT = 100_000  # readings or remissions in one line: more is a damaged count, not a laser
 
 
 def carmen_geometry(n: int, range_max: float = NO_RETURN) -> LidarGeometry:
@@ -42,6 +43,23 @@ def carmen_geometry(n: int, range_max: float = NO_RETURN) -> LidarGeometry:
     return LidarGeometry(
         angle_min=-math.pi / 2, angle_increment=inc, n_beams=int(n), range_min=0.0, range_max=float(range_max)
     )
+
+
+def _count(tok: list[str], i: int, what: str, low: int) -> int:
+    """The count at ``tok[i]``: plain digits only (``int`` would also take ``+5`` or ``1_80``)."""
+    if i >= len(tok):
+        raise ValueError(f"{len(tok)} fields: the line ends before its {what} count (field {i + 1})")
+    text = tok[i]
+    n = int(text) if text.isascii() and text.isdigit() else None
+    if n is None or not low <= n <= MAX_COUNT:
+        raise ValueError(f"{what} count {text!r}: must be a whole number from {low} to {MAX_COUNT}")
+    return n
+
+
+def _fields(tok: list[str], need: int, kind: str, what: str) -> None:
+    """A line with ``what`` has ``need`` fields through ipc_timestamp, plus host and logger_timestamp."""
+    if not need <= len(tok) <= need + 2:
+        raise ValueError(f"{len(tok)} fields: {kind} with {what} has {need} to {need + 2}")
 
 
 def _opener(path):
@@ -77,7 +95,7 @@ class CarmenLog(Recording):
         if pose not in ("log", "odom", "none"):
             raise self.error(f"pose source {pose!r} does not exist in a CARMEN log (log, odom or none)")
         if not (math.isfinite(period) and period > 0):
-            raise ValueError(f"period={period!r} must be > 0 s")
+            raise ValueError(f"period={period!r} must be a finite number of seconds > 0")
         self.pose_mode, self.period, self.no_return = pose, float(period), float(no_return)
         self.topic = "FLASER"
         self.pose_source = {
@@ -142,13 +160,12 @@ class CarmenLog(Recording):
             f.close()
 
     def _parse(self, tok: list[str], last: float | None) -> ScanFrame:
+        # The counts place every later field, so each is checked against the line's length: a
+        # wrong one would otherwise read the pose and the stamp from the ranges or the remissions.
         if tok[0] == "FLASER":
-            n = int(tok[1])
-            if not 0 < n <= 100_000:
-                raise ValueError(f"{n} beams")
-            need = 2 + n + 7
-            if len(tok) < need:
-                raise ValueError(f"{len(tok)} fields, FLASER with {n} beams needs at least {need}")
+            n = _count(tok, 1, "reading", 1)
+            need = 2 + n + 7  # through ipc_timestamp; host and logger_timestamp may be missing
+            _fields(tok, need, "FLASER", f"{n} readings")
             ranges = np.array(tok[2 : 2 + n], dtype=np.float64)
             rest = [float(x) for x in tok[2 + n : 2 + n + 7]]
             pose, odom, stamps = rest[0:3], rest[3:6], [rest[6]]
@@ -156,19 +173,14 @@ class CarmenLog(Recording):
                 stamps.append(float(tok[need + 1]))
             geometry = self._geometry(n)
         else:  # ROBOTLASER1
-            start, fov, res, max_range = (float(x) for x in tok[2:6])
-            n = int(tok[8])
-            if not 0 < n <= 100_000:
-                raise ValueError(f"{n} beams")
+            n = _count(tok, 8, "reading", 1)
+            n_rem = _count(tok, 9 + n, "remission", 0)
+            _, start, fov, res, max_range, _, _ = (float(x) for x in tok[1:8])
             ranges = np.array(tok[9 : 9 + n], dtype=np.float64)
-            if len(ranges) != n:
-                raise ValueError(f"{len(ranges)} ranges, {n} announced")
-            k = 9 + n
-            n_rem = int(tok[k])
-            k += 1 + n_rem
+            k = 9 + n + 1 + n_rem
+            _fields(tok, k + 12, "ROBOTLASER1", f"{n} readings and {n_rem} remissions")
+            np.array(tok[10 + n : k], dtype=np.float64)  # unused, but a non-number there: a damaged line
             rest = [float(x) for x in tok[k : k + 12]]
-            if len(rest) < 12:
-                raise ValueError(f"{len(tok)} fields: ROBOTLASER1 cut short")
             pose, odom, stamps = rest[0:3], rest[3:6], [rest[11]]
             if len(tok) >= k + 14:
                 stamps.append(float(tok[k + 13]))

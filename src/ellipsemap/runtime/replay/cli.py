@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import sys
 from pathlib import Path
 
@@ -130,8 +131,9 @@ def replay_main(argv=None) -> int:
 
     if args.max_scans is not None and args.max_scans <= 0:
         return fail(f"--max-scans {args.max_scans}: must be > 0")
-    if not (args.period > 0):
-        return fail(f"--period {args.period}: must be > 0")
+    # argparse's float takes inf and nan (and 1e999 as inf): neither is a time between scans
+    if not (math.isfinite(args.period) and args.period > 0):
+        return fail(f"--period {args.period}: must be a finite number of seconds > 0")
     try:
         pose = "topic" if args.pose_topic else args.pose
         rec = open_recording(
