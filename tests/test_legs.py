@@ -130,6 +130,23 @@ def test_score_counts_what_the_runtime_detected_and_one_id_per_followed_leg(reco
     assert 0.0 < summary["depth_median"] < 0.12  # centres behind the marks on the legs' surface
 
 
+def test_scans_held_after_a_gap_in_the_recording_are_scored_once_the_map_takes_them(recording):
+    """The recording jumps several seconds between its labelled stretches: the scan clock holds
+    the first scans after each jump until the new stretch is confirmed, and the score still counts
+    every scan's detections (an independent count: each scan alone, no map)."""
+    from ellipsemap.runtime import SituationAwareness
+
+    sa = SituationAwareness.with_classical("direct")
+    s = score(sa, recording, CRITERIA, link_legs(recording, 0.3, 1.0))
+    assert sa.stats()["clock_gaps"] >= 1 and "clock_held" not in sa.stats()
+    reference = SituationAwareness.with_classical("direct")
+    found = sum(
+        int((match(x.legs, reference.detect(x.frame.ranges, geometry=x.frame.geometry), CRITERIA) >= 0).sum())
+        for x in recording
+    )
+    assert s.scans == len(recording) and s.found == found
+
+
 def test_min_hits_4_lets_the_far_legs_of_the_coarser_lidar_through():
     """The recordings' LIDAR has 0.35 deg beams: some labelled far legs of the third recording are
     clusters of 4 of the model's beams once resampled, refused at the front end's 5 and kept at

@@ -27,7 +27,6 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from ellipsemap.evaluation.labelled import LabelledScan
-from ellipsemap.runtime.situation_awareness import usable
 
 MISS_CAUSES = ("unseen", "no_detection", "not_leg_sized", "taken")
 
@@ -185,67 +184,67 @@ class LegScore:
         }
 
 
-class _Recorder:
-    """The runtime's detector, keeping what it returned for the scan just processed."""
-
-    def __init__(self, inner):
-        self.inner, self.geometry, self.last = inner, inner.geometry, np.zeros((0, 5))
-        self.whole_scan = bool(getattr(inner, "whole_scan", False))  # a one-pass detector
-
-    def detect(self, segments):
-        self.last = np.asarray(self.inner.detect(segments), dtype=np.float64)
-        return self.last
-
-    def detect_scan(self, level):
-        groups = self.inner.detect_scan(level)
-        self.last = np.asarray(groups.ellipses, dtype=np.float64)
-        return groups
-
-
 def score(sa, scans: list[LabelledScan], criteria: LegCriteria, leg_ids: list[np.ndarray]) -> LegScore:
     """One pass of the runtime over a recording (a still scanner: the identity pose): each scan's
     detections against its labels (recall, offsets, radii), and the map's confirmed elements against
-    the labelled legs (distinct ids per leg). scans/s is the whole step, map included."""
+    the labelled legs (distinct ids per leg). scans/s is the whole step, map included. A scan the
+    scan clock holds (the first scans after a gap in the recording) is scored once the map takes
+    it, with what the detector found in it then."""
     s = LegScore()
-    sa.detector = rec = _Recorder(sa.detector)
+    found_in: dict[float, np.ndarray] = {}
+    sa.on_detections = lambda stamp, z: found_in.__setitem__(stamp, np.asarray(z, np.float64))
     ids: dict[int, set] = {}
     seen: dict[int, int] = {}
+    waiting: list = []
     for scan, legs in zip(scans, leg_ids):
-        rec.last = np.zeros((0, 5))
         t = time.perf_counter()
         sa.process(
             scan.frame.stamp, scan.frame.ranges, robot_pose=(0.0, 0.0, 0.0), geometry=scan.frame.geometry
         )
         s.seconds += time.perf_counter() - t
-        s.scans += 1
-        z = rec.last
-        z = z[usable(z)]  # what the map was given
-        s.detections += len(z)
-        s.leg_sized += int(criteria.leg_sized(z).sum())
-        s.labels += len(scan.legs)
-        found = match(scan.legs, z, criteria)
-        g = scan.frame.geometry
-        points = g.to_points(np.where(scan.frame.ranges >= g.range_min, scan.frame.ranges, np.nan))
-        points = points[np.isfinite(points).all(axis=1)]
-        off = off_surface(scan.legs, points, criteria)
-        s.labels_off += int(off.sum())
-        s.misses_off += int((off & (found < 0)).sum())
-        s.misses = dict(Counter(s.misses) + Counter(miss_causes(scan.legs, z, found, points, criteria)))
-        for leg, j in zip(scan.legs, found):
-            if j < 0:
-                continue
-            s.found += 1
-            s.offsets.append(float(np.linalg.norm(z[j, :2] - leg)))
-            s.depths.append(float(np.linalg.norm(z[j, :2]) - np.linalg.norm(leg)))
-            s.radii.append((float(max(z[j, 3:5])), float(min(z[j, 3:5]))))
-        elements = sa.map(confirmed_only=True)
-        m = np.array([[*e.t[:2], e.psi, *e.r] for e in elements]).reshape(-1, 5)
-        for leg, j in zip(legs, match(scan.legs, m, criteria)):
-            seen[int(leg)] = seen.get(int(leg), 0) + 1
-            ids.setdefault(int(leg), set())
-            if j >= 0:
-                ids[int(leg)].add(elements[j].id)
+        waiting.append((scan, legs))
+        held = set(sa.clock.held_stamps)
+        ready = [w for w in waiting if w[0].frame.stamp not in held]
+        waiting = [w for w in waiting if w[0].frame.stamp in held]
+        for scan_, legs_ in ready:
+            _score_scan(
+                s, sa, scan_, legs_, found_in.pop(scan_.frame.stamp, np.zeros((0, 5))), criteria, ids, seen
+            )
+    for scan_, legs_ in waiting:  # held to the end: never taken
+        _score_scan(s, sa, scan_, legs_, np.zeros((0, 5)), criteria, ids, seen)
+    sa.on_detections = None
     s.ids_per_leg = [len(ids[k]) for k in sorted(ids)]
     s.leg_scans = [seen[k] for k in sorted(ids)]
     s.skipped = {k: v for k, v in sa.stats().items() if k.startswith("skipped_")}
     return s
+
+
+def _score_scan(s: LegScore, sa, scan: LabelledScan, legs, z, criteria: LegCriteria, ids, seen) -> None:
+    """One scan's detections ``z`` (what the map was given) against its labels, and the map's
+    confirmed elements now against its labelled legs."""
+    s.scans += 1
+    s.detections += len(z)
+    s.leg_sized += int(criteria.leg_sized(z).sum())
+    s.labels += len(scan.legs)
+    found = match(scan.legs, z, criteria)
+    g = scan.frame.geometry
+    points = g.to_points(np.where(scan.frame.ranges >= g.range_min, scan.frame.ranges, np.nan))
+    points = points[np.isfinite(points).all(axis=1)]
+    off = off_surface(scan.legs, points, criteria)
+    s.labels_off += int(off.sum())
+    s.misses_off += int((off & (found < 0)).sum())
+    s.misses = dict(Counter(s.misses) + Counter(miss_causes(scan.legs, z, found, points, criteria)))
+    for leg, j in zip(scan.legs, found):
+        if j < 0:
+            continue
+        s.found += 1
+        s.offsets.append(float(np.linalg.norm(z[j, :2] - leg)))
+        s.depths.append(float(np.linalg.norm(z[j, :2]) - np.linalg.norm(leg)))
+        s.radii.append((float(max(z[j, 3:5])), float(min(z[j, 3:5]))))
+    elements = sa.map(confirmed_only=True)
+    m = np.array([[*e.t[:2], e.psi, *e.r] for e in elements]).reshape(-1, 5)
+    for leg, j in zip(legs, match(scan.legs, m, criteria)):
+        seen[int(leg)] = seen.get(int(leg), 0) + 1
+        ids.setdefault(int(leg), set())
+        if j >= 0:
+            ids[int(leg)].add(elements[j].id)

@@ -97,6 +97,11 @@ class ScanClock:
         """Scans held on a pending line."""
         return len(self._held)
 
+    @property
+    def held_stamps(self) -> list[float]:
+        """The stamps of the held scans, increasing."""
+        return [t for t, _ in self._held]
+
     def judge(self, stamp: float, payload=None) -> tuple[str, Confirmation | None]:
         """The verdict on a usable scan at ``stamp``; ``payload`` is what the caller needs to
         process it later, kept while the scan is held. ``CONFIRMED`` comes with the

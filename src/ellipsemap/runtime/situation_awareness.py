@@ -183,6 +183,9 @@ class SituationAwareness:
         self._stats: Counter = Counter()
         self._logged: Counter = Counter()
         self._lock = threading.RLock()
+        # called with (stamp, detections (K, 5) in the sensor frame) for every scan the map takes,
+        # when it takes it: a held scan's once its time line is confirmed (an evaluation's hook)
+        self.on_detections = None
 
     # --- construction --------------------------------------------------------------------------
     @staticmethod
@@ -411,6 +414,8 @@ class SituationAwareness:
         for k, v in front.segmentation.refused.items():
             self._stats[f"segments_refused_{k}"] += v
         detections, ok, occluded = self._detect_front(front)
+        if self.on_detections is not None:
+            self.on_detections(stamp, detections)
         occlusion = OcclusionTest.from_geometry(
             front.blocking(),
             self.geometry,
