@@ -52,14 +52,17 @@ def main(argv=None) -> None:
     p.add_argument("--block", type=int, default=50, help="scans per turn")
     a = p.parse_args(argv)
     trees = dict(t.split("=", 1) for t in a.tree)
-    job = json.dumps({"model": a.model, "classical": a.classical, "scene": a.scene})
+    model = os.path.abspath(a.model) if a.model else None
+    job = json.dumps({"model": model, "classical": a.classical, "scene": a.scene})
+    # each worker in its own checkout: its code and its conf/ (the runtime settings it knows)
     workers = {
         name: subprocess.Popen(
             [sys.executable, "-c", WORKER, job],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             text=True,
-            env={**os.environ, "PYTHONPATH": os.path.abspath(src)},
+            cwd=os.path.dirname(os.path.abspath(src)),
+            env={**os.environ, "PYTHONPATH": os.path.abspath(src), "ELLIPSEMAP_CONF": ""},
         )
         for name, src in trees.items()
     }
@@ -74,8 +77,9 @@ def main(argv=None) -> None:
         turn(name, a.block)
     times = {name: [] for name in workers}
     last = {}
-    for _ in range(a.blocks):
-        for name in workers:
+    names = list(workers)
+    for b in range(a.blocks):
+        for name in names[b % len(names) :] + names[: b % len(names)]:  # no checkout always first
             r = turn(name, a.block)
             times[name].append(1e3 * r["s"] / a.block)
             last[name] = r["stats"]
