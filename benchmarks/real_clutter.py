@@ -195,8 +195,8 @@ def main(argv=None) -> None:
         "The map columns count the confirmed elements after every scan, put into that scan's sensor frame,",
         "by the same measures (none for a moving scanner without poses).",
         "",
-        "| recording | model | scans | detections | leg-sized | on a wall | unsupported | map | map on a wall |"
-        " map unsupported | scans/s |",
+        "| recording | model | scans | detections | leg-sized | on a wall | unsupported | map |"
+        " map on a wall | map unsupported | scans/s |",
         "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
 
