@@ -68,7 +68,18 @@ def test_check_fails_when_the_target_is_missed(model, capsys):
 
 
 @pytest.mark.parametrize(
-    "argv", [["--model", "/no/such.onnx"], ["--scans", "0"], ["--threads", "-1"], ["--block", "0"]]
+    "argv",
+    [
+        ["--model", "/no/such.onnx"],
+        ["--scans", "0"],
+        ["--threads", "-1"],
+        ["--block", "0"],
+        ["--target", "nan"],
+        ["--target", "inf"],
+        ["--target", "-5"],
+        ["--objects", "-3"],
+        ["--objects", "1", "0"],
+    ],
 )
 def test_bad_options_exit_2(argv, capsys):
     assert bench_main(argv) == 2

@@ -381,6 +381,12 @@ def bench_main(argv=None) -> int:
     if args.threads is not None and args.threads < 0:
         print("error: --threads must be >= 0 (0: ONNX Runtime's default)", file=sys.stderr)
         return 2
+    if not (math.isfinite(args.target) and args.target > 0):
+        print(f"error: --target {args.target}: must be a finite number of scans/s > 0", file=sys.stderr)
+        return 2
+    if any(n < 1 for n in args.objects):
+        print(f"error: --objects {' '.join(map(str, args.objects))}: each must be >= 1", file=sys.stderr)
+        return 2
     with tempfile.TemporaryDirectory(prefix="ellipsemap-bench-") as tmp:
         if args.model:
             model = Path(args.model)
