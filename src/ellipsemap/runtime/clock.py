@@ -30,10 +30,9 @@ line or confirm a pending one (a property test checks it over random stamp seque
 from __future__ import annotations
 
 import bisect
+import statistics
 from collections import deque
 from dataclasses import dataclass, field
-
-import numpy as np
 
 # the verdicts of ScanClock.judge
 ACCEPT, DUPLICATE, STALE, HELD, CONFIRMED = "accept", "duplicate", "stale", "held", "confirmed"
@@ -75,22 +74,26 @@ class ScanClock:
             raise ValueError("input.clock_confirm_scans must be >= 1")
         if not self.step_periods >= 1:
             raise ValueError(f"input.clock_step_periods={self.step_periods!r} must be >= 1 (scan periods)")
+        self._new_period()
 
     @property
     def period(self) -> float | None:
         """The current line's scan period: the median of its last steps (None before two scans)."""
-        return float(np.median(self._steps)) if self._steps else None
+        return statistics.median(self._steps) if self._steps else None
 
     @property
     def step(self) -> float:
         """The largest step ahead taken at once."""
-        period = self.period
-        return self.max_step if period is None else max(self.max_step, self.step_periods * period)
+        return self._step
 
     @property
     def back(self) -> float:
         """How far behind the last scan a scan is out of order rather than off the line."""
-        return max(self.max_backward_jump, self.step)
+        return max(self.max_backward_jump, self._step)
+
+    def _new_period(self) -> None:
+        period = self.period
+        self._step = self.max_step if period is None else max(self.max_step, self.step_periods * period)
 
     @property
     def pending(self) -> int:
@@ -131,6 +134,7 @@ class ScanClock:
         restart = first - last > self.max_forward_jump or newest < last - back
         if restart:
             self._steps.clear()
+            self._new_period()
             self.last = None
         for t, _ in held:
             self._advance(t)
@@ -139,12 +143,14 @@ class ScanClock:
     def _advance(self, stamp: float) -> None:
         if self.last is not None:
             self._steps.append(stamp - self.last)
+            self._new_period()
         self.last = stamp
 
     def restart(self) -> None:
         """No line: the next scan starts one (the map was restarted)."""
         self.last = None
         self._steps.clear()
+        self._new_period()
         self._discard()
 
     def take_discarded(self) -> int:
