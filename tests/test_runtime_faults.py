@@ -216,6 +216,16 @@ def test_a_covered_sensor_leaves_the_map_as_it_was(near, path, tmp_path):
     assert skips(sa) == {"skipped_sensor_covered": 60}
 
 
+def test_a_covered_sensor_of_another_geometry_is_refused_too():
+    """Judged on the scan as it came: resampled onto the model's beams, the beams its sensor does
+    not cover would be NaN, a miss, and the covered scan would pass as a view of nothing."""
+    sa, t = mapped()
+    half = LidarGeometry(angle_min=-math.pi / 2, angle_increment=math.radians(0.3516), n_beams=512)
+    for k in range(20):
+        assert not sa.process(t + k / RATE, np.full(half.n_beams, 0.05), (0, 0, 0), geometry=half)
+    assert skips(sa) == {"skipped_sensor_covered": 20}
+
+
 def test_a_partly_covered_sensor_hides_what_lies_behind_the_cover():
     """Half the window covered: the object behind the covered beams is hidden, not missed."""
     sa, t = mapped(n=40)

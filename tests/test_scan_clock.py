@@ -233,3 +233,82 @@ def test_the_runtime_takes_every_good_scan_after_k_on_one_line(glitches, start, 
         sa.process(s, empty, (0, 0, 0))
     assert [sa.process(s, empty, (0, 0, 0)) for s in good[K:]] == [True] * later
     assert sa.stats().get("skipped_internal_error", 0) == 0
+
+
+def test_a_late_scan_does_not_join_the_line_after_a_dropout():
+    """A scan 1.2 s late is held behind the line; a 0.6 s dropout then puts the next scans ahead
+    of it: they are another line, and the late scan is not processed among them."""
+    c = clock()
+    for k in range(21):
+        c.judge(99.0 + k / RATE)  # last 100.0
+    assert c.judge(98.8, "late")[0] == HELD
+    results = [c.judge(100.6 + k / RATE, k) for k in range(K)]
+    verdict, confirmation = results[-1]
+    assert verdict == CONFIRMED and not confirmation.restart
+    assert [p for _, p in confirmation.held] == list(range(K))  # the late one is not among them
+    assert c.take_discarded() == 1
+
+
+def test_a_new_line_among_interleaved_glitches_is_confirmed():
+    c = clock()
+    c.judge(100.0)
+    verdicts = []
+    for k in range(12):
+        verdicts.append(c.judge(5000.0 + k / RATE)[0])
+        c.judge(-3.0e8 + 1e6 * k)  # a glitch of its own between each two scans
+    assert CONFIRMED in verdicts and verdicts[verdicts.index(CONFIRMED) + 1 :] == [ACCEPT] * (
+        11 - verdicts.index(CONFIRMED)
+    )
+
+
+def test_every_held_scan_dropped_is_counted():
+    c = clock()
+    c.judge(100.0)
+    c.judge(200.0)
+    c.judge(200.05)
+    assert c.judge(100.05)[0] == ACCEPT and c.take_discarded() == 2
+
+
+def test_a_sparse_line_is_taken_at_its_own_pace_once_confirmed():
+    """A log decimated to a scan a second: its gaps are over clock_max_step, so its first scans
+    are held; once confirmed, its step follows its period and later scans are taken at once, a
+    scan 2 s late is out of order (not a new line), and a jump past clock_max_forward_jump still
+    waits for confirmation."""
+    c = clock()
+    verdicts = [c.judge(float(k))[0] for k in range(K + 1)]
+    assert verdicts == [ACCEPT] + [HELD] * (K - 1) + [CONFIRMED]
+    assert [c.judge(float(k))[0] for k in range(K + 1, K + 20)] == [ACCEPT] * 19
+    assert c.step == pytest.approx(4.0) and c.judge(K + 17.0)[0] == STALE
+    sparse = clock()
+    for k in range(30):
+        sparse.judge(20.0 * k)  # a 20 s period: 4 periods are past the 60 s jump
+    assert sparse.step == FWD and sparse.judge(20.0 * 29 + 70.0)[0] == HELD
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    glitches=st.lists(st.lists(st.floats(-1e9, 1e9, allow_nan=False), max_size=2), min_size=30, max_size=30),
+    start=st.floats(-1e6, 1e6, allow_nan=False),
+)
+def test_a_line_interleaved_with_glitches_is_taken_and_nothing_is_handed_back_from_the_other_side(
+    glitches, start
+):
+    c = clock()
+    for k in range(10):
+        c.judge(k / RATE)
+    assume(not -BACK - STEP - 60.0 <= start <= 10 / RATE + 60.0)
+    good = [start + k / RATE for k in range(30)]
+    verdicts = []
+    for s, between in zip(good, glitches):
+        last = c.last
+        verdict, confirmation = c.judge(s)
+        verdicts.append(verdict)
+        if confirmation is not None:
+            stamps = [t for t, _ in confirmation.held]
+            assert confirmation.restart or all(t > last for t in stamps)
+            assert stamps == sorted(stamps)
+        for g in off_the_good_line(between, good[0], good[-1]):
+            c.judge(g)
+    first = verdicts.index(CONFIRMED) if CONFIRMED in verdicts else None
+    assert first is not None and first < 3 * K
+    assert verdicts[first + 1 :] == [ACCEPT] * (len(good) - first - 1)

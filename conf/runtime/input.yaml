@@ -21,6 +21,8 @@ clock_step_periods: 4.0       # ... or this many of the line's scan periods (med
                               # ahead, or further back than clock_max_backward_jump, is held off the time line ...
 clock_confirm_scans: 5        # ... until this many usable scans agree on a new line (a real jump: the held scans
                               # are then processed); a lone glitch is dropped, the map and ids stay as they were
+clock_period_steps: 16        # the line's scan period is the median of its last this many steps
+clock_candidate_lines: 4      # pending lines held at once (a new line among interleaved glitches is still confirmed)
 clock_max_forward_jump: 60.0  # s: a confirmed line further ahead than this restarts the map (a gap up to it: the map goes on)
 clock_max_backward_jump: 1.0  # s: a scan at most this far behind the last is out of order (skipped as stale)
 clock_backward: reset         # a confirmed line further back: reset (a looped bag: the map restarts) | refuse (stale)

@@ -190,9 +190,10 @@ def associate(zhat, HPHt, z, R, gate_probability, axis_swap, cost, partial=None,
     coasting element's wide gate must not take another object's cut-off view); the pairs so
     dropped are counted in ``Association.out_of_reach``. ``within`` ``(centres (n, 2), radii
     (n,))``, in the detections' frame: any detection is feasible for element i only when its
-    centre lies within ``radii[i]`` of ``centres[i]`` (where it was last seen, and how far it
-    could have gone since), else counted in ``Association.beyond_reach``: the gate, grown while
-    the element went unseen, must not hand its id to an object it could not be.
+    centre lies within ``radii[i]`` of ``centres[i]`` (its prediction, and how far its object
+    could have strayed since it was last seen), else counted in ``Association.beyond_reach``:
+    the gate, grown while the element went unseen, must not hand its id to an object it could
+    not be.
     """
     if cost not in COSTS:
         raise ValueError(f"cost must be one of {COSTS}, got {cost!r}")

@@ -9,22 +9,25 @@ state machine over *time lines* (docs/design.md, "The scan clock"):
 - **no line** (at the start, after a restart): the first scan starts the current line.
 - **on the line** ``last``: a stamp in ``(last, last + step]`` is accepted, with ``step`` the
   larger of ``max_step`` and ``step_periods`` times the line's scan period (the median of its
-  last steps: a log decimated to one scan a second is a line too); one in ``[last - back,
-  last)`` is out of order (stale), with ``back`` the larger of ``max_backward_jump`` and
-  ``step``; ``last`` itself is a duplicate. Any other stamp is *off the line*: it is held, not
-  used, on a pending line.
-- **pending**: the held scans (at most ``confirm_scans``), a candidate line. A further off-line
-  scan within ``[first - back, newest + max_forward_jump]`` of it joins it, out of order or not
-  (a duplicate of a held stamp is a duplicate); one outside replaces it (the held scans were
-  glitches). A scan accepted on the current line discards it (glitches: ``clock_glitch``).
-  When ``confirm_scans`` scans agree, the line is real: the map restarts when the line begins
-  more than ``max_forward_jump`` ahead or, with ``backward="reset"``, lies behind ``last -
-  back`` (else it goes on across the gap), and the held scans are processed in stamp order: a
-  confirmed jump loses no scan.
+  last ``period_steps`` steps: a log decimated to one scan a second is a line too), at most
+  ``max_forward_jump``; one in ``[last - back, last)`` is out of order (stale), with ``back``
+  the larger of ``max_backward_jump`` and ``step``; ``last`` itself is a duplicate. Any other
+  stamp is *off the line*: it is held, not used, on a pending line.
+- **pending**: up to ``candidate_lines`` candidate lines of held scans, each on one side of
+  ``last`` (ahead or behind). An off-line scan on the same side and within ``[first - back,
+  newest + max_forward_jump]`` of one joins it, out of order or not (a duplicate of a held stamp
+  is a duplicate); else it starts a candidate, and when there are too many the one with the
+  fewest scans, least recently joined, is dropped (glitches: ``clock_glitch``). A scan accepted
+  on the current line drops them all. When ``confirm_scans`` scans agree on one, the line is
+  real: the map restarts when it begins more than ``max_forward_jump`` ahead or, with
+  ``backward="reset"``, lies behind (else it goes on across the gap); the other candidates are
+  dropped, and the held scans are processed in stamp order: a confirmed jump loses no scan.
 
 With ``backward="refuse"`` no line behind the current one is ever confirmed: such scans are
-stale. Nothing can latch: k scans on one line, whatever came before, either extend the current
-line or confirm a pending one (a property test checks it over random stamp sequences).
+stale. A line that keeps sending scans is not lost among glitches: k scans on it, with fewer
+than ``candidate_lines - 1`` glitches between two of them, either extend the current line or
+confirm it (property tests check it over random stamp sequences). A glitch within ``step`` of
+the line is taken as one of its scans: nothing in a stamp tells them apart.
 """
 
 from __future__ import annotations
@@ -37,7 +40,6 @@ from dataclasses import dataclass, field
 # the verdicts of ScanClock.judge
 ACCEPT, DUPLICATE, STALE, HELD, CONFIRMED = "accept", "duplicate", "stale", "held", "confirmed"
 BACKWARD = ("reset", "refuse")
-PERIOD_STEPS = 16  # the steps a line's scan period is the median of
 
 
 @dataclass
@@ -56,9 +58,12 @@ class ScanClock:
     backward: str = "reset"
     confirm_scans: int = 5
     step_periods: float = 4.0
+    period_steps: int = 16
+    candidate_lines: int = 4
     last: float | None = None
-    _held: list = field(default_factory=list, repr=False)  # [(stamp, payload)], increasing
-    _steps: deque = field(default_factory=lambda: deque(maxlen=PERIOD_STEPS), repr=False)
+    _lines: list = field(default_factory=list, repr=False)  # the pending lines (_Line)
+    _tick: int = field(default=0, repr=False)
+    _steps: deque = field(default=None, repr=False)
     discarded: int = 0  # held scans dropped as glitches since the last call to take_discarded
 
     def __post_init__(self):
@@ -74,6 +79,9 @@ class ScanClock:
             raise ValueError("input.clock_confirm_scans must be >= 1")
         if not self.step_periods >= 1:
             raise ValueError(f"input.clock_step_periods={self.step_periods!r} must be >= 1 (scan periods)")
+        if int(self.period_steps) < 1 or int(self.candidate_lines) < 1:
+            raise ValueError("input.clock_period_steps and input.clock_candidate_lines must be >= 1")
+        self._steps = deque(maxlen=int(self.period_steps))
         self._new_period()
 
     @property
@@ -93,17 +101,18 @@ class ScanClock:
 
     def _new_period(self) -> None:
         period = self.period
-        self._step = self.max_step if period is None else max(self.max_step, self.step_periods * period)
+        step = self.max_step if period is None else max(self.max_step, self.step_periods * period)
+        self._step = min(step, self.max_forward_jump)  # a step past the jump would never restart
 
     @property
     def pending(self) -> int:
-        """Scans held on a pending line."""
-        return len(self._held)
+        """Scans held on pending lines."""
+        return sum(len(c.held) for c in self._lines)
 
     @property
     def held_stamps(self) -> list[float]:
         """The stamps of the held scans, increasing."""
-        return [t for t, _ in self._held]
+        return sorted(t for c in self._lines for t, _ in c.held)
 
     def judge(self, stamp: float, payload=None) -> tuple[str, Confirmation | None]:
         """The verdict on a usable scan at ``stamp``; ``payload`` is what the caller needs to
@@ -113,7 +122,7 @@ class ScanClock:
         if last is None:
             self.last = stamp
             return ACCEPT, None
-        if stamp == last or any(stamp == s for s, _ in self._held):
+        if stamp == last or any(stamp == t for line in self._lines for t, _ in line.held):
             return DUPLICATE, None
         step, back = self.step, self.back
         if last - back <= stamp < last:
@@ -124,14 +133,24 @@ class ScanClock:
             return ACCEPT, None
         if stamp < last - back and self.backward == "refuse":
             return STALE, None
-        if self._held and not (self._held[0][0] - back <= stamp <= self._held[-1][0] + self.max_forward_jump):
-            self._discard()
-        bisect.insort(self._held, (stamp, payload), key=lambda h: h[0])
-        if len(self._held) < self.confirm_scans:
+        ahead = stamp > last
+        line = next((c for c in self._lines if c.fits(stamp, ahead, back, self.max_forward_jump)), None)
+        if line is None:
+            if len(self._lines) >= self.candidate_lines:  # the least supported, least recent goes
+                victim = min(self._lines, key=lambda c: (len(c.held), c.touched))
+                self._lines.remove(victim)
+                self.discarded += len(victim.held)
+            line = _Line(ahead)
+            self._lines.append(line)
+        self._tick += 1
+        line.touched = self._tick
+        bisect.insort(line.held, (stamp, payload), key=lambda h: h[0])
+        if len(line.held) < self.confirm_scans:
             return HELD, None
-        held, self._held = self._held, []
-        first, newest = held[0][0], held[-1][0]
-        restart = first - last > self.max_forward_jump or newest < last - back
+        self._lines.remove(line)
+        self._discard()  # the other candidates were glitches
+        held = line.held
+        restart = not ahead or held[0][0] - last > self.max_forward_jump
         if restart:
             self._steps.clear()
             self._new_period()
@@ -159,5 +178,17 @@ class ScanClock:
         return n
 
     def _discard(self) -> None:
-        self.discarded += len(self._held)
-        self._held = []
+        self.discarded += self.pending
+        self._lines = []
+
+
+@dataclass
+class _Line:
+    """A pending time line: its held scans, on one side of the current line."""
+
+    ahead: bool
+    held: list = field(default_factory=list)  # [(stamp, payload)], increasing
+    touched: int = 0  # when a scan last joined it
+
+    def fits(self, stamp: float, ahead: bool, back: float, forward: float) -> bool:
+        return ahead == self.ahead and self.held[0][0] - back <= stamp <= self.held[-1][0] + forward

@@ -120,9 +120,13 @@ class InputConfig:
     # a float resolves 1e9 m to 1e-7 m: far beyond, the map's positions lose the detections' cm
     max_abs_position: float = setting("(0, 1e9]", 1.0e6, note="m; a float's resolution")
     max_valid_range: float = setting("(0, inf)", 1000.0, note="m")
-    clock_max_forward_jump: float = setting("(0, inf)", 60.0, note="s")
+    clock_max_forward_jump: float = setting(
+        "(0, inf]", 60.0, note="s; .inf = no forward jump restarts the map"
+    )
     clock_max_step: float = setting("(0, inf)", 0.5, order="<= clock_max_forward_jump", note="s")
     clock_step_periods: float = setting("[1, inf)", 4.0, note="scan periods")
+    clock_period_steps: int = setting("[1, 1000]", 16, note="steps the scan period is the median of")
+    clock_candidate_lines: int = setting("[1, 100]", 4, note="pending time lines held at once")
     clock_max_backward_jump: float = setting("[0, inf)", 1.0, note="s")
     clock_backward: str = "reset"
     clock_confirm_scans: int = setting("[1, 1000]", 5, note="scans, held in memory until they agree")

@@ -177,6 +177,8 @@ class SituationAwareness:
             inp.clock_backward,
             inp.clock_confirm_scans,
             inp.clock_step_periods,
+            inp.clock_period_steps,
+            inp.clock_candidate_lines,
         )
         self.poses = PoseBuffer(inp.pose_max_age, max_backward_jump=inp.clock_max_backward_jump)
         self._resamplers: OrderedDict = OrderedDict()  # LidarGeometry -> Resampler, least recent first
@@ -313,6 +315,10 @@ class SituationAwareness:
                 f"{r.size} ranges for {source.describe()}" + ("" if foreign else ", the model's sensor"),
             )
         valid = valid_beams(r, self.input.max_valid_range)  # judged on the scan as it came
+        with np.errstate(invalid="ignore"):
+            sees = np.isnan(r) | (r >= self.front_end.cfg.range_min)  # a miss, or a return in the window
+            if not self.front_end.cfg.near_breaks:
+                sees |= r <= 0  # such a driver's "no return"
         if foreign:
             r = self._resampler(geometry)(r)
         if not valid.any():
@@ -323,10 +329,6 @@ class SituationAwareness:
                 f"above input.max_valid_range={self.input.max_valid_range:g} m): "
                 "the sensor is failing; the map is left as it was",
             )
-        with np.errstate(invalid="ignore"):
-            sees = np.isnan(r) | (r >= self.front_end.cfg.range_min)  # a miss, or a return in the window
-            if not self.front_end.cfg.near_breaks:
-                sees |= r <= 0  # such a driver's "no return"
         if not sees.any():
             raise InputError(
                 "sensor_covered",
@@ -343,8 +345,10 @@ class SituationAwareness:
         """Ingest one scan; True when it updated the map. Never raises on bad input: a scan that
         cannot be used is counted in ``stats()`` as ``skipped_<reason>`` and leaves the map as it
         was (``bad_stamp``, ``stale_stamp``, ``duplicate_stamp``, ``clock_glitch``, ``bad_pose``,
-        ``bad_scan``, ``no_valid_beams``, ``internal_error``). A scan of misses alone is a view
-        of nothing and is processed; a scan with no valid beam is a sensor fault and is skipped.
+        ``bad_scan``, ``no_valid_beams``, ``sensor_covered``, ``internal_error``). A scan of misses
+        alone is a view of nothing and is processed; a scan with no valid beam, or every beam
+        nearer than ``range_min``, is a sensor fault and is skipped. A scan off the clock's time
+        line is held (False) and processed once its line is confirmed (docs/design.md).
         """
         with self._lock:
             try:
