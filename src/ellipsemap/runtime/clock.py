@@ -165,13 +165,6 @@ class ScanClock:
             self._new_period()
         self.last = stamp
 
-    def restart(self) -> None:
-        """No line: the next scan starts one (the map was restarted)."""
-        self.last = None
-        self._steps.clear()
-        self._new_period()
-        self._discard()
-
     def take_discarded(self) -> int:
         """Held scans dropped as glitches since the last call."""
         n, self.discarded = self.discarded, 0
